@@ -1,0 +1,377 @@
+"""Frozen configuration dataclasses: Scenario and its parts; overrides by dotted key.
+
+Every default of the benchmark lives in ``ftf_mj/scenarios.py`` (the presets); the classes here
+only carry *structure* and the paper's printed values where the paper gives them. Unknown keys
+are errors (``override`` raises ``ConfigError`` naming the key), values are validated in
+``__post_init__`` so a bad gain fails at construction with a one-line message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+from ftf_mj.dynamics import ArmParams
+from ftf_mj.errors import ConfigError
+from ftf_mj.faults import CoefficientSpec, FaultConfig, FaultSpec
+from ftf_mj.plant import AgentsPlant, ArmsPlant
+from ftf_mj.reference import CircleConfig, LeaderConfig
+
+
+def _positive(obj: Any, *names: str, allow_zero: bool = False) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        values = value if isinstance(value, tuple) else (value,)
+        for v in values:
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (
+                    v == 0 and not allow_zero):
+                kind = "non-negative" if allow_zero else "positive"
+                raise ConfigError(f"{type(obj).__name__}.{name} must be a finite {kind} number, "
+                                  f"got {value!r}")
+
+
+def _exponent(obj: Any, *names: str) -> None:
+    for name in names:
+        v = getattr(obj, name)
+        if not isinstance(v, (int, float)) or not 0.5 < v < 1.0:
+            raise ConfigError(f"{type(obj).__name__}.{name} must lie in the open interval (0.5, 1)"
+                              f" (the paper's condition on alpha, beta, gamma), got {v!r}")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Time stepping. The plant is stepped by MuJoCo (``integrator``), the controller and
+    estimator states by explicit Euler with the same step, zero-order hold in between."""
+
+    duration: float = 30.0
+    dt: float = 1e-4
+    integrator: str = "RK4"  # MuJoCo: Euler | RK4 | implicit | implicitfast
+    seed: int = 0
+    record_every: int = 10  # keep every k-th step in the Trajectory
+
+    def __post_init__(self) -> None:
+        _positive(self, "duration", "dt")
+        if self.dt > self.duration:
+            raise ConfigError(f"SimConfig.dt ({self.dt}) must not exceed duration ({self.duration})")
+        if self.integrator not in ("Euler", "RK4", "implicit", "implicitfast"):
+            raise ConfigError(f"SimConfig.integrator must be Euler, RK4, implicit or implicitfast, "
+                              f"got {self.integrator!r}")
+        if not isinstance(self.record_every, int) or self.record_every < 1:
+            raise ConfigError(f"SimConfig.record_every must be an integer >= 1, got "
+                              f"{self.record_every!r}")
+        if not isinstance(self.seed, int):
+            raise ConfigError(f"SimConfig.seed must be an integer, got {self.seed!r}")
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Leader-follower digraph. Node 0 is the leader, followers are 1..N.
+
+    ``edges`` (for ``preset="custom"``) are pairs (j, i): information flows from j to i
+    (a_ij > 0, i hears j). ``extra_edges`` is used by ``preset="random"``.
+    """
+
+    preset: str = "default"  # default | chain | star | random | custom
+    edges: tuple[tuple[int, int], ...] = ()
+    weight: float = 1.0
+    extra_edges: int = 3
+
+    def __post_init__(self) -> None:
+        if self.preset not in ("default", "chain", "star", "random", "custom"):
+            raise ConfigError(f"GraphConfig.preset must be default, chain, star, random or custom,"
+                              f" got {self.preset!r}")
+        _positive(self, "weight")
+        if self.preset == "custom" and not self.edges:
+            raise ConfigError("GraphConfig.edges must list (from, to) pairs when preset='custom'")
+        edges = tuple(tuple(int(v) for v in e) for e in self.edges)
+        if any(len(e) != 2 for e in edges):
+            raise ConfigError(f"GraphConfig.edges must be (from, to) pairs, got {self.edges!r}")
+        object.__setattr__(self, "edges", edges)
+
+
+@dataclass(frozen=True)
+class EstimatorGains:
+    """Distributed finite-time leader estimator, Eqs. (Estimator)-(filter) / (EEstimator).
+
+    ``kappa`` holds kappa_{k i} for k = 1..m (the last one is kappa_{m i} multiplying sig^beta);
+    Example A prints kappa_1 = 15, kappa_2 = 5, kappa_eta = 8, kappa_xi = 6, kappa_rho = 4.
+    """
+
+    kappa: tuple[float, ...] = (15.0, 5.0)
+    kappa_eta: float = 8.0
+    kappa_xi: float = 6.0
+    kappa_rho: float = 4.0
+    alpha: float = 0.7
+    beta: float = 0.7
+    gamma: float = 0.7
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kappa", tuple(float(k) for k in self.kappa))
+        _positive(self, "kappa", "kappa_eta", "kappa_xi", "kappa_rho")
+        _exponent(self, "alpha", "beta", "gamma")
+
+
+@dataclass(frozen=True)
+class FormationGains:
+    """Fault-tolerant formation controller, Eq. (Controller), m = 2 (Section V-A values)."""
+
+    k1: float = 0.8  # \bar k_{1i}
+    k2: float = 80.0  # \bar k_{2i}
+    k_kappa: float = 1.0  # k_{kappa i}
+    gamma_eps: float = 1.0  # Gamma_{eps i} = gamma_eps * I
+    gamma_theta: float = 10.0  # Gamma_{theta i} = gamma_theta * I
+    delta0: float = 0.05  # delta(t) = delta0 * exp(-delta_decay * t)
+    delta_decay: float = 0.0  # 0 = the paper's constant delta
+    nussbaum: str = "paper"  # name in ftf_mj.controllers.nussbaum
+    nussbaum_scale: float = 1.0  # parameter of the chosen Nussbaum function (if it has one)
+    feedforward: bool = False  # add the local estimate's acceleration to u-bar (deviation)
+
+    def __post_init__(self) -> None:
+        _positive(self, "k1", "k2", "k_kappa", "gamma_eps", "gamma_theta", "delta0",
+                  "nussbaum_scale")
+        _positive(self, "delta_decay", allow_zero=True)
+
+
+@dataclass(frozen=True)
+class TaskSpaceGains:
+    """Task-space controller, Eqs. (CController)-(KDAdaptiveLaw). The paper gives none."""
+
+    alpha_x: float = 2.0  # > 3/4 (Theorem 4)
+    alpha_r: float = 1.0
+    k_s: float = 20.0  # K_s = k_s * I, > 1 (Theorem 4)
+    gamma_theta: float = 1.0  # Gamma_theta = gamma_theta * I
+    lambda_a: float = 1.0  # Lambda = lambda_a * I
+    gamma_eps: float = 1.0
+    k_kappa: float = 1.0
+    delta0: float = 0.05
+    delta_decay: float = 0.1
+    nussbaum: str = "paper"
+    nussbaum_scale: float = 1.0
+    kappa0: float = 0.0
+    singular_tol: float = 1e-3  # |det J_hat| below this stops the run (pseudo-inverse guard)
+
+    def __post_init__(self) -> None:
+        _positive(self, "alpha_x", "alpha_r", "k_s", "gamma_theta", "lambda_a", "gamma_eps",
+                  "k_kappa", "delta0", "nussbaum_scale", "singular_tol")
+        _positive(self, "delta_decay", allow_zero=True)
+
+
+@dataclass(frozen=True)
+class AgentsInitial:
+    """Initial conditions of Example A (Section V-A) and of the controller's states."""
+
+    positions: tuple[tuple[float, float], ...] = (
+        (-0.3, -0.5), (-2.0, -1.6), (1.0, -3.0), (0.2, 0.8), (2.0, -1.5), (2.5, 1.8))
+    velocities: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 6
+    kappa: float = 0.0  # kappa_i(0) (not given)
+    theta_hat: float = 0.0  # theta_hat_i(0) = theta_hat * 1 (not given)
+    eps_hat: float = 0.0  # eps_hat_i(0) (not given)
+    estimate: str = "zero"  # x_hat_i(0): "zero" | "own" (own position/velocity)
+
+    def __post_init__(self) -> None:
+        for name in ("positions", "velocities"):
+            rows = tuple(tuple(float(v) for v in r) for r in getattr(self, name))
+            if any(len(r) != 2 or not all(math.isfinite(v) for v in r) for r in rows):
+                raise ConfigError(f"AgentsInitial.{name} must be finite (x, y) pairs")
+            object.__setattr__(self, name, rows)
+        if len(self.positions) != len(self.velocities):
+            raise ConfigError("AgentsInitial.positions and velocities need one row per follower")
+        if self.estimate not in ("zero", "own"):
+            raise ConfigError(f"AgentsInitial.estimate must be 'zero' or 'own', got "
+                              f"{self.estimate!r}")
+
+
+@dataclass(frozen=True)
+class ArmsInitial:
+    """Initial conditions of Example B (the paper gives none).
+
+    ``q`` empty = inverse kinematics of each arm to ``start_offset`` + x_d(0) (elbow sign
+    ``elbow``); ``theta_hat_scale``/``a_hat_scale`` scale the *nominal* parameters computed
+    from Table I (a model-based prior, as a user would take from a datasheet); ``chi`` chooses
+    the estimator's chi_i(0): "tip" (the arm's own measured tip) or "zero".
+    """
+
+    q: tuple[tuple[float, float], ...] = ()
+    qdot: tuple[tuple[float, float], ...] = ()
+    start_offset: tuple[float, float] = (0.0, -0.3)
+    elbow: float = 1.0
+    theta_hat_scale: float = 0.8
+    a_hat_scale: float = 0.9
+    kappa: float = 0.0
+    eps_hat: float = 0.0
+    chi: str = "tip"
+
+    def __post_init__(self) -> None:
+        for name in ("q", "qdot"):
+            rows = tuple(tuple(float(v) for v in r) for r in getattr(self, name))
+            if any(len(r) != 2 or not all(math.isfinite(v) for v in r) for r in rows):
+                raise ConfigError(f"ArmsInitial.{name} must be finite (q1, q2) pairs")
+            object.__setattr__(self, name, rows)
+        if self.elbow not in (1.0, -1.0, 1, -1):
+            raise ConfigError(f"ArmsInitial.elbow must be +1 or -1, got {self.elbow!r}")
+        if self.chi not in ("tip", "zero"):
+            raise ConfigError(f"ArmsInitial.chi must be 'tip' or 'zero', got {self.chi!r}")
+        _positive(self, "theta_hat_scale", "a_hat_scale", allow_zero=True)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs. Built by a preset in ``ftf_mj/scenarios.py``."""
+
+    name: str
+    kind: str  # "agents" | "manipulators"
+    description: str
+    sim: SimConfig
+    graph: GraphConfig
+    faults: FaultConfig
+    plant: AgentsPlant | ArmsPlant
+    reference: LeaderConfig | CircleConfig
+    estimator: EstimatorGains
+    gains: FormationGains | TaskSpaceGains
+    initial: AgentsInitial | ArmsInitial
+    arms: tuple[ArmParams, ...] = ()
+    controller: str = "paper"
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("agents", "manipulators"):
+            raise ConfigError(f"Scenario.kind must be 'agents' or 'manipulators', got "
+                              f"{self.kind!r}")
+        object.__setattr__(self, "arms", tuple(
+            a if isinstance(a, ArmParams) else ArmParams(**a) for a in self.arms))
+
+    @property
+    def n_followers(self) -> int:
+        return len(self.arms) if self.kind == "manipulators" else self.plant.n
+
+
+# --------------------------------------------------------------------------------------------
+# Overrides: ``--set gains.k2=40`` on a frozen tree of dataclasses.
+
+
+def _coerce(value: str, target_type: Any, key: str) -> Any:
+    origin = typing.get_origin(target_type)
+    if target_type is bool:
+        if value.lower() in ("1", "true", "yes", "on"):
+            return True
+        if value.lower() in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"override {key}: expected a boolean, got {value!r}")
+    if target_type is int:
+        try:
+            return int(value)
+        except ValueError:
+            raise ConfigError(f"override {key}: expected an integer, got {value!r}") from None
+    if target_type is float:
+        try:
+            return float(value)
+        except ValueError:
+            raise ConfigError(f"override {key}: expected a number, got {value!r}") from None
+    if target_type is str:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(target_type):
+            if arg is type(None) and value.lower() in ("none", "null"):
+                return None
+        for arg in typing.get_args(target_type):
+            if arg is not type(None):
+                return _coerce(value, arg, key)
+    try:
+        parsed = json.loads(value)
+    except json.JSONDecodeError:
+        raise ConfigError(f"override {key}: could not parse {value!r} as JSON") from None
+    return _tuplify(parsed)
+
+
+def _tuplify(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_tuplify(v) for v in value)
+    return value
+
+
+def override(obj: Any, key: str, value: Any) -> Any:
+    """Return a copy of the dataclass tree ``obj`` with the dotted ``key`` set to ``value``.
+
+    A string ``value`` is converted to the field's annotated type. Unknown keys raise
+    ``ConfigError`` listing the valid ones.
+    """
+    head, _, rest = key.partition(".")
+    if not dataclasses.is_dataclass(obj):
+        raise ConfigError(f"override {key}: {type(obj).__name__} has no fields")
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    if head not in fields:
+        raise ConfigError(f"unknown override key {key!r}; valid keys here: "
+                          f"{', '.join(sorted(fields))}")
+    current = getattr(obj, head)
+    if rest:
+        new = override(current, rest, value)
+    else:
+        if dataclasses.is_dataclass(current):
+            raise ConfigError(f"override {key}: is a group; set one of its fields "
+                              f"({', '.join(f.name for f in dataclasses.fields(current))})")
+        hints = typing.get_type_hints(type(obj))
+        new = _coerce(value, hints[head], key) if isinstance(value, str) else _tuplify(value)
+    try:
+        return dataclasses.replace(obj, **{head: new})
+    except TypeError as exc:
+        raise ConfigError(f"override {key}: {exc}") from None
+
+
+def apply_overrides(obj: Any, pairs: typing.Iterable[str]) -> Any:
+    """Apply ``key=value`` strings in order (the CLI's ``--set``)."""
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects key=value, got {pair!r}")
+        obj = override(obj, key.strip(), value.strip())
+    return obj
+
+
+def to_dict(obj: Any) -> Any:
+    """JSON-ready dict of a dataclass tree (tuples become lists)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def from_dict(cls: type, data: dict) -> Any:
+    """Inverse of ``to_dict`` for a dataclass type; unknown keys are errors."""
+    if not dataclasses.is_dataclass(cls):
+        return _tuplify(data)
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ConfigError(f"unknown field(s) for {cls.__name__}: {', '.join(sorted(unknown))}")
+    kwargs = {}
+    for name, value in data.items():
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
+            kwargs[name] = from_dict(hint, value)
+        elif typing.get_origin(hint) is tuple and isinstance(value, list):
+            args = typing.get_args(hint)
+            elem = args[0] if args else None
+            if elem is not None and dataclasses.is_dataclass(elem):
+                kwargs[name] = tuple(from_dict(elem, v) for v in value)
+            else:
+                kwargs[name] = _tuplify(value)
+        else:
+            kwargs[name] = _tuplify(value)
+    return cls(**kwargs)
+
+
+__all__ = [
+    "Scenario", "AgentsInitial", "ArmsInitial", "AgentsPlant", "ArmsPlant", "ArmParams",
+    "FaultConfig", "FaultSpec", "CoefficientSpec", "LeaderConfig", "CircleConfig", "SimConfig", "GraphConfig", "EstimatorGains", "FormationGains", "TaskSpaceGains",
+    "override", "apply_overrides", "to_dict", "from_dict", "field",
+]

@@ -1,0 +1,148 @@
+"""Fault-tolerant distributed adaptive formation controller, Eqs. (S1), (S2), (S11)-(S14), m = 2.
+
+Section III-B of the paper, for second-order followers (Example A, Section V-A). Each follower
+tracks its *local* reference, the estimate xhat_i of ``LeaderEstimator`` (Eqs. (E0)-(Fb)), so
+the Nussbaum gain kappa_i is decoupled per agent. For follower i:
+
+    z_1   = y_i - xhat_{i,1} - Delta_i,   z~_1 = z_1                              (S1)
+    z_2   = x_{i,2} - xhat_{i,2},   z*_2 = -k1 z~_1,   z~_2 = z_2 - z*_2            (S2)
+    z*_2' = -k1 z~_1',   z~_1' = x_{i,2} - xhat_{i,1}'   (xhat' from the estimator)   (S4)
+    u_bar = k2 z~_2 + z~_1 - z*_2' + f^T theta_hat + diag(z_delta) eps_hat           (S12)
+            [- xhat_{i,2}'   only with FormationGains.feedforward, a deviation, see below]
+    u     = N(kappa) u_bar                                                          (S11)
+    eps_hat'   = Gamma_eps diag(z_delta) z~_2,  z_delta = z~_2 / sqrt(z~_2^2 + delta(t)^2)  (S13)
+    kappa'     = k_kappa z~_2^T u_bar,   theta_hat' = Gamma_theta f z~_2                (S14)
+    delta(t)   = delta0 exp(-delta_decay t)     (delta_decay = 0: the paper's constant delta)
+
+Sign convention (ERRATA: Example A's mirror image of Example B): the closed loop reads
+z~_2' = ... + (G N(kappa) + 1) u_bar - u_bar, so u_bar's terms act with a minus sign once the
+Nussbaum gain has settled where G N << -1. The paper leaves the local reference's acceleration
+xhat_{i,2}' out of u_bar (it is lumped into the bounded D_i as -x_{0,2}'); ``feedforward=True``
+subtracts it from u_bar, so that it enters the effective input with a plus sign and cancels
+the -xhat_{i,2}' of z~_2'.
+
+Symbols (paper -> code):
+
+    Delta_i         offsets (N, n)                   formation offset
+    k1, k2          FormationGains.k1, .k2           \\bar k_{1i}, \\bar k_{2i}
+    kappa_i         state["kappa"] (..., N)          Nussbaum gain
+    eps_hat_i       state["eps_hat"] (..., N, n)     estimate of eps_i 1_n (bound of D_i)
+    theta_hat_i     state["theta_hat"] (..., N, r)   estimate of theta_i
+    f_i             regressor(position, velocity)    (..., N, r, n), drift f_i^T theta_i
+    N(kappa)        signals["nussbaum"]              ``ftf_mj.controllers.nussbaum``
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ftf_mj.config import EstimatorGains, FormationGains
+from ftf_mj.controllers.base import Observation, State
+from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator
+from ftf_mj.controllers.nussbaum import get_nussbaum
+from ftf_mj.errors import ConfigError, Divergence
+from ftf_mj.graph import CommGraph
+
+Regressor = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def example_a_regressor(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """Example A's known f_i(x_i) = [[-sin x^1_{i,1}, x^2_{i,2}], [x^1_{i,2}, -x^2_{i,1}]].
+
+    position, velocity: (..., N, 2) -> (..., N, r = 2, n = 2); the drift is f_i^T theta_i.
+    """
+    p1, p2 = position[..., 0], position[..., 1]
+    v1, v2 = velocity[..., 0], velocity[..., 1]
+    row1 = np.stack([-np.sin(p1), v2], axis=-1)
+    row2 = np.stack([v1, -p2], axis=-1)
+    return np.stack([row1, row2], axis=-2)
+
+
+class FormationController:
+    """Eq. (Controller) with the estimator (E0)-(Fb), for all N followers; m = 2.
+
+    ``theta_hat0``, ``eps_hat0``, ``kappa0`` are the adaptive states at t = 0 (scalars or
+    arrays broadcastable to (N, r), (N, n), (N,)); ``xhat0`` the estimator's (None = 0).
+    """
+
+    name = "paper"
+    order = 2
+
+    def __init__(self, graph: CommGraph, estimator_gains: EstimatorGains,
+                 formation_gains: FormationGains, offsets: np.ndarray, regressor: Regressor,
+                 *, theta_hat0: float | np.ndarray = 0.0, eps_hat0: float | np.ndarray = 0.0,
+                 kappa0: float | np.ndarray = 0.0, xhat0: np.ndarray | None = None):
+        offsets = np.asarray(offsets, dtype=float)
+        n_agents = graph.n_followers
+        if offsets.ndim != 2 or offsets.shape[0] != n_agents:
+            raise ConfigError(f"formation offsets must have shape (N = {n_agents}, n), got "
+                              f"{offsets.shape}")
+        self.graph = graph
+        self.gains = formation_gains
+        self.offsets = offsets
+        self.dim = offsets.shape[1]
+        self.regressor = regressor
+        self.estimator = LeaderEstimator(graph, estimator_gains, self.order, self.dim)
+        self.nussbaum = get_nussbaum(formation_gains.nussbaum, formation_gains.nussbaum_scale)
+        self.theta_hat0 = np.asarray(theta_hat0, dtype=float)
+        self.eps_hat0 = np.asarray(eps_hat0, dtype=float)
+        self.kappa0 = np.asarray(kappa0, dtype=float)
+        self.xhat0 = xhat0
+
+    def initial_state(self, obs: Observation) -> State:
+        """Estimator state (xhat, eta, xi, rho) plus kappa, eps_hat, theta_hat at t = 0."""
+        batch = np.shape(obs.position)[:-2]
+        n_agents = self.graph.n_followers
+        r = np.shape(self.regressor(np.asarray(obs.position), np.asarray(obs.velocity)))[-2]
+        try:
+            estimate = self.estimator.initial_state(self.xhat0)
+            state = {"xhat": np.broadcast_to(estimate["xhat"],
+                                             batch + (n_agents, self.order, self.dim)).copy()}
+            for key in ("eta", "xi", "rho"):
+                state[key] = np.broadcast_to(estimate[key], batch + (n_agents, self.dim)).copy()
+            state["kappa"] = np.broadcast_to(self.kappa0, batch + (n_agents,)).copy()
+            state["eps_hat"] = np.broadcast_to(self.eps_hat0, batch + (n_agents, self.dim)).copy()
+            state["theta_hat"] = np.broadcast_to(self.theta_hat0, batch + (n_agents, r)).copy()
+        except ValueError as exc:
+            raise ConfigError(f"FormationController initial adaptive values: {exc}") from None
+        self.nussbaum.check(state["kappa"])
+        return state
+
+    def __call__(self, obs: Observation, state: State) -> tuple[np.ndarray, State, State]:
+        g = self.gains
+        y = np.asarray(obs.position, dtype=float)
+        v = np.asarray(obs.velocity, dtype=float)
+        dstate = self.estimator.derivative({k: state[k] for k in STATE_KEYS}, obs.leader)
+        xhat, dxhat = state["xhat"], dstate["xhat"]
+        kappa, eps_hat, theta_hat = state["kappa"], state["eps_hat"], state["theta_hat"]
+
+        z1 = y - xhat[..., 0, :] - self.offsets  # (S1)
+        z2 = v - xhat[..., 1, :]
+        z2_tilde = z2 + g.k1 * z1  # (S2): z~_2 = z_2 - z*_2, z*_2 = -k1 z~_1
+        dz2_star = -g.k1 * (v - dxhat[..., 0, :])  # (S4), local information only
+        f = self.regressor(y, v)  # (..., N, r, n)
+        delta = g.delta0 * np.exp(-g.delta_decay * obs.t)
+        z_delta = z2_tilde / np.sqrt(z2_tilde ** 2 + delta ** 2)  # (S13)
+        u_bar = (g.k2 * z2_tilde + z1 - dz2_star + np.einsum("...rn,...r->...n", f, theta_hat)
+                 + z_delta * eps_hat)  # (S12)
+        if g.feedforward:  # deviation: local reference acceleration, see the module docstring
+            u_bar = u_bar - dxhat[..., 1, :]
+        try:
+            nussbaum = self.nussbaum(kappa)  # (S11)
+        except Divergence as exc:
+            raise exc.at(obs.t) from None
+        u = nussbaum[..., None] * u_bar
+        if not np.all(np.isfinite(u)):
+            agent = int(np.argwhere(~np.isfinite(u))[0][-2]) + 1
+            raise Divergence("commanded input u = N(kappa) u_bar is not finite", t=obs.t,
+                             agent=agent, quantity="u")
+        dstate["eps_hat"] = g.gamma_eps * z_delta * z2_tilde  # (S13)
+        dstate["kappa"] = g.k_kappa * np.sum(z2_tilde * u_bar, axis=-1)  # (S14)
+        dstate["theta_hat"] = g.gamma_theta * np.einsum("...rn,...n->...r", f, z2_tilde)  # (S14)
+        signals = {"nussbaum": nussbaum, "z1": z1, "z2_tilde": z2_tilde, "u_bar": u_bar}
+        return u, dstate, signals
+
+
+__all__ = ["FormationController", "example_a_regressor"]

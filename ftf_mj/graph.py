@@ -1,0 +1,188 @@
+"""Leader-follower communication digraph, Section II-B (A, L = D - A, B, H = L + B, Lemma 2).
+
+Node 0 is the leader and nodes 1..N are the followers, as in the paper. Arrays are indexed
+by follower with 0-based rows: row ``i - 1`` of ``adjacency``/``pinning`` belongs to follower
+``i``. An edge (j, i) means that information flows from j to i (i hears j), so a_ij > 0.
+
+Symbols (paper -> code):
+
+    a_ij          adjacency[i-1, j-1]    weight of edge j -> i between followers
+    a_i0          pinning[i-1]           weight of edge leader -> i (diagonal of B)
+    D             diag(adjacency.sum(1)) in-degree matrix among followers
+    L = D - A     laplacian
+    H = L + B     H                      information exchange matrix (Lemma 2: H > 0 ...)
+    pi            pi = (H^T)^-1 1_N      weights of the Lyapunov functions of Theorem 1
+
+Assumption 4 (a spanning tree rooted at the leader) is checked at construction.
+
+Presets (``build_graph``): the paper's Fig. 1 is missing, so ``default`` is our choice. For
+N = 6 it is 0->1, 1->2, 2->3, 1->4, 4->5, 5->6: a single pinned agent makes the estimator's
+information genuinely distributed (five followers never see the leader) and the depth-4 branch
+1->4->5->6 shows the finite-time cascade of Theorem 1. For other N the same shape is kept:
+0->1 and two chains hanging from follower 1 (the first with floor((N-1)/2) followers).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import networkx as nx
+import numpy as np
+
+from ftf_mj.config import GraphConfig
+from ftf_mj.errors import ConfigError
+
+LEADER = 0
+
+
+@dataclass(frozen=True, eq=False)
+class CommGraph:
+    """Weighted digraph over nodes 0..N (0 = leader); edge (j, i) with weight a_ij: i hears j.
+
+    Build it with ``CommGraph.from_edges`` (which validates) or ``build_graph``; the matrices
+    are computed once and are read-only.
+    """
+
+    digraph: nx.DiGraph
+    n_followers: int
+    adjacency: np.ndarray = field(init=False, repr=False)
+    pinning: np.ndarray = field(init=False, repr=False)
+    laplacian: np.ndarray = field(init=False, repr=False)
+    H: np.ndarray = field(init=False, repr=False)
+    pi: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.n_followers
+        adjacency = np.zeros((n, n))
+        pinning = np.zeros(n)
+        for j, i, w in self.digraph.edges(data="weight", default=1.0):
+            if j == LEADER:
+                pinning[i - 1] = w
+            else:
+                adjacency[i - 1, j - 1] = w
+        laplacian = np.diag(adjacency.sum(axis=1)) - adjacency
+        H = laplacian + np.diag(pinning)
+        pi = np.linalg.solve(H.T, np.ones(n))  # Lemma 2
+        for name, value in (("adjacency", adjacency), ("pinning", pinning),
+                            ("laplacian", laplacian), ("H", H), ("pi", pi)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_edges(cls, edges: Iterable[Sequence[float]], n_followers: int,
+                   weight: float = 1.0) -> CommGraph:
+        """Graph from (j, i) pairs (weight ``weight``) or (j, i, w) triples; checks Assumption 4.
+
+        Raises ConfigError on node indices outside 0..N, self loops, edges into the leader,
+        duplicate edges, non-positive weights, or followers the leader cannot reach.
+        """
+        if not isinstance(n_followers, (int, np.integer)) or n_followers < 1:
+            raise ConfigError(f"n_followers must be a positive integer, got {n_followers!r}")
+        n = int(n_followers)
+        g = nx.DiGraph()
+        g.add_nodes_from(range(n + 1))
+        for edge in edges:
+            if len(edge) not in (2, 3):
+                raise ConfigError(f"graph edge {tuple(edge)!r} must be (from, to) or "
+                                  f"(from, to, weight)")
+            j, i = int(edge[0]), int(edge[1])
+            w = float(edge[2]) if len(edge) == 3 else float(weight)
+            if not (0 <= j <= n and 0 <= i <= n):
+                raise ConfigError(f"graph edge ({j}, {i}) has a node outside 0..{n} "
+                                  f"(leader 0, followers 1..{n})")
+            if i == j:
+                raise ConfigError(f"graph edge ({j}, {i}) is a self loop")
+            if i == LEADER:
+                raise ConfigError(f"graph edge ({j}, {i}) points into the leader (node 0); "
+                                  f"the leader hears nobody")
+            if not (np.isfinite(w) and w > 0):
+                raise ConfigError(f"graph edge ({j}, {i}) needs a finite positive weight, "
+                                  f"got {w!r}")
+            if g.has_edge(j, i):
+                raise ConfigError(f"graph edge ({j}, {i}) is given twice")
+            g.add_edge(j, i, weight=w)
+        unreachable = sorted(set(range(1, n + 1)) - nx.descendants(g, LEADER))
+        if unreachable:
+            names = ", ".join(str(v) for v in unreachable)
+            plural = "followers" if len(unreachable) > 1 else "follower"
+            verb = "are" if len(unreachable) > 1 else "is"
+            raise ConfigError(f"{plural} {names} {verb} not reachable from the leader (node 0):"
+                              f" Assumption 4 needs a spanning tree rooted at the leader")
+        return cls(g, n)
+
+    def in_neighbours(self, i: int) -> list[int]:
+        """Nodes that follower ``i`` (1-based) hears, sorted; contains 0 if i is pinned."""
+        if not 1 <= i <= self.n_followers:
+            raise ConfigError(f"follower index {i} outside 1..{self.n_followers}")
+        return sorted(self.digraph.predecessors(i))
+
+    @property
+    def edges(self) -> list[tuple[int, int, float]]:
+        """Sorted (from, to, weight) triples."""
+        return sorted((int(j), int(i), float(w))
+                      for j, i, w in self.digraph.edges(data="weight", default=1.0))
+
+    def to_dict(self) -> dict:
+        """JSON-ready description for logging: follower count and (from, to, weight) edges."""
+        return {"n_followers": self.n_followers,
+                "edges": [[j, i, w] for j, i, w in self.edges]}
+
+
+def _default_edges(n: int) -> list[tuple[int, int]]:
+    # 0 -> 1, then two chains hanging from follower 1 (see the module docstring).
+    edges = [(0, 1)]
+    rest = list(range(2, n + 1))
+    split = (n - 1) // 2
+    for branch in (rest[:split], rest[split:]):
+        parent = 1
+        for node in branch:
+            edges.append((parent, node))
+            parent = node
+    return edges
+
+
+def _random_edges(n: int, extra: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    # Random recursive tree rooted at the leader: each follower, in random order, hears one
+    # node already in the tree; then ``extra`` distinct follower -> follower edges.
+    order = rng.permutation(np.arange(1, n + 1))
+    placed = [LEADER]
+    edges = []
+    for node in order:
+        parent = placed[int(rng.integers(len(placed)))]
+        edges.append((int(parent), int(node)))
+        placed.append(int(node))
+    present = set(edges)
+    candidates = [(j, i) for j in range(1, n + 1) for i in range(1, n + 1)
+                  if j != i and (j, i) not in present]
+    if extra > len(candidates):
+        raise ConfigError(f"GraphConfig.extra_edges = {extra} but only {len(candidates)} "
+                          f"follower -> follower edges are free for N = {n}")
+    picks = rng.choice(len(candidates), size=extra, replace=False) if extra else []
+    edges.extend(candidates[int(k)] for k in sorted(picks))
+    return edges
+
+
+def build_graph(config: GraphConfig, n_followers: int, seed: int) -> CommGraph:
+    """The graph named by ``config.preset`` for N followers (``seed`` only for ``random``)."""
+    n = int(n_followers)
+    if n < 1:
+        raise ConfigError(f"n_followers must be a positive integer, got {n_followers!r}")
+    if config.preset == "default":
+        edges = _default_edges(n)
+    elif config.preset == "chain":
+        edges = [(k, k + 1) for k in range(n)]
+    elif config.preset == "star":
+        edges = [(0, k) for k in range(1, n + 1)]
+    elif config.preset == "random":
+        if config.extra_edges < 0:
+            raise ConfigError(f"GraphConfig.extra_edges must be >= 0, got {config.extra_edges}")
+        edges = _random_edges(n, int(config.extra_edges), np.random.default_rng(seed))
+    elif config.preset == "custom":
+        edges = list(config.edges)
+    else:  # GraphConfig validates the name; kept for a clear message if that ever changes
+        raise ConfigError(f"unknown graph preset {config.preset!r}")
+    return CommGraph.from_edges(edges, n, weight=config.weight)
+
+
+__all__ = ["LEADER", "CommGraph", "build_graph"]

@@ -1,0 +1,124 @@
+"""The leader (Example A, Eqs. (leaderd)-(leaderinput)) and the desired task trajectory x_d(t)
+(Example B, Eq. (Desiredtrajectory)).
+
+Both are "references": a pure state machine with ``initial_state()``, ``output(t, s)`` giving the
+leader state stacked as (m, n) = (x_{0,1}, x_{0,2}) and ``step(t, s, dt)``. The leader is never
+in MuJoCo's qpos; the scene shows it as a mocap marker.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftf_mj.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class LeaderConfig:
+    """Example A's nonlinear leader x0'' = o_0(x0, u0, t), integrated with classical RK4."""
+
+    position0: tuple[float, float] = (0.0, -2.0)
+    velocity0: tuple[float, float] = (1.0, 0.0)
+    input_amplitude: float = 0.8  # u_0 = 0.8 (sin t, cos t)
+
+    def __post_init__(self) -> None:
+        for name in ("position0", "velocity0"):
+            v = getattr(self, name)
+            if len(v) != 2 or not all(math.isfinite(float(c)) for c in v):
+                raise ConfigError(f"LeaderConfig.{name} must be two finite numbers, got {v!r}")
+
+
+@dataclass(frozen=True)
+class CircleConfig:
+    """Example B's circle x_d(t) = center + radius (sin wt, cos wt)."""
+
+    center: tuple[float, float] = (1.2, 1.0)
+    radius: float = 0.5
+    omega: float = 0.6
+
+    def __post_init__(self) -> None:
+        if not (self.radius > 0 and math.isfinite(self.radius)):
+            raise ConfigError(f"CircleConfig.radius must be positive, got {self.radius!r}")
+        if not math.isfinite(self.omega):
+            raise ConfigError(f"CircleConfig.omega must be finite, got {self.omega!r}")
+
+
+class Leader:
+    """x0 = (x_{0,1}, x_{0,2}); x_{0,2}' = o_0 = [0.1 cos(0.1 x^1_{0,1} + x^2_{0,2}) + 0.8 sin t,
+    0.2 sin(x^2_{0,1} + 0.2 x^1_{0,2}) + 0.8 cos t]  (leaderinput)."""
+
+    order = 2
+
+    def __init__(self, config: LeaderConfig):
+        self.config = config
+
+    def initial_state(self) -> np.ndarray:
+        return np.array([self.config.position0, self.config.velocity0], dtype=float)
+
+    def _accel(self, t: float, p1: float, p2: float, v1: float, v2: float) -> tuple[float, float]:
+        a = self.config.input_amplitude
+        return (0.1 * math.cos(0.1 * p1 + v2) + a * math.sin(t),
+                0.2 * math.sin(p2 + 0.2 * v1) + a * math.cos(t))
+
+    def acceleration(self, t: float, s: np.ndarray) -> np.ndarray:
+        return np.array(self._accel(t, s[0, 0], s[0, 1], s[1, 0], s[1, 1]))
+
+    def output(self, t: float, s: np.ndarray) -> np.ndarray:
+        return s
+
+    def step(self, t: float, s: np.ndarray, dt: float) -> np.ndarray:
+        """Classical RK4 on (position, velocity), scalar arithmetic (it runs every step)."""
+        p1, p2, v1, v2 = float(s[0, 0]), float(s[0, 1]), float(s[1, 0]), float(s[1, 1])
+        f = self._accel
+        h = dt / 2
+        a1 = f(t, p1, p2, v1, v2)
+        a2 = f(t + h, p1 + h * v1, p2 + h * v2, v1 + h * a1[0], v2 + h * a1[1])
+        w1, w2 = v1 + h * a1[0], v2 + h * a1[1]
+        a3 = f(t + h, p1 + h * w1, p2 + h * w2, v1 + h * a2[0], v2 + h * a2[1])
+        u1, u2 = v1 + h * a2[0], v2 + h * a2[1]
+        a4 = f(t + dt, p1 + dt * u1, p2 + dt * u2, v1 + dt * a3[0], v2 + dt * a3[1])
+        y1, y2 = v1 + dt * a3[0], v2 + dt * a3[1]
+        return np.array([
+            [p1 + dt / 6 * (v1 + 2 * w1 + 2 * u1 + y1), p2 + dt / 6 * (v2 + 2 * w2 + 2 * u2 + y2)],
+            [v1 + dt / 6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0]),
+             v2 + dt / 6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])]])
+
+
+class Circle:
+    """x_d(t) = (1.2 + 0.5 sin 0.6 t, 1.0 + 0.5 cos 0.6 t), exact derivatives."""
+
+    order = 2
+
+    def __init__(self, config: CircleConfig):
+        self.config = config
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def full(self, t: float) -> np.ndarray:
+        """(3, 2): x_d, x_d', x_d''."""
+        c, r, w = self.config.center, self.config.radius, self.config.omega
+        s, co = math.sin(w * t), math.cos(w * t)
+        return np.array([[c[0] + r * s, c[1] + r * co],
+                         [r * w * co, -r * w * s],
+                         [-r * w * w * s, -r * w * w * co]])
+
+    def output(self, t: float, s: np.ndarray) -> np.ndarray:
+        return self.full(t)[:2]
+
+    def acceleration(self, t: float, s: np.ndarray) -> np.ndarray:
+        return self.full(t)[2]
+
+    def step(self, t: float, s: np.ndarray, dt: float) -> np.ndarray:
+        return s
+
+
+def make_reference(config: LeaderConfig | CircleConfig) -> Leader | Circle:
+    if isinstance(config, LeaderConfig):
+        return Leader(config)
+    if isinstance(config, CircleConfig):
+        return Circle(config)
+    raise ConfigError(f"unknown reference config {type(config).__name__}")

@@ -1,0 +1,206 @@
+"""The paper's scenarios as presets (one registry), and every value the paper leaves out.
+
+This module is the single place where defaults are chosen. ``docs/scenarios.md`` explains each
+choice; ``tests/test_scenarios.py`` checks that the documented tables match these values.
+
+=====================  ======================================================================
+agents                 Example A (Section V-A) with the documented deviations that make it
+                       satisfy the paper's own Assumption 1 and converge
+agents-paper           Example A exactly as printed (diverges, see docs/results.md)
+manipulators           Example B (Section V-B), all printed values, omitted ones chosen
+manipulators-paper     Example B as close to print as it runs (paper's N(kappa))
+=====================  ======================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import numpy as np
+
+from ftf_mj.config import (AgentsInitial, AgentsPlant, ArmsInitial, ArmsPlant, CircleConfig,
+                           CoefficientSpec, EstimatorGains, FaultConfig, FaultSpec,
+                           FormationGains, GraphConfig, LeaderConfig, Scenario, SimConfig,
+                           TaskSpaceGains, from_dict)
+from ftf_mj.dynamics import TABLE_I, inverse_kinematics, link_lengths
+from ftf_mj.errors import ConfigError
+
+SCENARIOS: dict[str, Callable[[], Scenario]] = {}
+
+
+def register(name: str):
+    """Decorator: add a preset function to the registry under ``name``."""
+
+    def deco(fn: Callable[[], Scenario]) -> Callable[[], Scenario]:
+        SCENARIOS[name] = fn
+        return fn
+
+    return deco
+
+
+def get_scenario(name: str) -> Scenario:
+    if name not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {name!r}; available: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]()
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    return [(name, fn().description) for name, fn in SCENARIOS.items()]
+
+
+# -- Example A ---------------------------------------------------------------------------------
+
+#: Estimator exponents and gains for Example A. kappa_1..kappa_eta are the paper's; the paper
+#: does not give alpha, beta, gamma in (0.5, 1): 0.6 is on the fast side of that interval
+#: (smaller = faster finite-time convergence) while keeping sig^a well conditioned.
+AGENTS_ESTIMATOR = EstimatorGains(kappa=(15.0, 5.0), kappa_eta=8.0, kappa_xi=6.0, kappa_rho=4.0,
+                                  alpha=0.6, beta=0.6, gamma=0.6)
+
+
+@register("agents")
+def agents() -> Scenario:
+    return Scenario(
+        name="agents",
+        kind="agents",
+        description="Example A: six point masses, hexagon around the nonlinear leader, faults "
+                    "with unknown but fixed signs (documented deviations)",
+        sim=SimConfig(duration=30.0, dt=1e-4, integrator="RK4", record_every=20),
+        graph=GraphConfig(preset="default"),
+        faults=FaultConfig(coefficient=CoefficientSpec(kind="shifted_agents", offset=1.2),
+                           faults=(FaultSpec(kind="paper"),)),
+        plant=AgentsPlant(),
+        reference=LeaderConfig(),
+        estimator=AGENTS_ESTIMATOR,
+        gains=FormationGains(k1=0.8, k2=80.0, k_kappa=1.0, gamma_eps=1.0, gamma_theta=10.0,
+                             delta0=0.05, delta_decay=0.1, nussbaum="paper"),
+        initial=AgentsInitial(),
+    )
+
+
+@register("agents-paper")
+def agents_paper() -> Scenario:
+    base = agents()
+    return dataclasses.replace(
+        base, name="agents-paper",
+        description="Example A exactly as printed: g_i = p_i cos(|x|^2) crosses zero "
+                    "(violates Assumption 1), constant delta = 0.05",
+        faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_agents"),
+                           faults=(FaultSpec(kind="paper"),)),
+        gains=FormationGains(k1=0.8, k2=80.0, k_kappa=1.0, gamma_eps=1.0, gamma_theta=10.0,
+                             delta0=0.05, delta_decay=0.0, nussbaum="paper"),
+    )
+
+
+# -- Example B ---------------------------------------------------------------------------------
+
+MANIPULATORS_ESTIMATOR = EstimatorGains(kappa=(15.0, 5.0), kappa_eta=8.0, kappa_xi=6.0,
+                                        kappa_rho=4.0, alpha=0.6, beta=0.6, gamma=0.6)
+
+
+@register("manipulators")
+def manipulators() -> Scenario:
+    return Scenario(
+        name="manipulators",
+        kind="manipulators",
+        description="Example B: six Table I arms track the circle in task space under the "
+                    "paper's faults, friction, disturbances and signed coefficients",
+        sim=SimConfig(duration=30.0, dt=1e-4, integrator="RK4", record_every=20),
+        graph=GraphConfig(preset="default"),
+        faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_arms", offset=1.2),
+                           faults=(FaultSpec(kind="paper"),)),
+        plant=ArmsPlant(),
+        reference=CircleConfig(),
+        estimator=MANIPULATORS_ESTIMATOR,
+        gains=TaskSpaceGains(nussbaum="kappa2_cos"),
+        initial=ArmsInitial(),
+        arms=TABLE_I,
+    )
+
+
+@register("manipulators-paper")
+def manipulators_paper() -> Scenario:
+    base = manipulators()
+    return dataclasses.replace(
+        base, name="manipulators-paper",
+        description="Example B with the paper's N(kappa) = exp(kappa^2) cos(pi kappa/2) + 1 "
+                    "and constant delta",
+        gains=dataclasses.replace(base.gains, nussbaum="paper", delta_decay=0.0),
+    )
+
+
+# -- initial state -----------------------------------------------------------------------------
+
+
+def initial_joint_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) qpos and qvel of the followers at t = 0."""
+    n = scenario.n_followers
+    init = scenario.initial
+    if scenario.kind == "agents":
+        if len(init.positions) != n:
+            raise ConfigError(f"initial.positions has {len(init.positions)} rows for {n} "
+                              f"followers")
+        return np.asarray(init.positions, float), np.asarray(init.velocities, float)
+    check_reachable(scenario)
+    if init.q:
+        q = np.asarray(init.q, float)
+        if q.shape != (n, 2):
+            raise ConfigError(f"initial.q must have {n} rows (q1, q2), got shape {q.shape}")
+    else:
+        ref = scenario.reference
+        x0 = np.array([ref.center[0], ref.center[1] + ref.radius]) + np.asarray(init.start_offset)
+        lengths = link_lengths(scenario.arms)
+        v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
+        try:
+            q = inverse_kinematics(np.broadcast_to(x0, (n, 2)), lengths, v, elbow=init.elbow)
+        except ValueError:
+            raise ConfigError(f"initial tip point {x0.tolist()} is out of reach of an arm "
+                              f"(initial.start_offset / reference)") from None
+    sin_q2 = np.abs(np.sin(q[:, 1]))
+    if np.any(sin_q2 < 1e-2):
+        i = int(np.argmin(sin_q2))
+        raise ConfigError(f"initial configuration of arm {i + 1} is singular (q2 = "
+                          f"{q[i, 1]:.4f} rad: the links are aligned, J(q) has no inverse)")
+    qdot = np.asarray(init.qdot, float) if init.qdot else np.zeros((n, 2))
+    return q, qdot
+
+
+def check_reachable(scenario: Scenario, margin: float = 0.05) -> None:
+    """ConfigError if the circle leaves some arm's annulus |l1 - l2| + margin <= r <= l1 + l2
+    - margin (tip distance from the base, physical units)."""
+    ref = scenario.reference
+    v = np.asarray(scenario.plant.scale, float)
+    a = np.linspace(0, 2 * math.pi, 181)
+    pts = (np.asarray(ref.center)[None] + ref.radius * np.stack([np.sin(a), np.cos(a)], -1)) / v
+    r = np.linalg.norm(pts, axis=-1)
+    for i, arm in enumerate(scenario.arms, start=1):
+        lo, hi = abs(arm.l1 - arm.l2) + margin, arm.l1 + arm.l2 - margin
+        if r.min() < lo or r.max() > hi:
+            raise ConfigError(f"the circle (task-space radius range {r.min():.3f}..{r.max():.3f} "
+                              f"m from the base) is out of reach of arm {i} (reach "
+                              f"{lo:.3f}..{hi:.3f} m)")
+
+
+def scenario_from_dict(data: dict) -> Scenario:
+    """Rebuild a Scenario from ``config.json`` (``to_dict`` output)."""
+    data = dict(data)
+    kind = data.get("kind")
+    if kind not in ("agents", "manipulators"):
+        raise ConfigError(f"config has unknown kind {kind!r}")
+    agents_kind = kind == "agents"
+    parts = {
+        "sim": SimConfig, "graph": GraphConfig, "faults": FaultConfig,
+        "plant": AgentsPlant if agents_kind else ArmsPlant,
+        "reference": LeaderConfig if agents_kind else CircleConfig,
+        "estimator": EstimatorGains,
+        "gains": FormationGains if agents_kind else TaskSpaceGains,
+        "initial": AgentsInitial if agents_kind else ArmsInitial,
+    }
+    for key, cls in parts.items():
+        if key in data:
+            data[key] = from_dict(cls, data[key])
+    from ftf_mj.dynamics import ArmParams
+
+    data["arms"] = tuple(ArmParams(**a) for a in data.get("arms", ()))
+    return Scenario(**data)

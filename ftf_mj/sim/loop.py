@@ -1,0 +1,385 @@
+"""The one simulation loop: faults, plant terms and a controller around ``mujoco.mj_step``.
+
+``Simulation`` holds one scenario's world (MjModel/MjData, names, fault injector, plant terms,
+reference); ``rollout`` drives it with a controller. The Gymnasium/PettingZoo/dm_env faces and
+the batch runner call the same ``Simulation.observe``/``Simulation.step``; nothing else steps
+the plant.
+
+Order of one control period at time t (dm_control ``Environment.step`` style):
+
+1. ``obs = sim.observe()``: measured follower states at t, the leader/desired state at t masked
+   by the pinning gains (row i is zero unless a_i0 > 0);
+2. ``u, dstate, signals = controller(obs, state)`` (``rollout`` only), checked finite;
+3. ``sim.step(u)``:
+   a. faults: g(x, t), phi(t), psi(t) -> ``actuator_gainprm[:, 0] = g phi``,
+      ``actuator_biasprm[:, 0] = g psi``;
+   b. ``ctrl = u``; ``qfrc_applied`` = the paper's plant terms at (t, x) (overwritten);
+   c. ``mj_step`` (MuJoCo integrator, inputs held over the step);
+   d. divergence checks (non-finite state, |ctrl| too large, MuJoCo bad-* warnings);
+   e. the reference advances to t + dt;
+4. record (t, obs, u, applied force, state, signals) every ``record_every`` steps;
+5. ``state += dt * dstate`` (explicit Euler), t += dt.
+
+Divergence is never silent: MuJoCo's auto-reset is disabled in the scene, and any check that
+fails raises ``Divergence`` naming time, agent and quantity; ``rollout`` turns it into the run's
+status and keeps the trajectory up to that time.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from ftf_mj.config import Scenario
+from ftf_mj.controllers.base import Controller, Observation, State
+from ftf_mj.errors import Divergence
+from ftf_mj.faults import FaultInjector
+from ftf_mj.graph import CommGraph, build_graph
+from ftf_mj.reference import make_reference
+from ftf_mj.sim.scene import agents_spec, index_scene, manipulators_spec
+
+MAX_CTRL = 1e10  # MuJoCo's mjMAXVAL: larger ctrl is silently zeroed (mjWARN_BADCTRL)
+_BAD_WARNINGS = {
+    int(mujoco.mjtWarning.mjWARN_BADQACC): "qacc",
+    int(mujoco.mjtWarning.mjWARN_BADQVEL): "qvel",
+    int(mujoco.mjtWarning.mjWARN_BADQPOS): "qpos",
+    int(mujoco.mjtWarning.mjWARN_BADCTRL): "ctrl",
+}
+
+
+def build_model(scenario: Scenario) -> mujoco.MjModel:
+    """Compile the scenario's scene (one MjModel per simulation: faults write into it)."""
+    return build_spec(scenario).compile()
+
+
+def build_spec(scenario: Scenario) -> mujoco.MjSpec:
+    sim = scenario.sim
+    if scenario.kind == "manipulators":
+        ref = scenario.reference
+        return manipulators_spec(scenario.arms, dt=sim.dt, integrator=sim.integrator,
+                                 scale=scenario.plant.scale, circle_center=ref.center,
+                                 circle_radius=ref.radius)
+    return agents_spec(scenario.n_followers, dt=sim.dt, integrator=sim.integrator)
+
+
+@dataclass
+class StepFrame:
+    """What one ``Simulation.step`` applied: per-actuator gain, bias, coefficient g, the applied
+    force g phi u + g psi, and the plant term (N, 2) written to qfrc_applied."""
+
+    gain: np.ndarray
+    bias: np.ndarray
+    coefficient: np.ndarray
+    applied: np.ndarray
+    plant_force: np.ndarray
+
+
+class Simulation:
+    """One scenario's world. ``reset()`` then alternate ``observe()`` and ``step(u)``."""
+
+    def __init__(self, scenario: Scenario, graph: CommGraph | None = None):
+        self.scenario = scenario
+        self.graph = graph if graph is not None else build_graph(
+            scenario.graph, scenario.n_followers, scenario.sim.seed)
+        self.model = build_model(scenario)
+        self.data = mujoco.MjData(self.model)
+        n = scenario.n_followers
+        self.index = index_scene(self.model, scenario.kind, n)
+        self.injector = FaultInjector(list(self.index.actuator_names),
+                                      self.index.agent_of_actuator, self.index.dim_of_actuator,
+                                      scenario.faults)
+        self.reference = make_reference(scenario.reference)
+        self.n = n
+        self.dt = scenario.sim.dt
+        self.is_arms = scenario.kind == "manipulators"
+        # cached views into model/data (platform notes §1c)
+        self._gain = self.model.actuator_gainprm[:, 0]
+        self._bias = self.model.actuator_biasprm[:, 0]
+        self._nominal_gain = self._gain.copy()
+        self._nominal_bias = self._bias.copy()
+        self._qpos_idx = self.index.qpos_adr.ravel()
+        self._dof_idx = self.index.dof_adr.ravel()
+        self._act_idx = self.index.actuator_ids.ravel()  # (agent, input) order -> actuator id
+        self._pinning = self.graph.pinning.copy()
+        self._pinned = self._pinning > 0
+        self._scale = np.asarray(scenario.plant.scale) if self.is_arms else None
+        self._warnings = [(self.data.warning[code], name) for code, name in _BAD_WARNINGS.items()]
+        self._ctrl = np.empty(self.model.nu)
+        self._jac = np.zeros((3, self.model.nv))
+        self.reset()
+
+    # -- state ------------------------------------------------------------------------------
+    def reset(self, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None) -> None:
+        """Nominal model (gain 1, bias 0), initial state of the scenario, t = 0."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self._gain[:] = self._nominal_gain
+        self._bias[:] = self._nominal_bias
+        q0, v0 = self.initial_state() if qpos is None else (qpos, qvel)
+        d.qpos[self._qpos_idx] = np.asarray(q0, dtype=float).ravel()
+        d.qvel[self._dof_idx] = np.asarray(v0, dtype=float).ravel()
+        self.t = 0.0
+        self.reference_state = self.reference.initial_state()
+        self.steps = 0
+        mujoco.mj_forward(m, d)
+        self._update_markers()
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) joint positions and velocities at t = 0 from the scenario."""
+        from ftf_mj.scenarios import initial_joint_state  # the scenario owns the IK defaults
+
+        return initial_joint_state(self.scenario)
+
+    def leader_state(self) -> np.ndarray:
+        """True leader / desired state (m, n) at the current time."""
+        return self.reference.output(self.t, self.reference_state)
+
+    # -- measurement ------------------------------------------------------------------------
+    def observe(self) -> Observation:
+        d = self.data
+        q = d.qpos[self._qpos_idx].reshape(self.n, 2)
+        qdot = d.qvel[self._dof_idx].reshape(self.n, 2)
+        leader = self.leader_state()
+        masked = np.where(self._pinned[:, None, None], leader[None], 0.0)
+        if not self.is_arms:
+            return Observation(self.t, q, qdot, masked, self._pinning)
+        position, velocity = self.task_space(q, qdot)
+        return Observation(self.t, position, velocity, masked, self._pinning, q=q, qdot=qdot)
+
+    def task_space(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Measured task-space x_i = (v1, v2) * (tip - base) in the arm's (x, z) plane, and its
+        velocity, from MuJoCo's site kinematics (``mj_forward`` is current: see ``step``)."""
+        d, m = self.data, self.model
+        tip = d.site_xpos[self.index.tip_site] - self.index.base
+        position = tip[:, (0, 2)] * self._scale
+        velocity = np.empty((self.n, 2))
+        jac = self._jac
+        for i, site in enumerate(self.index.tip_site):
+            mujoco.mj_jacSite(m, d, jac, None, site)
+            v = jac @ d.qvel
+            velocity[i] = v[0], v[2]
+        return position, velocity * self._scale
+
+    # -- one step ---------------------------------------------------------------------------
+    def step(self, u: np.ndarray) -> StepFrame:
+        """Apply faults + plant terms, write ctrl = u (N, 2), advance MuJoCo by one dt."""
+        m, d, t = self.model, self.data, self.t
+        u = np.asarray(u, dtype=float).reshape(self.n, 2)
+        bad = ~np.isfinite(u) | (np.abs(u) > MAX_CTRL)
+        if bad.any():
+            i = int(np.argwhere(bad)[0][0])
+            raise Divergence(f"commanded input {u[i].tolist()} is not finite or exceeds "
+                             f"{MAX_CTRL:g} (MuJoCo would silently zero it)", t=t, agent=i + 1,
+                             quantity="ctrl")
+        q = d.qpos[self._qpos_idx].reshape(self.n, 2)
+        qdot = d.qvel[self._dof_idx].reshape(self.n, 2)
+        gain, bias, g = self.injector.evaluate(t, q, qdot)  # g(x, t) at the step's start
+        self._gain[:] = gain
+        self._bias[:] = bias
+        ctrl = self._ctrl
+        ctrl[self._act_idx] = u.ravel()
+        d.ctrl[:] = ctrl
+        plant = self.scenario.plant.force(t, q, qdot)
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[self._dof_idx] = plant.ravel()
+        mujoco.mj_step(m, d)
+        self.steps += 1
+        for w, _ in self._warnings:  # cached live views: ~0.1 us each
+            if w.number:
+                self.check_warnings()
+        if not (np.isfinite(d.qvel).all() and np.isfinite(d.qpos).all()):
+            self._raise_state_divergence()
+        self.reference_state = self.reference.step(t, self.reference_state, self.dt)
+        self.t = self.steps * self.dt
+        if self.is_arms:
+            mujoco.mj_forward(m, d)  # site kinematics of the new state for observe()
+        self._update_markers()
+        return StepFrame(gain, bias, g, gain * ctrl + bias, plant)
+
+    def _raise_state_divergence(self) -> None:
+        d = self.data
+        for name, arr, adr in (("qpos", d.qpos, self.index.qpos_adr),
+                               ("qvel", d.qvel, self.index.dof_adr)):
+            bad = ~np.isfinite(arr[adr])
+            if bad.any():
+                i = int(np.argwhere(bad)[0][0])
+                raise Divergence("MuJoCo state became non-finite", t=self.t + self.dt,
+                                 agent=i + 1, quantity=name)
+        raise Divergence("MuJoCo state became non-finite", t=self.t + self.dt, quantity="state")
+
+    def check_warnings(self) -> None:
+        """Raise on any MuJoCo bad-qacc / bad-qvel / bad-qpos / bad-ctrl warning."""
+        for w, name in self._warnings:
+            if w.number > 0:
+                dof = w.lastinfo
+                agent = None
+                for i, adr in enumerate(self.index.dof_adr):
+                    if dof in adr:
+                        agent = i + 1
+                raise Divergence(f"MuJoCo warning mjWARN_BAD{name.upper()} (info {dof})",
+                                 t=self.t, agent=agent, quantity=name)
+
+    def _update_markers(self) -> None:
+        d = self.data
+        leader = self.leader_state()[0]
+        if self.is_arms:
+            p = leader / self._scale
+            d.mocap_pos[self.index.mocap] = self.index.base + np.array([p[0], 0.0, p[1]])
+        else:
+            d.mocap_pos[self.index.mocap[0]] = [leader[0], leader[1], 0.0]
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class RunResult:
+    """A finished run: its trajectory, status ("completed", "diverged", "interrupted"),
+    divergence details, and wall-clock cost."""
+
+    scenario: Scenario
+    controller: str
+    graph: CommGraph
+    trajectory: dict[str, np.ndarray]
+    status: str = "completed"
+    diverged_at: float | None = None
+    cause: str | None = None
+    agent: int | None = None
+    quantity: str | None = None
+    wall_time: float = 0.0
+    steps: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+class Recorder:
+    """Preallocated numpy columns, filled every ``every`` steps (the Trajectory)."""
+
+    def __init__(self, n_steps: int, every: int):
+        self.every = every
+        self.capacity = n_steps // every + 2
+        self.columns: dict[str, np.ndarray] = {}
+        self.size = 0
+
+    def record(self, values: dict[str, np.ndarray | float]) -> None:
+        k = self.size
+        if k >= self.capacity:
+            return
+        for key, v in values.items():
+            col = self.columns.get(key)
+            if col is None:
+                v = np.asarray(v, dtype=float)
+                col = self.columns[key] = np.full((self.capacity,) + v.shape, np.nan)
+            col[k] = v
+        self.size += 1
+
+    def trajectory(self) -> dict[str, np.ndarray]:
+        return {k: v[: self.size].copy() for k, v in self.columns.items()}
+
+
+def frame_values(obs: Observation, u: np.ndarray, frame: StepFrame, leader: np.ndarray,
+                 leader_acc: np.ndarray, state: State, signals: State) -> dict:
+    values = {"t": obs.t, "position": obs.position, "velocity": obs.velocity, "leader": leader,
+              "leader_acc": leader_acc, "u": u, "gain": frame.gain, "bias": frame.bias,
+              "coefficient": frame.coefficient, "applied": frame.applied,
+              "plant_force": frame.plant_force}
+    if obs.q is not None:
+        values["q"] = obs.q
+        values["qdot"] = obs.qdot
+    for key, v in state.items():
+        values["state/" + key] = v
+    for key, v in signals.items():
+        values["signal/" + key] = v
+    return values
+
+
+def _check_finite(name: str, arrays: State, t: float) -> None:
+    for key, v in arrays.items():
+        if not np.all(np.isfinite(v)):
+            bad = np.argwhere(~np.isfinite(np.asarray(v)))
+            agent = int(bad[0][0]) + 1 if np.ndim(v) >= 1 else None
+            raise Divergence(f"{name} {key} became non-finite", t=t, agent=agent, quantity=key)
+
+
+def rollout(scenario: Scenario, controller: Controller | None = None, *, progress: bool = False,
+            simulation: Simulation | None = None, callback=None) -> RunResult:
+    """Run ``scenario`` for its duration with ``controller`` (default: the scenario's own).
+
+    Returns a RunResult; divergence and Ctrl-C end the run with that status, never a traceback.
+    ``callback(k, values)`` (optional) receives every recorded frame (e.g. a live viewer).
+    """
+    from ftf_mj.controllers import make_controller
+
+    sim = simulation if simulation is not None else Simulation(scenario)
+    ctrl = controller if controller is not None else make_controller(scenario, sim.graph)
+    n_steps = scenario.sim.n_steps
+    every = scenario.sim.record_every
+    dt = scenario.sim.dt
+    rec = Recorder(n_steps, every)
+    result = RunResult(scenario, getattr(ctrl, "name", type(ctrl).__name__), sim.graph, {})
+    bar = _progress_bar(scenario, n_steps) if progress else None
+    start = time.perf_counter()
+    obs = sim.observe()
+    state = ctrl.initial_state(obs)
+    k = 0
+    try:
+        for k in range(n_steps):
+            t = sim.t
+            try:
+                u, dstate, signals = ctrl(obs, state)
+            except Divergence as exc:
+                raise exc.at(t) from None
+            if not np.all(np.isfinite(u)):
+                _check_finite("input", {"u": u}, t)
+            leader = sim.leader_state()
+            acc = sim.reference.acceleration(t, sim.reference_state)
+            frame = sim.step(u)
+            if k % every == 0:
+                values = frame_values(obs, u, frame, leader, acc, state, signals)
+                rec.record(values)
+                if callback is not None:
+                    callback(k, values)
+            for key, dv in dstate.items():
+                state[key] = state[key] + dt * dv
+            if k % 100 == 0:
+                _check_finite("controller state", state, sim.t)
+            obs = sim.observe()
+            if bar is not None and k % 2000 == 0:
+                bar.update(min(2000, n_steps - k))
+        _check_finite("controller state", state, sim.t)
+        sim.check_warnings()
+    except Divergence as exc:
+        result.status = "diverged"
+        result.diverged_at = exc.t if exc.t is not None else sim.t
+        result.cause = exc.cause
+        result.agent = exc.agent
+        result.quantity = exc.quantity
+    except KeyboardInterrupt:
+        result.status = "interrupted"
+        result.cause = f"interrupted by the user at t = {sim.t:.3f} s"
+    finally:
+        if bar is not None:
+            bar.close()
+    result.wall_time = time.perf_counter() - start
+    result.steps = sim.steps
+    result.trajectory = rec.trajectory()
+    result.extra["final_state"] = {k2: np.asarray(v).copy() for k2, v in state.items()}
+    return result
+
+
+def _progress_bar(scenario: Scenario, n_steps: int):
+    if not sys.stderr.isatty():
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return None
+    return tqdm(total=n_steps, desc=f"{scenario.name} ({scenario.sim.duration:g} s sim)",
+                unit="step", unit_scale=True, leave=False, file=sys.stderr)
+
+
+__all__ = ["Simulation", "rollout", "RunResult", "StepFrame", "build_model", "build_spec"]
