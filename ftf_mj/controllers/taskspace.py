@@ -165,62 +165,106 @@ class TaskSpaceController:
         return state
 
     def __call__(self, obs: Observation, state: State) -> tuple[np.ndarray, State, State]:
+        # Written out in components (arrays (..., N)) rather than with dynamics.regressor /
+        # jacobian_from_params and einsum: the law runs once per physics step, and small-array
+        # numpy calls dominate its cost. tests/test_taskspace.py checks it against a reference
+        # built from the matrix functions of ftf_mj.dynamics.
         gn = self.gains
-        ax, ar = gn.alpha_x, gn.alpha_r
-        x, xd = obs.position, obs.velocity
+        ax, ar, grav = gn.alpha_x, gn.alpha_r, self.g
+        x, xdot = obs.position, obs.velocity
         q, qd = obs.q, obs.qdot
-        est = {k: state[k] for k in ("xhat", "eta", "xi", "rho")}
+        est = {"xhat": state["xhat"], "eta": state["eta"], "xi": state["xi"], "rho": state["rho"]}
         dest = self.estimator.derivative(est, obs.leader)  # (EEstimator)
-        chi, vt = state["xhat"][..., 0, :], state["xhat"][..., 1, :]
-        chi_dot, vt_dot = dest["xhat"][..., 0, :], dest["xhat"][..., 1, :]
-        int_sx, a_hat = state["int_sx"], state["a_hat"]
+        xhat, dxhat = state["xhat"], dest["xhat"]
+        int_sx = state["int_sx"]
 
-        e_x = x - chi  # (SlidingError)
-        s_x = (xd - vt) + ax * e_x
-        jh = dynamics.jacobian_from_params(q, a_hat)  # Ĵ = J(q; â)
-        det = jh[..., 0, 0] * jh[..., 1, 1] - jh[..., 0, 1] * jh[..., 1, 0]
+        e_x = x - xhat[..., 0, :]  # (SlidingError), chi = xhat[..., 0, :]
+        s_x = (xdot - xhat[..., 1, :]) + ax * e_x  # vartheta = xhat[..., 1, :]
+        ang = np.concatenate([q, q[..., :1] + q[..., 1:]], axis=-1)  # (q1, q2, q1 + q2)
+        sn, cs = np.sin(ang), np.cos(ang)
+        s1, s2, s12 = sn[..., 0], sn[..., 1], sn[..., 2]
+        c1, c2, c12 = cs[..., 0], cs[..., 1], cs[..., 2]
+        a_hat = state["a_hat"]
+        a1, a2, a3, a4 = a_hat[..., 0], a_hat[..., 1], a_hat[..., 2], a_hat[..., 3]
+        # Ĵ = J(q; â), Eq. (Kinematicscartesian) with a -> â
+        j12 = -a2 * s12
+        j22 = a4 * c12
+        j11 = j12 - a1 * s1
+        j21 = j22 + a3 * c1
+        det = j11 * j22 - j12 * j21
         bad = ~(np.abs(det) >= gn.singular_tol)
-        if np.any(bad):
+        if bad.any():
             arm = int(np.argwhere(bad)[0][-1]) + 1
             raise Divergence(f"approximate Jacobian singular: |det Ĵ| = "
                              f"{float(np.abs(det[bad]).min()):.3g} < singular_tol = "
                              f"{gn.singular_tol:g} (Ĵ^+ in (SS2) undefined)", t=obs.t, agent=arm,
                              quantity="J_hat")
-        # Ĵ^{-1} = adj(Ĵ) / det Ĵ (2 x 2, so Ĵ^+ = Ĵ^{-1})
-        jinv = np.stack([np.stack([jh[..., 1, 1], -jh[..., 0, 1]], -1),
-                         np.stack([-jh[..., 1, 0], jh[..., 0, 0]], -1)], -2) / det[..., None, None]
-        qd_r = np.einsum("...ij,...j->...i", jinv, vt - ax * e_x - ar * int_sx)  # (SS2)
-        s = qd - qd_r
+        inv_det = 1.0 / det  # Ĵ^+ = Ĵ^{-1} = adj(Ĵ) / det Ĵ for the 2 x 2 Ĵ
 
-        z = dynamics.kinematic_regressor(q, qd)
-        jh_s = np.einsum("...ij,...j->...i", jh, s)
-        a_dot = gn.lambda_a * np.einsum("...ji,...j->...i", z, s_x + ar * int_sx - jh_s)  # (Z2)
-        jh_dot = dynamics.jacobian_dot_from_params(q, qd, a_hat, a_dot)
-        ex_dot = xd - chi_dot
-        rhs = vt_dot - ax * ex_dot - ar * s_x - np.einsum("...ij,...j->...i", jh_dot, qd_r)
-        qdd_r = np.einsum("...ij,...j->...i", jinv, rhs)  # (SS3)
+        w = xhat[..., 1, :] - ax * e_x - ar * int_sx
+        w1, w2 = w[..., 0], w[..., 1]
+        r1 = (j22 * w1 - j12 * w2) * inv_det  # q'_r, (SS2)
+        r2 = (j11 * w2 - j21 * w1) * inv_det
+        qd1, qd2 = qd[..., 0], qd[..., 1]
+        sv1, sv2 = qd1 - r1, qd2 - r2  # s = q' - q'_r
+        js1 = j11 * sv1 + j12 * sv2  # Ĵ s
+        js2 = j21 * sv1 + j22 * sv2
 
-        y = dynamics.regressor(q, qd, qd_r, qdd_r, g=self.g)  # Property 3
-        delta = gn.delta0 * np.exp(-gn.delta_decay * obs.t)
-        s_delta = s / np.sqrt(s * s + delta * delta)  # (B777)
+        # â' = Lambda Z^T (s_x + alpha_r ∫s_x - Ĵ s), (AdaptiveLawZ2); Z from (cartesianadaptive)
+        w12 = qd1 + qd2
+        rz = s_x + ar * int_sx
+        rz1 = gn.lambda_a * (rz[..., 0] - js1)
+        rz2 = gn.lambda_a * (rz[..., 1] - js2)
+        ad1, ad2 = -s1 * qd1 * rz1, -s12 * w12 * rz1
+        ad3, ad4 = c1 * qd1 * rz2, c12 * w12 * rz2
+        # d/dt Ĵ = (dĴ/dq) q' + (dĴ/dâ) â' (dynamics.jacobian_dot_from_params)
+        jd12 = -ad2 * s12 - a2 * c12 * w12
+        jd22 = ad4 * c12 - a4 * s12 * w12
+        jd11 = jd12 - ad1 * s1 - a1 * c1 * qd1
+        jd21 = jd22 + ad3 * c1 - a3 * s1 * qd1
+
+        # q''_r = Ĵ^{-1} (vartheta' - alpha_x e_x' - alpha_r s_x - (d/dt Ĵ) q'_r), (SS3)
+        h = dxhat[..., 1, :] - ax * (xdot - dxhat[..., 0, :]) - ar * s_x
+        h1 = h[..., 0] - (jd11 * r1 + jd12 * r2)
+        h2 = h[..., 1] - (jd21 * r1 + jd22 * r2)
+        ra1 = (j22 * h1 - j12 * h2) * inv_det
+        ra2 = (j11 * h2 - j21 * h1) * inv_det
+
+        # regressor Y(q, q', q'_r, q''_r) (Property 3, dynamics.regressor), row by row
+        y12 = ra1 + ra2
+        y13 = c2 * (ra1 + y12) - s2 * (qd2 * r1 + w12 * r2)
+        y23 = c2 * ra1 + s2 * qd1 * r1
+        y14 = grav * c1
+        y15 = grav * c12
+        th = state["theta_hat"]
+        th2, th3, th5 = th[..., 1], th[..., 2], th[..., 4]
+        yth1 = th[..., 0] * ra1 + th2 * y12 + th3 * y13 + th[..., 3] * y14 + th5 * y15
+        yth2 = th2 * y12 + th3 * y23 + th5 * y15
+
+        t = obs.t
+        delta = gn.delta0 * np.exp(-gn.delta_decay * t)
+        sv = np.stack([sv1, sv2], axis=-1)
+        s_delta = sv / np.sqrt(sv * sv + delta * delta)  # (B777)
         eps_hat = state["eps_hat"]
-        u = (np.einsum("...ij,...j->...i", y, state["theta_hat"])
-             - gn.k_s * np.einsum("...ji,...j->...i", jh, jh_s)
-             - s_delta * eps_hat)  # (B77)
-        kappa = state["kappa"]
-        nu = self.nussbaum(kappa)
+        ks_js1, ks_js2 = gn.k_s * js1, gn.k_s * js2
+        u = np.stack([yth1 - (j11 * ks_js1 + j21 * ks_js2),
+                      yth2 - (j12 * ks_js1 + j22 * ks_js2)], axis=-1) - s_delta * eps_hat  # (B77)
+        nu = self.nussbaum(state["kappa"])
         tau = nu[..., None] * u  # (B7)
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             arm = int(np.argwhere(~np.isfinite(tau))[0][-2]) + 1
-            raise Divergence("commanded torque not finite", t=obs.t, agent=arm, quantity="tau")
+            raise Divergence("commanded torque not finite", t=t, agent=arm, quantity="tau")
 
-        dstate = dict(dest)
+        su = sv1 * u[..., 0] + sv2 * u[..., 1]
+        ys = np.stack([ra1 * sv1, y12 * (sv1 + sv2), y13 * sv1 + y23 * sv2, y14 * sv1,
+                       y15 * (sv1 + sv2)], axis=-1)  # Y^T s
+        dstate = dest
         dstate["int_sx"] = s_x
-        dstate["kappa"] = -gn.k_kappa * np.einsum("...i,...i->...", s, u)  # (B77)
-        dstate["eps_hat"] = gn.gamma_eps * s_delta * s  # (B777)
-        dstate["theta_hat"] = -gn.gamma_theta * np.einsum("...ji,...j->...i", y, s)  # (AdaptiveLawY)
-        dstate["a_hat"] = a_dot  # (AdaptiveLawZ2)
-        signals = {"nussbaum": nu, "e_x": e_x, "s": s, "det_J_hat": det}
+        dstate["kappa"] = -gn.k_kappa * su  # (B77)
+        dstate["eps_hat"] = gn.gamma_eps * s_delta * sv  # (B777)
+        dstate["theta_hat"] = -gn.gamma_theta * ys  # (AdaptiveLawY)
+        dstate["a_hat"] = np.stack([ad1, ad2, ad3, ad4], axis=-1)  # (AdaptiveLawZ2)
+        signals = {"nussbaum": nu, "e_x": e_x, "s": sv, "det_J_hat": det}
         return tau, dstate, signals
 
 
