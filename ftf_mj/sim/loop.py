@@ -333,8 +333,6 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
                 u, dstate, signals = ctrl(obs, state)
             except Divergence as exc:
                 raise exc.at(t) from None
-            if not np.all(np.isfinite(u)):
-                _check_finite("input", {"u": u}, t)
             leader = sim.leader_state()
             acc = sim.reference.acceleration(t, sim.reference_state)
             frame = sim.step(u)

@@ -1,0 +1,98 @@
+"""The simulation loop: determinism, divergence is never silent, information pattern, bad input."""
+
+import numpy as np
+import pytest
+
+from ftf_mj.config import SimConfig, apply_overrides
+from ftf_mj.errors import ConfigError
+from ftf_mj.scenarios import get_scenario
+from ftf_mj.sim.loop import Simulation, rollout
+from ftf_mj.sim.metrics import compute_metrics
+
+from conftest import short
+
+
+@pytest.mark.parametrize("name, controller", [("agents", "paper"), ("manipulators", "paper"),
+                                              ("manipulators", "pd")])
+def test_same_config_same_numbers_bit_for_bit(name, controller):
+    sc = short(name, 0.3, f"controller={controller}")
+    a, b = rollout(sc), rollout(sc)
+    assert a.status == b.status
+    assert a.trajectory.keys() == b.trajectory.keys()
+    for key in a.trajectory:
+        np.testing.assert_array_equal(a.trajectory[key], b.trajectory[key], err_msg=key)
+
+
+class _Exploding:
+    """A controller that returns NaN for follower 3 from t = 0.05 s on."""
+
+    name = "exploding"
+
+    def initial_state(self, obs):
+        return {"c": np.zeros(6)}
+
+    def __call__(self, obs, state):
+        u = np.zeros((6, 2))
+        if obs.t >= 0.05:
+            u[2, 1] = np.nan
+        return u, {"c": np.ones(6)}, {}
+
+
+def test_nan_control_stops_the_run_with_time_agent_quantity():
+    result = rollout(short("agents", 0.2), _Exploding())
+    assert result.status == "diverged"
+    assert result.agent == 3 and result.quantity == "ctrl"
+    assert result.diverged_at == pytest.approx(0.05, abs=2e-4)
+    m = compute_metrics(result)
+    assert m["status"] == "diverged" and m["cause"] and m["per_agent"]
+
+
+def test_pd_on_negative_coefficients_is_reported_not_raised():
+    """The PD baseline assumes a positive direction; with p_1 < 0 it must fail, plainly."""
+    result = rollout(short("manipulators", 1.0, "controller=pd"))
+    assert result.status == "diverged"
+    assert result.agent in (1, 3, 5)  # the arms whose coefficient p_i is negative
+
+
+def test_observation_masks_the_leader_for_unpinned_followers():
+    sim = Simulation(get_scenario("agents"))
+    obs = sim.observe()
+    pinned = sim.graph.pinning > 0
+    assert pinned.any() and not pinned.all()
+    np.testing.assert_array_equal(obs.leader[~pinned], 0.0)
+    np.testing.assert_array_equal(obs.leader[pinned], np.broadcast_to(
+        sim.leader_state(), obs.leader[pinned].shape))
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("sim.dt", "nan", "dt"), ("sim.dt", "-1e-3", "dt"), ("sim.duration", "inf", "duration"),
+    ("sim.duration", "-5", "duration"), ("sim.integrator", "leapfrog", "integrator"),
+    ("estimator.alpha", "1.2", r"\(0.5, 1\)"), ("gains.k2", "-80", "k2"),
+    ("graph.preset", "ring", "preset"), ("gains.nonsense", "1", "unknown override key"),
+])
+def test_bad_input_names_the_field(key, value, match):
+    with pytest.raises(ConfigError, match=match):
+        apply_overrides(get_scenario("agents"), [f"{key}={value}"])
+
+
+def test_dt_larger_than_duration():
+    with pytest.raises(ConfigError, match="dt"):
+        SimConfig(duration=0.01, dt=0.1)
+
+
+def test_unknown_scenario():
+    with pytest.raises(ConfigError, match="unknown scenario"):
+        get_scenario("nope")
+
+
+def test_unreachable_circle_is_rejected():
+    sc = apply_overrides(get_scenario("manipulators"), ["reference.radius=3.0"])
+    with pytest.raises(ConfigError, match="out of reach"):
+        Simulation(sc)
+
+
+def test_singular_initial_configuration_is_rejected():
+    sc = apply_overrides(get_scenario("manipulators"),
+                         ['initial.q=[[0.1,0.0],[0.1,0.5],[0.1,0.5],[0.1,0.5],[0.1,0.5],[0.1,0.5]]'])
+    with pytest.raises(ConfigError, match="arm 1 is singular"):
+        Simulation(sc)
