@@ -110,7 +110,11 @@ class Simulation:
         self._scale = np.asarray(scenario.plant.scale) if self.is_arms else None
         self._warnings = [(self.data.warning[code], name) for code, name in _BAD_WARNINGS.items()]
         self._ctrl = np.empty(self.model.nu)
-        self._jac = np.zeros((3, self.model.nv))
+        if self.is_arms:  # sensor addresses of each arm's tip position / velocity (3 each)
+            self._tip_pos_adr = np.array([self.model.sensor(f"arm{i}/tip_pos").adr[0] + np.arange(3)
+                                          for i in range(1, n + 1)])
+            self._tip_vel_adr = np.array([self.model.sensor(f"arm{i}/tip_vel").adr[0] + np.arange(3)
+                                          for i in range(1, n + 1)])
         self.reset()
 
     # -- state ------------------------------------------------------------------------------
@@ -153,16 +157,11 @@ class Simulation:
 
     def task_space(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Measured task-space x_i = (v1, v2) * (tip - base) in the arm's (x, z) plane, and its
-        velocity, from MuJoCo's site kinematics (``mj_forward`` is current: see ``step``)."""
-        d, m = self.data, self.model
-        tip = d.site_xpos[self.index.tip_site] - self.index.base
+        velocity, from the tip sensors (``mj_forward`` after each step keeps them current)."""
+        sd = self.data.sensordata
+        tip = sd[self._tip_pos_adr] - self.index.base
         position = tip[:, (0, 2)] * self._scale
-        velocity = np.empty((self.n, 2))
-        jac = self._jac
-        for i, site in enumerate(self.index.tip_site):
-            mujoco.mj_jacSite(m, d, jac, None, site)
-            v = jac @ d.qvel
-            velocity[i] = v[0], v[2]
+        velocity = sd[self._tip_vel_adr][:, (0, 2)]
         return position, velocity * self._scale
 
     # -- one step ---------------------------------------------------------------------------
@@ -324,9 +323,12 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
     bar = _progress_bar(scenario, n_steps) if progress else None
     start = time.perf_counter()
     obs = sim.observe()
-    state = ctrl.initial_state(obs)
-    k = 0
+    state: State = {}
     try:
+        try:
+            state = ctrl.initial_state(obs)
+        except Divergence as exc:
+            raise exc.at(0.0) from None
         for k in range(n_steps):
             t = sim.t
             try:

@@ -33,4 +33,10 @@
     <general name="tau1" joint="shoulder" class="arm"/>
     <general name="tau2" joint="elbow" class="arm"/>
   </actuator>
+
+  <sensor>
+    <!-- measured end-effector position and velocity (world frame), read by the loop -->
+    <framepos name="tip_pos" objtype="site" objname="tip"/>
+    <framelinvel name="tip_vel" objtype="site" objname="tip"/>
+  </sensor>
 </mujoco>

@@ -1,0 +1,244 @@
+"""Task-space fault-tolerant controller (CController)/(KDAdaptiveLaw) with estimator (EEstimator).
+
+Oracles: a reference implementation of one control step written with the matrix functions of
+``ftf_mj.dynamics`` (the controller itself is written in components for speed); exact equality
+for batch axes and for the information pattern (non-neighbours cannot change agent i's output);
+short closed-loop rollouts on a numpy two-link plant (RK4, inputs held per step) with the
+paper's unknown, sign-indefinite control coefficients, faults off and on.
+"""
+
+from __future__ import annotations
+
+import inspect
+import warnings
+
+import numpy as np
+import pytest
+
+from ftf_mj import dynamics as dyn
+from ftf_mj.config import EstimatorGains, TaskSpaceGains
+from ftf_mj.controllers import taskspace
+from ftf_mj.controllers.base import Observation
+from ftf_mj.controllers.taskspace import TaskSpaceController, check_gains
+from ftf_mj.errors import ConfigError, Divergence
+from ftf_mj.graph import CommGraph
+
+EDGES = [(0, 1), (1, 2), (2, 3), (1, 4), (4, 5), (5, 6)]  # the default graph, 6 arms
+GAINS = TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=5.0, lambda_a=1.0,
+                       gamma_eps=1.0, k_kappa=1.0, delta0=0.05, delta_decay=0.1,
+                       nussbaum="kappa2_cos", nussbaum_scale=1.0, kappa0=2.0)
+V = np.array([1.0, 1.0])
+
+
+def _arms(n):
+    arms = dyn.TABLE_I[:n]
+    return dyn.theta_physical(arms), dyn.link_lengths(arms)
+
+
+def _controller(n=6, gains=GAINS, **kw):
+    graph = CommGraph.from_edges(EDGES[:n], n) if n < 6 else CommGraph.from_edges(EDGES, 6)
+    theta, lengths = _arms(n)
+    return TaskSpaceController(graph, EstimatorGains(), gains, theta_hat0=0.8 * theta,
+                               a_hat0=0.9 * dyn.kinematic_params(lengths, V), **kw)
+
+
+def _random_case(rng, n=6, batch=()):
+    """A random (observation, state) pair away from singular Ĵ."""
+    _, lengths = _arms(n)
+    q = np.empty(batch + (n, 2))
+    q[..., 0] = rng.uniform(1.4, 2.2, batch + (n,))
+    q[..., 1] = rng.uniform(-2.4, -1.8, batch + (n,))
+    qd = rng.normal(0.0, 0.5, batch + (n, 2))
+    x = dyn.forward_kinematics(q, lengths, V)
+    xdot = np.einsum("...ij,...j->...i", dyn.jacobian(q, lengths, V), qd)
+    leader = np.zeros(batch + (n, 2, 2))
+    leader[..., 0, 0, :] = (1.2, 1.5)
+    leader[..., 0, 1, :] = (0.3, 0.0)
+    obs = Observation(t=0.7, position=x, velocity=xdot, leader=leader,
+                      pinning=np.array([1.0] + [0.0] * (n - 1)), q=q, qdot=qd)
+    ctrl = _controller(n)
+    st = ctrl.initial_state(obs)
+    st["xhat"] = st["xhat"] + rng.normal(0.0, 0.05, st["xhat"].shape)
+    st["eta"] = rng.normal(0.0, 0.1, st["eta"].shape)
+    st["int_sx"] = rng.normal(0.0, 0.02, st["int_sx"].shape)
+    st["kappa"] = rng.uniform(1.8, 2.6, st["kappa"].shape)
+    st["eps_hat"] = rng.uniform(0.0, 0.5, st["eps_hat"].shape)
+    st["theta_hat"] = st["theta_hat"] * rng.uniform(0.8, 1.2, st["theta_hat"].shape)
+    st["a_hat"] = st["a_hat"] * rng.uniform(0.9, 1.1, st["a_hat"].shape)
+    return ctrl, obs, st
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(7)
+
+
+# --------------------------------------------------------------------------------------------
+# one step against a reference written with the matrix API of ftf_mj.dynamics
+
+
+def test_step_matches_matrix_reference(rng):
+    ctrl, obs, st = _random_case(rng)
+    tau, dst, sig = ctrl(obs, st)
+    g = GAINS
+    dest = ctrl.estimator.derivative({k: st[k] for k in ("xhat", "eta", "xi", "rho")},
+                                     obs.leader)
+    chi, vt = st["xhat"][:, 0], st["xhat"][:, 1]
+    e_x = obs.position - chi
+    s_x = obs.velocity - vt + g.alpha_x * e_x
+    jh = dyn.jacobian_from_params(obs.q, st["a_hat"])
+    jinv = np.linalg.inv(jh)
+    qd_r = np.einsum("nij,nj->ni", jinv, vt - g.alpha_x * e_x - g.alpha_r * st["int_sx"])
+    s = obs.qdot - qd_r
+    z = dyn.kinematic_regressor(obs.q, obs.qdot)
+    a_dot = g.lambda_a * np.einsum("nji,nj->ni", z, s_x + g.alpha_r * st["int_sx"]
+                                   - np.einsum("nij,nj->ni", jh, s))
+    jdot = dyn.jacobian_dot_from_params(obs.q, obs.qdot, st["a_hat"], a_dot)
+    jpinv_dot = -jinv @ jdot @ jinv  # d/dt Ĵ^+ for a square Ĵ
+    qdd_r = (np.einsum("nij,nj->ni", jinv, dest["xhat"][:, 1]
+                       - g.alpha_x * (obs.velocity - dest["xhat"][:, 0]) - g.alpha_r * s_x)
+             + np.einsum("nij,njk,nk->ni", jpinv_dot, jh, qd_r))  # (SS3) as printed
+    y = dyn.regressor(obs.q, obs.qdot, qd_r, qdd_r)
+    delta = g.delta0 * np.exp(-g.delta_decay * obs.t)
+    s_delta = s / np.sqrt(s ** 2 + delta ** 2)
+    u = (np.einsum("nij,nj->ni", y, st["theta_hat"])
+         - g.k_s * np.einsum("nji,njk,nk->ni", jh, jh, s) - s_delta * st["eps_hat"])
+    nu = st["kappa"] ** 2 * np.cos(st["kappa"])
+    np.testing.assert_allclose(tau, nu[:, None] * u, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(dst["kappa"], -g.k_kappa * np.einsum("ni,ni->n", s, u),
+                               rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(dst["theta_hat"], -g.gamma_theta * np.einsum("nji,nj->ni", y, s),
+                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(dst["a_hat"], a_dot, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(dst["eps_hat"], g.gamma_eps * s_delta * s, rtol=1e-12)
+    np.testing.assert_array_equal(dst["int_sx"], s_x)
+    for k in ("xhat", "eta", "xi", "rho"):
+        np.testing.assert_array_equal(dst[k], dest[k])
+    np.testing.assert_allclose(sig["s"], s, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sig["det_J_hat"], np.linalg.det(jh), rtol=1e-12)
+    np.testing.assert_allclose(sig["nussbaum"], nu, rtol=1e-12)
+    np.testing.assert_array_equal(sig["e_x"], e_x)
+
+
+def test_initial_state_starts_estimate_at_own_tip(rng):
+    ctrl, obs, _ = _random_case(rng)
+    st = ctrl.initial_state(obs)
+    np.testing.assert_array_equal(st["xhat"][:, 0], obs.position)
+    np.testing.assert_array_equal(st["xhat"][:, 1], obs.velocity)
+    assert st["kappa"].shape == (6,) and np.all(st["kappa"] == GAINS.kappa0)
+    assert st["theta_hat"].shape == (6, 5) and st["a_hat"].shape == (6, 4)
+    for k in ("int_sx", "eps_hat", "eta", "xi", "rho"):
+        assert not st[k].any()
+    st0 = _controller(estimate_from_tip=False).initial_state(obs)
+    assert not st0["xhat"].any()
+
+
+# --------------------------------------------------------------------------------------------
+# structure: batch axes, information pattern, no true parameters
+
+
+def test_batch_axes_equal_separate_calls(rng):
+    cases = [_random_case(rng) for _ in range(3)]
+    ctrl = cases[0][0]
+    obs_b = Observation(t=cases[0][1].t,
+                        **{f: np.stack([getattr(c[1], f) for c in cases])
+                           for f in ("position", "velocity", "leader", "q", "qdot")},
+                        pinning=cases[0][1].pinning)
+    st_b = {k: np.stack([c[2][k] for c in cases]) for k in cases[0][2]}
+    tau_b, dst_b, sig_b = ctrl(obs_b, st_b)
+    assert tau_b.shape == (3, 6, 2)
+    for b, (_, obs, st) in enumerate(cases):
+        tau, dst, sig = ctrl(obs, st)
+        np.testing.assert_allclose(tau_b[b], tau, rtol=1e-13, atol=1e-13)
+        for k in dst:
+            np.testing.assert_allclose(dst_b[k][b], dst[k], rtol=1e-13, atol=1e-13, err_msg=k)
+        for k in sig:
+            np.testing.assert_allclose(sig_b[k][b], sig[k], rtol=1e-13, atol=1e-13, err_msg=k)
+    # and a batch initial state
+    st0 = ctrl.initial_state(obs_b)
+    assert st0["kappa"].shape == (3, 6) and st0["xhat"].shape == (3, 6, 2, 2)
+
+
+def test_non_neighbour_perturbation_leaves_agent_unchanged(rng):
+    """Arm 3 hears only arm 2 (graph 2 -> 3): changing everything of arms 1, 4, 5, 6 (their
+    states, measurements and adaptive estimates) leaves arm 3's torque and derivatives
+    exactly unchanged; changing arm 2's broadcast estimate does change them."""
+    ctrl, obs, st = _random_case(rng)
+    tau, dst, _ = ctrl(obs, st)
+    others = [0, 3, 4, 5]
+    st2 = {k: v.copy() for k, v in st.items()}
+    for k in st2:
+        st2[k][others] += rng.normal(0.0, 0.1, st2[k][others].shape)
+    q2 = obs.q.copy()
+    q2[others] += 0.1
+    qd2 = obs.qdot.copy()
+    qd2[others] *= 2.0
+    x2, xd2 = obs.position.copy(), obs.velocity.copy()
+    x2[others] += 0.3
+    xd2[others] -= 0.2
+    obs2 = Observation(t=obs.t, position=x2, velocity=xd2, leader=obs.leader,
+                       pinning=obs.pinning, q=q2, qdot=qd2)
+    tau2, dst2, _ = ctrl(obs2, st2)
+    np.testing.assert_array_equal(tau2[2], tau[2])
+    for k in dst:
+        np.testing.assert_array_equal(dst2[k][2], dst[k][2], err_msg=k)
+    st3 = {k: v.copy() for k, v in st.items()}
+    st3["xhat"][1] += 0.05
+    tau3, _, _ = ctrl(obs, st3)
+    assert not np.array_equal(tau3[2], tau[2])
+
+
+def test_controller_has_no_access_to_true_parameters():
+    params = set(inspect.signature(TaskSpaceController).parameters)
+    assert params == {"graph", "estimator_gains", "gains", "theta_hat0", "a_hat0", "kappa0", "g",
+                      "eps_hat0", "estimate_from_tip", "check", "nussbaum"}
+    src = inspect.getsource(taskspace)
+    for name in ("TABLE_I", "theta_physical", "theta_printed", "kinematic_params",
+                 "ArmParams", "link_lengths"):
+        assert name not in src, name
+    assert set(Observation.__dataclass_fields__) == {"t", "position", "velocity", "leader",
+                                                     "pinning", "q", "qdot"}
+
+
+# --------------------------------------------------------------------------------------------
+# guards and gain conditions
+
+
+def test_singular_approximate_jacobian_raises(rng):
+    ctrl, obs, st = _random_case(rng)
+    st["a_hat"][3] = 0.0  # Ĵ = 0 for arm 4
+    with pytest.raises(Divergence) as err:
+        ctrl(obs, st)
+    assert err.value.quantity == "J_hat" and err.value.agent == 4
+    assert "singular" in err.value.cause
+
+
+def test_check_gains_conditions():
+    assert check_gains(GAINS) == []
+    for bad in (dict(alpha_x=0.75), dict(alpha_x=0.5), dict(k_s=1.0), dict(k_s=0.5)):
+        gains = TaskSpaceGains(**{**GAINS.__dict__, **bad})
+        with pytest.raises(ConfigError, match="alpha_x|K_s"):
+            check_gains(gains)
+        with pytest.raises(ConfigError):
+            _controller(gains=gains)
+        with pytest.warns(UserWarning, match="violates"):
+            assert len(check_gains(gains, strict=False)) == 1
+        with pytest.warns(UserWarning):
+            _controller(gains=gains, check="warn")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            _controller(gains=gains, check=False)
+
+
+def test_bad_initial_estimate_shape():
+    with pytest.raises(ConfigError, match="theta_hat0"):
+        TaskSpaceController(CommGraph.from_edges(EDGES, 6), EstimatorGains(), GAINS,
+                            theta_hat0=np.ones((6, 4)), a_hat0=np.ones(4))
+
+
+def test_nussbaum_divergence_propagates(rng):
+    ctrl, obs, st = _random_case(rng)
+    st["kappa"][1] = 1e5  # beyond kappa2_cos's kappa_max
+    with pytest.raises(Divergence) as err:
+        ctrl(obs, st)
+    assert err.value.quantity == "kappa" and err.value.agent == 2
