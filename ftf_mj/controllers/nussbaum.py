@@ -2,7 +2,7 @@
 
 A Nussbaum function is smooth with
 
-    lim sup_{k -> inf} (1/k) int_0^k N(s) ds = +inf,   lim inf_{k -> inf} (1/k) int_0^k N(s) ds = -inf
+    lim sup_{k -> inf} (1/k) int_0^k N(s) ds = +inf,  lim inf_{k -> inf} (same) = -inf
 
 (Section III-B; Nussbaum, Systems & Control Letters 3(5), 1983). Registered families, each
 ``N(kappa) = scale * core(kappa) + offset``:

@@ -1,0 +1,160 @@
+"""PettingZoo ParallelEnv face: one agent per follower, on the same core as the Gymnasium env.
+
+``parallel_env("manipulators", **kwargs)`` wraps the Gymnasium env of that scenario (every
+keyword argument of ``FormationTrackingEnv`` is accepted and validated there). Agents are
+``agent_1`` .. ``agent_N`` (point masses) or ``arm_1`` .. ``arm_N`` (arms), the paper's
+followers 1..N; all of them act at every step, and they share one team reward.
+
+Per agent (``observation_space(agent)``, a ``Dict`` of ``Box`` es of ``observation_dtype``):
+``time`` (1,), ``position``/``velocity`` (2,), arms also ``q``/``qdot`` (2,), ``leader``
+(2, 2) (zero unless pinned), ``leader_mask`` (1,), ``neighbour_position``/
+``neighbour_velocity`` (N, 2) (row j = follower j + 1's broadcast if this agent hears it, else
+0), ``adjacency`` (N,) (own row a_i.), ``pinning`` (1,) (a_i0), agents also ``offset`` (2,):
+exactly row i of the Gymnasium observation (``agent_view``). Action per agent: ``Box(-b, b,
+(2,), float32)`` (or [-1, 1] with ``normalize_actions``), the follower's designed input.
+
+``state()`` is the true global state (privileged, for centralised critics): positions,
+velocities, arms also q and qdot, of all followers, the leader state (2, 2) and the time, as
+one float32 vector. ``infos[agent]`` holds the agent's own tracking/velocity error and true
+fault state (gain, bias, sign of its two actuators) plus the team's reward terms.
+
+Reset options are those of the Gymnasium env; unknown option keys are reported with a
+``UserWarning`` and ignored (PettingZoo's ``parallel_api_test`` passes a dummy option).
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from typing import ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from ftf_mj.envs.gym_env import RESET_OPTIONS, FormationTrackingEnv, agent_view, make_env
+from ftf_mj.errors import ConfigError
+
+_TEAM_INFO = ("reward_tracking", "reward_velocity", "reward_control", "reward_divergence",
+              "divergence", "time")
+
+
+class FtfParallelEnv(ParallelEnv):
+    """The followers of a scenario as PettingZoo parallel agents (see the module docstring)."""
+
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "name": "ftf_mj_v0", "is_parallelizable": True}
+
+    def __init__(self, scenario: str = "agents", **kwargs):
+        self.env: FormationTrackingEnv = make_env(scenario, **kwargs)
+        self.render_mode = self.env.render_mode
+        self.possible_agents = list(self.env.possible_agent_names)
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        shapes = self.env.observation_shapes()
+        n, dtype = self.env.n_agents, self.env.dtype
+        per_agent = {}
+        for key, shape in shapes.items():
+            if key == "time":
+                per_agent[key] = shape
+            elif key in ("pinning", "leader_mask"):
+                per_agent[key] = (1,)
+            else:
+                per_agent[key] = shape[1:]
+        self._agent_shapes = per_agent
+        self._dtype = dtype
+        high = self.env.action_space.high.reshape(n, 2)[0]
+        self._action_high = high
+        size = 4 * n + (4 * n if self.env.kind == "manipulators" else 0) + 4 + 1
+        self.state_space = spaces.Box(-np.inf, np.inf, (size,), np.float32)
+
+    # PettingZoo needs the same space object per agent (parallel_api_test); one env, few agents
+    @functools.lru_cache(maxsize=None)  # noqa: B019
+    def observation_space(self, agent: str) -> spaces.Dict:
+        self._check_agent(agent)
+        return spaces.Dict({k: spaces.Box(-np.inf, np.inf, s, self._dtype)
+                            for k, s in self._agent_shapes.items()})
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return spaces.Box(-self._action_high, self._action_high, (2,), np.float32)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise ConfigError(f"unknown agent {agent!r}; agents: {', '.join(self.possible_agents)}")
+
+    def _split(self, obs: dict) -> dict[str, dict]:
+        return {a: agent_view(obs, i) for a, i in self._index.items()}
+
+    def _infos(self, info: dict) -> dict[str, dict]:
+        team = {k: info[k] for k in _TEAM_INFO if k in info}
+        out = {}
+        for a, i in self._index.items():
+            own = dict(team)
+            for key in ("tracking_error", "velocity_error"):
+                if key in info:
+                    own[key] = float(info[key][i])
+            for key in ("fault_gain", "fault_bias", "fault_sign"):
+                if key in info:
+                    own[key] = info[key][i].copy()
+            out[a] = own
+        return out
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            warnings.warn(f"ignoring unknown reset option(s) {', '.join(map(repr, unknown))}; "
+                          f"valid options: {', '.join(RESET_OPTIONS)}", stacklevel=2)
+            for key in unknown:
+                options.pop(key)
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.agents = list(self.possible_agents)
+        return self._split(obs), self._infos(info)
+
+    def step(self, actions: dict):
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ConfigError(f"actions missing for agent(s) {', '.join(missing)}")
+        extra = [a for a in actions if a not in self._index]
+        if extra:
+            raise ConfigError(f"actions for unknown agent(s) {', '.join(map(str, extra))}")
+        u = np.zeros((self.env.n_agents, 2))
+        for a, i in self._index.items():
+            if a in actions:
+                u[i] = np.asarray(actions[a], dtype=float).reshape(2)
+        obs, reward, terminated, truncated, info = self.env.step(u)
+        agents = list(self.agents)
+        observations = self._split(obs)
+        rewards = {a: float(reward) for a in agents}
+        terminations = {a: bool(terminated) for a in agents}
+        truncations = {a: bool(truncated) for a in agents}
+        infos = self._infos(info)
+        observations = {a: observations[a] for a in agents}
+        infos = {a: infos[a] for a in agents}
+        if terminated or truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        sim = self.env.simulation
+        o = sim.observe()
+        parts = [np.ravel(o.position), np.ravel(o.velocity)]
+        if o.q is not None:
+            parts += [np.ravel(o.q), np.ravel(o.qdot)]
+        parts += [np.ravel(sim.leader_state()), [sim.t]]
+        return np.concatenate(parts).astype(np.float32)
+
+    def render(self):
+        return self.env.render()
+
+    def close(self):
+        self.env.close()
+
+
+def parallel_env(scenario_name: str = "agents", **kwargs) -> FtfParallelEnv:
+    """The PettingZoo ParallelEnv of a scenario (``"agents"``, ``"manipulators-paper"``, ...)."""
+    return FtfParallelEnv(scenario_name, **kwargs)
+
+
+__all__ = ["FtfParallelEnv", "parallel_env"]
