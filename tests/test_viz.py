@@ -196,10 +196,18 @@ def test_spawn_without_display_is_graceful(runs, tmp_path, monkeypatch, capsys):
     assert "not opening the viewer" in capsys.readouterr().err
 
 
+@pytest.fixture(scope="module")
+def figure_paths(runs, tmp_path_factory):
+    """Each kind's figures, written once from the in-memory RunResult."""
+    root = tmp_path_factory.mktemp("figures")
+    return {kind: figures.write_figures(run["result"].scenario, run["result"].trajectory,
+                                        root / kind)
+            for kind, run in runs.items()}
+
+
 @pytest.mark.parametrize("kind", ["agents", "manipulators"])
-def test_figures_are_written(runs, kind, tmp_path):
-    result = runs[kind]["result"]
-    paths = figures.write_figures(result.scenario, result.trajectory, tmp_path)
+def test_figures_are_written(figure_paths, kind):
+    paths = figure_paths[kind]
     names = sorted(p.name for p in paths)
     expected = (["fig1_topology.png", "fig2_leader_estimates.png", "fig3_formation.png",
                  "fig4_tracking_errors.png", "fig5_adaptive.png"] if kind == "agents" else
@@ -222,13 +230,11 @@ def test_figures_survive_a_diverged_trajectory(runs, tmp_path):
         assert len(paths) == 5 and all(p.stat().st_size > 5_000 for p in paths)
 
 
-def test_replay_reproduces_figures_and_recording(runs, tmp_path):
+def test_replay_reproduces_figures_and_recording(runs, figure_paths, tmp_path):
     run = runs["manipulators"]
-    result = run["result"]
-    direct = figures.write_figures(result.scenario, result.trajectory, tmp_path / "direct")
     assert replay.main([str(run["run_dir"]), "--plots", "--rerun", "--out",
                         str(tmp_path / "replayed")]) == 0
-    for p in direct:
+    for p in figure_paths["manipulators"]:
         again = tmp_path / "replayed" / "figures" / p.name
         assert again.read_bytes() == p.read_bytes(), p.name  # same trajectory, same bytes
     rrd = tmp_path / "replayed" / replay.RECORDING_NAME
@@ -247,14 +253,12 @@ def test_replay_rejects_a_non_run_directory(tmp_path, capsys):
     assert "not a run directory" in capsys.readouterr().err
 
 
-def test_cli_writes_recording_and_plots(tmp_path):
+def test_cli_writes_a_recording(tmp_path):
     from ftf_mj.run import main
 
-    out = tmp_path / "run"
-    rrd = tmp_path / "cli.rrd"
+    out, rrd = tmp_path / "run", tmp_path / "cli.rrd"
     assert main(["agents", "--duration", "0.2", "--set", "sim.record_every=50", "--quiet",
-                 "--out", str(out), "--rerun", str(rrd), "--plots"]) == 0
-    assert rrd.is_file() and (out / "figures" / "fig3_formation.png").is_file()
-    assert replay.main([str(out), "--plots", "--out", str(tmp_path / "re")]) == 0
-    for p in (out / "figures").iterdir():
-        assert (tmp_path / "re" / "figures" / p.name).read_bytes() == p.read_bytes()
+                 "--out", str(out), "--rerun", str(rrd)]) == 0
+    reader = rr_chunk.RrdReader(str(rrd))
+    assert reader.blueprints() and "/series/tracking/position" in reader.store().schema(
+        ).entity_paths()

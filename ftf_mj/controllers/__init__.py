@@ -117,3 +117,4 @@ def _pd_arms(scenario, graph):
 
 __all__ = ["Controller", "Observation", "State", "make_controller", "register_controller",
            "controller_names", "describe_controllers", "nominal_arm_parameters"]
+from ftf_mj.controllers import consensus as _consensus  # noqa: E402, F401  (registers "consensus")

@@ -225,7 +225,7 @@ class FormationTrackingEnv(gym.Env):
 
     ## Arguments
 
-    ``gym.make("ftf_mj/Formation-v0", **kwargs)``; every argument is keyword-only:
+    ``gym.make("ftf_mj/Formation-v0", **kwargs)``; all but ``scenario`` are keyword-only:
 
     ======================  ===================  ================================================
     scenario                "agents" /           scenario preset name (``ftf_mj.scenarios``),

@@ -51,7 +51,18 @@ def _parent_spec(model_name: str, dt: float, integrator: str) -> mujoco.MjSpec:
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     spec.visual.global_.offwidth = 640
     spec.visual.global_.offheight = 480
-    light = spec.worldbody.add_light(name="sun", pos=[0, -5, 20], dir=[0, 0.2, -1])
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.45, 0.6, 0.8],
+                     rgb2=[0.05, 0.08, 0.12], width=256, height=256)
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.22, 0.25, 0.3],
+                     rgb2=[0.3, 0.33, 0.38], width=300, height=300, mark=mujoco.mjtMark.mjMARK_EDGE,
+                     markrgb=[0.5, 0.55, 0.6])
+    grid = spec.add_material(name="grid", texrepeat=[1, 1], texuniform=True, reflectance=0.0)
+    grid.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    light = spec.worldbody.add_light(name="sun", pos=[0, -5, 20], dir=[0, 0.3, -1])
     light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
     light.castshadow = False
     return spec
@@ -78,9 +89,14 @@ def manipulators_spec(arms: Sequence, *, dt: float, integrator: str, scale: Sequ
                       circle_center: Sequence[float], circle_radius: float) -> mujoco.MjSpec:
     spec = _parent_spec("manipulators", dt, integrator)
     n = len(arms)
+    center = ARM_SPACING * (n - 1) / 2
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
-                            pos=[ARM_SPACING * (n - 1) / 2, 0, -4.5], size=[20, 5, 0.1],
-                            rgba=[0.92, 0.92, 0.9, 1], contype=0, conaffinity=0)
+                            pos=[center, 0, -4.5], size=[center + 8, 6, 0.1], material="grid",
+                            contype=0, conaffinity=0)
+    # a backdrop in the arms' plane of motion (world x-z), 1 m squares
+    spec.worldbody.add_geom(name="backdrop", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            pos=[center, 3.0, 0.0], size=[center + 8, 5, 0.1], material="grid",
+                            euler=[math.pi / 2, 0, 0], contype=0, conaffinity=0)
     for i, params in enumerate(arms, start=1):
         base = np.array([ARM_SPACING * (i - 1), 0.0, 0.0])
         frame = spec.worldbody.add_frame(name=f"arm{i}_base", pos=base)
@@ -94,8 +110,10 @@ def manipulators_spec(arms: Sequence, *, dt: float, integrator: str, scale: Sequ
                  (circle_center[1] + circle_radius * math.cos(a)) / scale[1]]
             spec.worldbody.add_site(name=f"circle{i}_{k}", pos=base + p, size=[0.025, 0, 0],
                                     rgba=[0.1, 0.6, 0.2, 0.5], group=2)
-    width = ARM_SPACING * (n - 1)
-    spec.worldbody.add_camera(name="overview", pos=[width / 2, -3.2 * width - 8, 1.0],
+    # sees x in [-4.5, width + 4.5] at 4:3 (horizontal field of view about 58 degrees)
+    width = ARM_SPACING * (n - 1) + 9.0
+    distance = 0.5 * width / math.tan(math.radians(29.0)) + 1.0
+    spec.worldbody.add_camera(name="overview", pos=[center, -distance, 0.5],
                               xyaxes=[1, 0, 0, 0, 0, 1], fovy=45)
     return spec
 
@@ -103,17 +121,18 @@ def manipulators_spec(arms: Sequence, *, dt: float, integrator: str, scale: Sequ
 def agents_spec(n_agents: int, *, dt: float, integrator: str) -> mujoco.MjSpec:
     spec = _parent_spec("agents", dt, integrator)
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0, -0.2],
-                            size=[100, 100, 0.1], rgba=[0.92, 0.92, 0.9, 1], contype=0,
-                            conaffinity=0)
+                            size=[120, 120, 0.1], material="grid", contype=0, conaffinity=0)
     for i in range(1, n_agents + 1):
         frame = spec.worldbody.add_frame(name=f"agent{i}_origin", pos=[0, 0, 0])
         spec.attach(point_mass_spec(), frame=frame, prefix=f"agent{i}/")
     leader = spec.worldbody.add_body(name="leader", mocap=True)
     leader.add_geom(name="leader_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.15, 0, 0],
                     rgba=[0.85, 0.15, 0.15, 1], contype=0, conaffinity=0)
-    leader.add_camera(name="follow", pos=[0, -6, 10], xyaxes=[1, 0, 0, 0, 0.86, 0.51], fovy=50)
-    spec.worldbody.add_camera(name="overview", pos=[10, -30, 40], xyaxes=[1, 0, 0, 0, 0.8, 0.6],
-                              fovy=60)
+    # rides with the leader: the hexagon (radius 1) fills the view
+    leader.add_camera(name="follow", pos=[0, -3.0, 5.0], xyaxes=[1, 0, 0, 0, 0.86, 0.51], fovy=50)
+    # the first ~30 s of Example A's leader path, (0, -2) -> about (45, -10)
+    spec.worldbody.add_camera(name="overview", pos=[22, -38, 30], xyaxes=[1, 0, 0, 0, 0.6, 0.8],
+                              fovy=55)
     return spec
 
 

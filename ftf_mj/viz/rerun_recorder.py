@@ -576,8 +576,9 @@ class RerunRecorder:
             cx = ARM_SPACING * (self.n - 2) / 2
             return rrb.EyeControls3D(position=[cx, -3.0 * ARM_SPACING * self.n / 2, 6.0],
                                      look_target=[cx, 0.0, 0.5], eye_up=[0, 0, 1])
-        return rrb.EyeControls3D(position=[0.0, -25.0, 30.0], look_target=[0.0, 0.0, 0.0],
-                                 eye_up=[0, 0, 1])
+        # agents: the formation travels with the leader, so the camera follows it
+        return rrb.EyeControls3D(position=[0.0, -12.0, 14.0], look_target=[0.0, 0.0, 0.0],
+                                 eye_up=[0, 0, 1], tracking_entity="/world/leader")
 
     @property
     def entities(self) -> list[str]:
