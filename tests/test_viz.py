@@ -15,6 +15,8 @@ import pyarrow as pa
 import pytest
 from rerun import chunk as rr_chunk
 
+from ftf_mj.config import apply_overrides
+from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.io import save_run
 from ftf_mj.sim.loop import rollout
 from ftf_mj.sim.metrics import compute_metrics, tracking_errors
@@ -36,12 +38,11 @@ RECORD_EVERY = 50
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """One short run per kind, its metrics, saved run directory and .rrd."""
-    from tests.conftest import short
-
     out = {}
     root = tmp_path_factory.mktemp("viz")
     for kind in ("agents", "manipulators"):
-        sc = short(kind, DURATION, f"sim.record_every={RECORD_EVERY}")
+        sc = apply_overrides(get_scenario(kind), [f"sim.duration={DURATION}",
+                                                  f"sim.record_every={RECORD_EVERY}"])
         result = rollout(sc)
         metrics = compute_metrics(result)
         run_dir = save_run(root / kind, result, metrics)
