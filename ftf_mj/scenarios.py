@@ -185,6 +185,7 @@ def check_reachable(scenario: Scenario, margin: float = 0.05) -> None:
 def scenario_from_dict(data: dict) -> Scenario:
     """Rebuild a Scenario from ``config.json`` (``to_dict`` output)."""
     data = dict(data)
+    data.pop("resolved_graph", None)  # written by save_run for readers; rebuilt from `graph`
     kind = data.get("kind")
     if kind not in ("agents", "manipulators"):
         raise ConfigError(f"config has unknown kind {kind!r}")

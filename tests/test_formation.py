@@ -21,10 +21,13 @@ P = (-1.0) ** INDEX * 0.1 * INDEX  # odd followers have negative control coeffic
 S3 = np.sqrt(3.0) / 2
 OFFSETS = np.array([[-1, 0], [-0.5, S3], [0.5, S3], [1, 0], [0.5, -S3], [-0.5, -S3]])
 POSITIONS0 = np.array([[-0.3, -0.5], [-2, -1.6], [1, -3], [0.2, 0.8], [2, -1.5], [2.5, 1.8]])
-# The converged default deviation from Section V-A (see the report in docs/): paper values
-# except k_kappa = 0.01 (paper 1), Gamma_eps = 10 (paper 1), delta(t) = 0.05 exp(-0.1 t), and
-# the local reference's acceleration fed forward.
+# The converged default deviation from Section V-A: paper values except k_kappa = 0.01
+# (paper 1: kappa overflows within 10 ms), Gamma_eps = 10 (paper 1: follower 1, |g_1| <= 0.22,
+# stays at RMS 0.06), delta(t) = 0.05 exp(-0.1 t) and the local reference's acceleration fed
+# forward (both optional refinements). Over 30 s at dt = 1e-4 this gives RMS errors < 0.025.
 GAINS = FormationGains(k_kappa=0.01, gamma_eps=10.0, delta_decay=0.1, feedforward=True)
+# Explicit Euler needs k2 |g N(kappa)| dt < 2; |g N| reaches ~20-100 here, so 1e-3 diverges
+# (t = 0.03 s) while 5e-4 is stable over these 8 s (the 30-s runs use 1e-4).
 DT = 5e-4
 
 
@@ -105,8 +108,8 @@ def test_converges_with_faults_and_unknown_signs():
     h = simulate(p, faulty=[True, False, True], duration=8.0)
     start = h["error"][0]
     late = h["error"][h["t"] >= 7.0]
-    # Over 30 s this configuration reaches an RMS error < 0.025 (see the module report); after
-    # 8 s every follower must be within 0.15 of its slot, from initial errors of 1.3-3.4.
+    # After 8 s every follower must be within 0.15 of its slot (measured: <= 0.063), from
+    # initial errors of 1.6-5.5; the 30-s runs settle below 0.05.
     assert start.min() > 1.0
     assert late.max() < 0.15, late.max(axis=0)
     assert np.all(np.isfinite(h["u"]))

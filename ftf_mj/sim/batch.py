@@ -103,8 +103,8 @@ def check_batchable(scenarios: Sequence[Scenario]) -> None:
     ref = scene_key(scenarios[0])
     for b, sc in enumerate(scenarios[1:], start=1):
         if sc.kind != scenarios[0].kind:
-            raise ConfigError(f"batch member {b} is a {sc.kind!r} scenario, member 0 a "
-                              f"{scenarios[0].kind!r} one: a batch shares one scene")
+            raise ConfigError(f"batch member {b} differs from member 0 in kind ({sc.kind!r} "
+                              f"vs {scenarios[0].kind!r}): a batch shares one scene")
         for (name, v0), (_, vb) in zip(ref, scene_key(sc)):
             if v0 != vb:
                 raise ConfigError(f"batch member {b} differs from member 0 in {name} ({vb!r} vs "
