@@ -492,7 +492,7 @@ def run_chunk(configs: list[dict], batch: int = 16) -> list[dict]:
             return [_record(r) for r in batch_rollout(scenarios)]
         except KeyboardInterrupt:
             raise
-        except Exception:  # noqa: BLE001 - fall back to one run at a time, below
+        except Exception:  # noqa: BLE001, S110 - a member that cannot be built: run one by one
             pass
     records = []
     for cfg, sc in zip(configs, scenarios):
@@ -694,7 +694,7 @@ def format_summary(summary: list[dict], group_by: list[str], title: str) -> str:
              "-" * len(head)]
     for s in summary:
         st, rms = s["tracking_settling_time"], s["max_rms_tracking_error"]
-        lines.append(" ".join(f"{str(s[g]):>14}" for g in group_by)
+        lines.append(" ".join(f"{s[g]!s:>14}" for g in group_by)
                      + f" {s['runs']:>5} {s['success_rate']:>8.0%} {s['converged']:>5} "
                        f"{s['not_converged']:>7} {s['diverged']:>6} {s['error']:>5}  "
                        f"{f(st['p10']) + ' / ' + f(st['p50']) + ' / ' + f(st['p90']):>24}  "
@@ -900,5 +900,5 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["run_campaign", "plan_campaign", "run_chunk", "main", "CampaignResult", "Plan",
-           "Run", "summarize", "set_path", "parse_path", "COLUMNS"]
+__all__ = ["COLUMNS", "CampaignResult", "Plan", "Run", "main", "parse_path", "plan_campaign",
+           "run_campaign", "run_chunk", "set_path", "summarize"]

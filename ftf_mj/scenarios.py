@@ -52,11 +52,12 @@ def list_scenarios() -> list[tuple[str, str]]:
 
 # -- Example A ---------------------------------------------------------------------------------
 
-#: Estimator exponents and gains for Example A. kappa_1..kappa_eta are the paper's; the paper
-#: does not give alpha, beta, gamma in (0.5, 1): 0.6 is on the fast side of that interval
-#: (smaller = faster finite-time convergence) while keeping sig^a well conditioned.
+#: Estimator exponents and gains for Example A. kappa_1..kappa_rho are the paper's; the paper
+#: does not give alpha, beta, gamma in (0.5, 1): 0.7 (mid-interval) settles every follower's
+#: position and velocity estimate below 1e-3 in 0.98 s on the default graph (0.55 gives 0.70 s
+#: at the price of a stiffer sig^a near zero).
 AGENTS_ESTIMATOR = EstimatorGains(kappa=(15.0, 5.0), kappa_eta=8.0, kappa_xi=6.0, kappa_rho=4.0,
-                                  alpha=0.6, beta=0.6, gamma=0.6)
+                                  alpha=0.7, beta=0.7, gamma=0.7)
 
 
 @register("agents")
@@ -73,8 +74,12 @@ def agents() -> Scenario:
         plant=AgentsPlant(),
         reference=LeaderConfig(),
         estimator=AGENTS_ESTIMATOR,
-        gains=FormationGains(k1=0.8, k2=80.0, k_kappa=1.0, gamma_eps=1.0, gamma_theta=10.0,
-                             delta0=0.05, delta_decay=0.1, nussbaum="paper"),
+        # Deviations from Section V-A (docs/scenarios.md): k_kappa 1 -> 0.01 (with k2 = 80 the
+        # printed k_kappa sweeps kappa across several lobes of N in milliseconds), gamma_eps
+        # 1 -> 10, delta(t) = 0.05 exp(-0.1 t) (integrable, as the theory requires) and the
+        # local estimate's acceleration fed forward.
+        gains=FormationGains(k1=0.8, k2=80.0, k_kappa=0.01, gamma_eps=10.0, gamma_theta=10.0,
+                             delta0=0.05, delta_decay=0.1, nussbaum="paper", feedforward=True),
         initial=AgentsInitial(),
     )
 

@@ -8,10 +8,12 @@ MuJoCo's closed-loop ``Batch`` steps the B plants (platform notes §5), each wit
 gain/bias through ``batch.expand("actuator_gainprm")`` / ``expand("actuator_biasprm")``.
 
 One batched control period runs the order of ``ftf_mj/sim/loop.py`` (its docstring) for every
-active member: observe -> controller -> (a) input check -> faults -> ctrl and plant terms ->
-``mj_step`` -> (d) warnings and state checks -> reference -> record -> Euler update. A member
-that diverges is stopped and masked (``batch.step(ids=...)`` no longer steps it) with the
-status, time, agent, quantity and message the serial loop reports; the others go on.
+active member: observe -> controller -> input check -> faults -> ctrl and plant terms ->
+``mj_step`` -> warnings and state checks -> reference -> record -> Euler update -> state check
+(every 100 steps). A member that diverges is stopped and masked (``batch.step(ids=...)`` no
+longer steps it) with the status, time, agent, quantity and message the serial loop reports;
+the others go on. The initial controller states are computed member by member by each
+member's own controller (as ``rollout`` does), then stacked.
 
 What may differ between members
 -------------------------------
@@ -59,8 +61,7 @@ from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.faults import FaultInjector, _paper_phi_psi, paper_p
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.reference import make_reference
-from ftf_mj.sim.loop import (_BAD_WARNINGS, MAX_CTRL, RunResult, _check_finite, build_model,
-                             frame_values)
+from ftf_mj.sim.loop import _BAD_WARNINGS, MAX_CTRL, RunResult, _check_finite, build_model
 from ftf_mj.sim.scene import index_scene
 
 #: Fields every member of one batch shares (they are compiled into the one MjModel).
@@ -139,21 +140,36 @@ def _same_graph(a: CommGraph, b: CommGraph) -> bool:
                       and np.array_equal(a.pinning, b.pinning))
 
 
-def stack_estimator_graphs(controller, graphs: Sequence[CommGraph]) -> bool:
+_ESTIMATOR_GRAPH_ARRAYS = ("_A", "_degree", "_pinning", "_pinned")
+
+
+def _estimators(controller) -> list[LeaderEstimator]:
+    return [v for v in vars(controller).values() if isinstance(v, LeaderEstimator)]
+
+
+def graph_stackable(controller) -> bool:
+    """Whether ``stack_estimator_graphs`` can give ``controller`` per-member graphs: its
+    graph enters through ``LeaderEstimator``s that cache the arrays it replaces."""
+    estimators = _estimators(controller)
+    return bool(estimators) and all(hasattr(e, name) for e in estimators
+                                    for name in _ESTIMATOR_GRAPH_ARRAYS)
+
+
+def stack_estimator_graphs(controller, graphs: Sequence[CommGraph]) -> None:
     """Give every ``LeaderEstimator`` of ``controller`` the stacked (G, N, N) adjacency and
-    (G, N, 1) pinning of ``graphs``; False if the controller has no estimator to stack.
+    (G, N, 1) pinning of ``graphs``.
 
     Relies on the estimator's cached arrays ``_A``, ``_degree``, ``_pinning``, ``_pinned``
-    (``ftf_mj/controllers/estimator.py``); ``tests/test_batch.py`` checks the result against
-    the serial loop, so a change there fails loudly rather than silently.
+    (``ftf_mj/controllers/estimator.py``; ``graph_stackable`` checks they exist) and on the
+    controller reading its graph only through the estimator (true of the registered laws;
+    ``tests/test_batch.py`` checks the result against the serial loop).
     """
-    estimators = [v for v in vars(controller).values() if isinstance(v, LeaderEstimator)]
-    if not estimators:
-        return False
+    if not graph_stackable(controller):
+        raise ConfigError(f"{type(controller).__name__} cannot take a stack of graphs")
     stack = GraphStack(tuple(graphs))
     adjacency = stack.adjacency
     pinning = stack.pinning[..., None]
-    for est in estimators:
+    for est in _estimators(controller):
         est._A = adjacency
         est._degree = adjacency.sum(axis=-1)[..., None]  # d_ii, as the estimator's axis=1
         est._pinning = pinning
@@ -161,7 +177,6 @@ def stack_estimator_graphs(controller, graphs: Sequence[CommGraph]) -> bool:
         est.graph = stack
     if hasattr(controller, "graph"):
         controller.graph = stack
-    return True
 
 
 # -- faults ------------------------------------------------------------------------------------
@@ -694,8 +709,7 @@ class _Runner:
         for b, sc in enumerate(self.scs):
             keys.setdefault(controller_key(sc), []).append(b)
         for members in keys.values():
-            probe = self.serial_controller(members[0])
-            if any(isinstance(v, LeaderEstimator) for v in vars(probe).values()):
+            if graph_stackable(self.serial_controller(members[0])):
                 self.groups.append(_Group(members))
                 continue
             buckets: list[list[int]] = []
@@ -805,7 +819,7 @@ class _Runner:
         dt = sim.dt
         every = self.scs[0].sim.record_every
         n_steps = np.array([sc.sim.n_steps for sc in self.scs])
-        ends = set(int(n) for n in n_steps)
+        ends = {int(n) for n in n_steps}
         max_steps = int(n_steps.max())
         rec = _Recorder(max_steps, every, self.nsim)
         start = time.perf_counter()
@@ -926,5 +940,6 @@ def batch_rollout(scenarios: Sequence[Scenario], *, graphs: Sequence[CommGraph] 
     return _Runner(sim).run(progress=progress)
 
 
-__all__ = ["BatchSimulation", "BatchFaults", "BatchStepFrame", "GraphStack", "batch_rollout",
-           "check_batchable", "controller_key", "scene_key", "stack_estimator_graphs"]
+__all__ = ["BatchFaults", "BatchSimulation", "BatchStepFrame", "GraphStack", "batch_rollout",
+           "check_batchable", "controller_key", "graph_stackable", "scene_key",
+           "stack_estimator_graphs"]
