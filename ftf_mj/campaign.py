@@ -754,12 +754,16 @@ def write_figure(out: Path, rows: list[dict], group_by: list[str], title: str) -
         status.append([s[k] for k in STATUSES])
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     pos = np.arange(len(labels))
-    data = [v if v else [np.nan] for v in rms]
-    ax1.boxplot(data, positions=pos, widths=0.5, showfliers=False)
-    jitter = np.random.default_rng(0)
-    for i, v in enumerate(rms):
-        ax1.scatter(i + jitter.uniform(-0.15, 0.15, len(v)), v, s=10, alpha=0.6)
-    ax1.set_yscale("log")
+    if any(rms):
+        data = [v if v else [np.nan] for v in rms]
+        ax1.boxplot(data, positions=pos, widths=0.5, showfliers=False)
+        jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
+        for i, v in enumerate(rms):
+            ax1.scatter(i + jitter.uniform(-0.15, 0.15, len(v)), v, s=10, alpha=0.6)
+        ax1.set_yscale("log")
+    else:
+        ax1.text(0.5, 0.5, "no completed runs", ha="center", va="center",
+                 transform=ax1.transAxes)
     ax1.set_xticks(pos, labels, rotation=20)
     ax1.set_ylabel("worst follower's RMS tracking error (final window)")
     ax1.set_title("RMS tracking error of the completed runs")
@@ -853,7 +857,11 @@ def run_campaign(path_or_dict: str | Path | dict, *, backend: str | None = None,
 
     atomic_write_bytes(out_dir / "summary.txt", (text + "\n").encode())
     files += [out_dir / "summary.json", out_dir / "summary.txt"]
-    fig = write_figure(out_dir, rows, group_by, f"{plan.name} ({opts['scenario']})")
+    try:
+        fig = write_figure(out_dir, rows, group_by, f"{plan.name} ({opts['scenario']})")
+    except Exception as exc:  # noqa: BLE001 - the table and summary are written; say so
+        log(f"warning: no summary figure ({type(exc).__name__}: {exc})")
+        fig = None
     if fig is not None:
         files.append(fig)
     return CampaignResult(plan.name, out_dir, columns, rows, summary, text, files, len(todo),

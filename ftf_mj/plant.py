@@ -47,6 +47,7 @@ class AgentsPlant:
         object.__setattr__(self, "theta", tuple(tuple(float(v) for v in r) for r in self.theta))
         object.__setattr__(self, "offsets", tuple(tuple(float(v) for v in r)
                                                   for r in self.offsets))
+        object.__setattr__(self, "_theta", np.asarray(self.theta, dtype=float))
         if len(self.theta) != len(self.offsets):
             raise ConfigError(f"AgentsPlant.theta has {len(self.theta)} rows but offsets has "
                               f"{len(self.offsets)}: one per follower")
@@ -58,9 +59,10 @@ class AgentsPlant:
     def force(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """(..., N, 2) generalised force on the slides."""
         out = np.zeros(position.shape)
-        if self.drift:
-            f = regressor_agents(position, velocity)
-            out += np.einsum("...rn,...r->...n", f, np.asarray(self.theta))
+        if self.drift:  # f^T theta written out (the einsum of regressor_agents, 3x cheaper)
+            th = self._theta
+            out[..., 0] = -np.sin(position[..., 0]) * th[:, 0] + velocity[..., 0] * th[:, 1]
+            out[..., 1] = velocity[..., 1] * th[:, 0] - position[..., 1] * th[:, 1]
         if self.disturbance:
             out[..., 0] += 0.1 * np.sin(position[..., 0] + position[..., 1]) - 0.3 * math.cos(
                 0.3 * t)

@@ -169,8 +169,8 @@ class Simulation:
         """Apply faults + plant terms, write ctrl = u (N, 2), advance MuJoCo by one dt."""
         m, d, t = self.model, self.data, self.t
         u = np.asarray(u, dtype=float).reshape(self.n, 2)
-        bad = ~np.isfinite(u) | (np.abs(u) > MAX_CTRL)
-        if bad.any():
+        if not (np.abs(u) < MAX_CTRL).all():  # NaN compares False: one check for both
+            bad = ~(np.abs(u) < MAX_CTRL)
             i = int(np.argwhere(bad)[0][0])
             raise Divergence(f"commanded input {u[i].tolist()} is not finite or exceeds "
                              f"{MAX_CTRL:g} (MuJoCo would silently zero it)", t=t, agent=i + 1,
@@ -335,10 +335,12 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
                 u, dstate, signals = ctrl(obs, state)
             except Divergence as exc:
                 raise exc.at(t) from None
-            leader = sim.leader_state()
-            acc = sim.reference.acceleration(t, sim.reference_state)
+            record = k % every == 0
+            if record:
+                leader = sim.leader_state()
+                acc = sim.reference.acceleration(t, sim.reference_state)
             frame = sim.step(u)
-            if k % every == 0:
+            if record:
                 values = frame_values(obs, u, frame, leader, acc, state, signals)
                 rec.record(values)
                 if callback is not None:
