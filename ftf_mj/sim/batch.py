@@ -491,7 +491,7 @@ class BatchSimulation:
         failures: dict[int, Exception] = {}
         # (a) the input check of Simulation.step, per member
         uk = u[ids]
-        bad = ~np.isfinite(uk) | (np.abs(uk) > MAX_CTRL)
+        bad = ~(np.abs(uk) < MAX_CTRL)  # NaN compares False, as Simulation.step's check
         if bad.any():
             for row in np.flatnonzero(bad.any(axis=(1, 2))):
                 b = int(ids[row])
