@@ -242,3 +242,99 @@ def test_nussbaum_divergence_propagates(rng):
     with pytest.raises(Divergence) as err:
         ctrl(obs, st)
     assert err.value.quantity == "kappa" and err.value.agent == 2
+
+
+# --------------------------------------------------------------------------------------------
+# closed loop on a numpy plant: M q'' + C q' + G + F = g_i(t) tau_a + d_i (Section V-B)
+
+
+def _rollout(faults: np.ndarray, duration=2.5, dt=2e-4):
+    """Arms 1 and 2 of Table I (p = -0.1 and +0.2: opposite, unknown control signs), graph
+    0 -> 1 -> 2, a batch of two runs with faults off / on. The fault schedule is the paper's
+    compressed in time (phase 1 from t = 1 s, phase 2 from t = 1.75 s) to keep the test short.
+    Plant: RK4 with the input held over the step; controller: explicit Euler. Returns the
+    tracking error norm (B, steps, 2) and the largest |kappa|, |tau| seen."""
+    n = 2
+    theta, lengths = _arms(n)
+    a_true = dyn.kinematic_params(lengths, V)
+    gains = TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=100.0,
+                           lambda_a=1.0, gamma_eps=1.0, k_kappa=1.0, delta0=0.05,
+                           delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
+                           kappa0=0.0)
+    ctrl = TaskSpaceController(CommGraph.from_edges(EDGES[:1] + [(1, 2)], n), EstimatorGains(),
+                               gains, theta_hat0=0.8 * theta, a_hat0=0.9 * a_true)
+    p = np.array([-0.1, 0.2])
+    pin = np.array([1.0, 0.0])
+    batch = len(faults)
+
+    def circle(t):
+        return (np.array([1.2 + 0.5 * np.sin(0.6 * t), 1.0 + 0.5 * np.cos(0.6 * t)]),
+                np.array([0.3 * np.cos(0.6 * t), -0.3 * np.sin(0.6 * t)]))
+
+    q = np.broadcast_to(dyn.inverse_kinematics(np.broadcast_to(circle(0.0)[0] + (0.05, -0.05),
+                                                               (n, 2)), lengths, V, elbow=-1.0),
+                        (batch, n, 2)).copy()
+    qd = np.zeros_like(q)
+
+    def observe(t):
+        xd, vd = circle(t)
+        leader = np.zeros((batch, n, 2, 2))
+        leader[:, 0, 0], leader[:, 0, 1] = xd, vd
+        x = dyn.forward_kinematics(q, lengths, V)
+        xdot = np.einsum("...ij,...j->...i", dyn.jacobian(q, lengths, V), qd)
+        return Observation(t=t, position=x, velocity=xdot, leader=leader, pinning=pin, q=q,
+                           qdot=qd), xd
+
+    st = ctrl.initial_state(observe(0.0)[0])
+    steps = int(round(duration / dt))
+    err = np.empty((batch, steps, n))
+    kmax = tmax = 0.0
+    i = np.arange(1, n + 1)
+    for k in range(steps):
+        t = k * dt
+        obs, xd = observe(t)
+        tau, dst, _ = ctrl(obs, st)
+        err[:, k] = np.linalg.norm(obs.position - xd, axis=-1)
+        if t < 1.0:
+            phi, psi = 1.0, np.zeros(2)
+        elif t < 1.75:
+            phi, psi = 0.2 * np.sin(t) + 0.4, np.array([2.0, 2.0 * np.cos(t)])
+        else:
+            phi, psi = 0.3 * np.cos(t) + 0.6, np.array([np.sin(0.1 * t), 3.0])
+        phi = np.where(faults, phi, 1.0)[:, None, None]
+        psi = faults[:, None, None] * psi
+        coef = (p * (np.cos(t) + 1.2))[:, None]
+        dist = np.stack([0.2 * np.sin(np.pi * t / (10 * i)) + 0.4 * np.sin(np.pi * t / (20 * i)),
+                         0.4 * np.cos(np.pi * t / (10 * i)) + 0.8 * np.cos(np.pi * t / (20 * i))],
+                        -1)
+        ext = coef * (phi * tau + psi) + dist - dyn.friction(qd)
+        q0, v0 = q, qd
+        k1q, k1v = v0, dyn.joint_acceleration(q0, v0, ext, theta)
+        k2q, k2v = v0 + 0.5 * dt * k1v, dyn.joint_acceleration(q0 + 0.5 * dt * k1q,
+                                                               v0 + 0.5 * dt * k1v, ext, theta)
+        k3q, k3v = v0 + 0.5 * dt * k2v, dyn.joint_acceleration(q0 + 0.5 * dt * k2q,
+                                                               v0 + 0.5 * dt * k2v, ext, theta)
+        k4q, k4v = v0 + dt * k3v, dyn.joint_acceleration(q0 + dt * k3q, v0 + dt * k3v, ext,
+                                                         theta)
+        q = q0 + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        qd = v0 + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        for key in st:
+            st[key] = st[key] + dt * dst[key]
+        kmax = max(kmax, float(np.abs(st["kappa"]).max()))
+        tmax = max(tmax, float(np.abs(tau).max()))
+    assert np.isfinite(q).all() and all(np.isfinite(v).all() for v in st.values())
+    return err, kmax, tmax, st
+
+
+def test_closed_loop_tracks_with_unknown_signs_faults_off_and_on():
+    dt = 2e-4
+    err, kmax, tmax, st = _rollout(np.array([False, True]), duration=2.5, dt=dt)
+    start = err[:, 0]  # ~0.07 m: the tips start 5 cm off the circle in x and y
+    last = np.sqrt((err[:, -int(0.5 / dt):] ** 2).mean(axis=1))  # RMS over the last 0.5 s
+    assert np.all(start > 0.06)
+    # the error shrinks by at least a factor 3 in 2.5 s, faults off and on (measured: ~10x)
+    assert np.all(last < start / 3), (start, last)
+    # the Nussbaum gains found opposite signs: N(kappa) < 0 for arm 1 (p < 0), > 0 for arm 2
+    nu = st["kappa"] ** 2 * np.cos(st["kappa"])
+    assert np.all(nu[:, 0] < 0) and np.all(nu[:, 1] > 0), st["kappa"]
+    assert kmax < 30.0 and tmax < 1e5  # bounded adaptation and finite torques over the run
