@@ -296,8 +296,23 @@ def inverse_kinematics(x: np.ndarray, l: np.ndarray, v: np.ndarray, elbow: float
 
 
 __all__ = [
-    "GRAVITY", "ArmParams", "TABLE_I", "theta_physical", "theta_printed", "link_lengths",
-    "mass_matrix", "coriolis", "gravity", "friction", "regressor", "joint_acceleration",
-    "forward_kinematics", "jacobian", "kinematic_params", "jacobian_from_params",
-    "jacobian_dot_from_params", "kinematic_regressor", "inverse_kinematics",
+    "GRAVITY",
+    "TABLE_I",
+    "ArmParams",
+    "coriolis",
+    "forward_kinematics",
+    "friction",
+    "gravity",
+    "inverse_kinematics",
+    "jacobian",
+    "jacobian_dot_from_params",
+    "jacobian_from_params",
+    "joint_acceleration",
+    "kinematic_params",
+    "kinematic_regressor",
+    "link_lengths",
+    "mass_matrix",
+    "regressor",
+    "theta_physical",
+    "theta_printed",
 ]

@@ -40,9 +40,11 @@ zero), ``shifted_agents`` (p_i (cos(|x1|^2 + |x2|^2) + offset), sign fixed), ``p
 
 from __future__ import annotations
 
+import bisect
 import math
+import types
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -120,60 +122,204 @@ class FaultConfig:
     faults: tuple[FaultSpec, ...] = (FaultSpec(kind="paper"),)
 
 
-def _paper_phi_psi(t: float, dim: np.ndarray) -> tuple[float, np.ndarray | float]:
-    """The paper's piecewise fault, Eqs. (gfunction)/(ggfunction); ``dim`` = 0/1 per actuator."""
+def _paper_phi_psi(t: float, first: np.ndarray) -> tuple[float, np.ndarray | float]:
+    """The paper's piecewise fault, Eqs. (gfunction)/(ggfunction); ``first`` marks the
+    actuators of each agent's first input (dim 0)."""
     if t < 3.0:
         return 1.0, 0.0
     if t < 6.0:
-        return 0.2 * math.sin(t) + 0.4, np.where(dim == 0, 2.0, 2.0 * math.cos(t))
-    return 0.3 * math.cos(t) + 0.6, np.where(dim == 0, math.sin(0.1 * t), 3.0)
+        return 0.2 * math.sin(t) + 0.4, np.where(first, 2.0, 2.0 * math.cos(t))
+    return 0.3 * math.cos(t) + 0.6, np.where(first, math.sin(0.1 * t), 3.0)
 
 
-def _compile_spec(spec: FaultSpec, dims: np.ndarray) -> Callable[[float, np.ndarray, np.ndarray],
-                                                                 None]:
-    """Turn one spec into an in-place update of (phi, psi) on its actuators at time t."""
-    k = spec.kind
+def _square_sum(x: np.ndarray) -> np.ndarray:
+    """sum_j x_j^2 over the last axis, added in index order: bitwise ``(x * x).sum(-1)`` (numpy
+    adds fewer than 8 terms in order) without the reduction's call overhead."""
+    sq = x * x
+    total = sq[..., 0]
+    for j in range(1, sq.shape[-1]):
+        total = total + sq[..., j]
+    return total
 
-    def active(t: float) -> bool:
-        return spec.start <= t < spec.end or (k == "ramp" and t >= spec.end)
 
-    def update(t: float, phi: np.ndarray, psi: np.ndarray, idx: np.ndarray) -> None:
-        if not active(t):
+def coefficient(kind: str, p: np.ndarray, offset: np.ndarray | float, t: float,
+                position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """g_i(x_i, t) of one coefficient kind; p (..., N), positions/velocities (..., N, n)."""
+    if kind == "none":
+        return np.ones(np.broadcast_shapes(p.shape, position.shape[:-1]))
+    if kind == "constant":
+        return p.copy()
+    if kind == "paper_arms":
+        return p * (math.cos(t) + offset)
+    r2 = _square_sum(position) + _square_sum(velocity)  # |x_{i,1}|^2 + |x_{i,2}|^2
+    if kind == "paper_agents":
+        return p * np.cos(r2)
+    return p * (np.cos(r2) + offset)  # shifted_agents
+
+
+_NEUTRAL = types.MappingProxyType({"start": 0.0, "end": 1.0, "gain": 1.0, "bias": 0.0})
+
+
+class _Slot:
+    """The k-th fault spec of every member that has one of kind ``kind``, as (B, ...) arrays.
+
+    Rows of other members are neutral (never active). Whether a spec is active (start <= t <
+    end, or t >= start for a ramp) only changes at the specs' start/end times, so the active
+    mask is kept for the segment between two of them (a cache of a function of t alone).
+    """
+
+    def __init__(self, kind: str, entries: list[tuple[int, FaultSpec, np.ndarray]],
+                 n_members: int, nu: int):
+        self.kind = kind
+        self.specs: list[FaultSpec | None] = [None] * n_members
+        self.mask = np.zeros((n_members, nu), dtype=bool)  # the actuators each spec acts on
+        member = np.zeros((n_members, 1), dtype=bool)
+        params = {name: np.full((n_members, 1), v) for name, v in _NEUTRAL.items()}
+        for b, spec, actuators in entries:
+            self.specs[b] = spec
+            self.mask[b, actuators] = True
+            member[b] = True
+            for name, values in params.items():
+                values[b] = getattr(spec, name)
+        self.member = member
+        self.start, self.end = params["start"], params["end"]
+        self.gain, self.bias = params["gain"], params["bias"]
+        self.breaks = sorted({s.start for _, s, _ in entries} | {s.end for _, s, _ in entries})
+        self._segment = (math.inf, -math.inf)  # empty: recomputed on the first call
+        self._window: np.ndarray | None = None
+
+    def window(self, t: float) -> np.ndarray | bool | None:
+        """(B, nu) mask of the actuators whose spec is in its [start, end) window at t
+        (True: all of them, None: none)."""
+        lo, hi = self._segment
+        if not lo <= t < hi:
+            k = bisect.bisect_right(self.breaks, t)
+            self._segment = (self.breaks[k - 1] if k else -math.inf,
+                             self.breaks[k] if k < len(self.breaks) else math.inf)
+            if self.kind == "ramp":  # held at r = 1 after its end
+                active = self.member & (self.start <= t)
+            else:
+                active = self.member & (self.start <= t) & (t < self.end)
+            window = self.mask & active
+            # True (no mask needed) when the slot acts on every actuator of every member
+            self._window = None if not window.any() else (True if window.all() else window)
+        return self._window
+
+    def active(self, t: float) -> np.ndarray | bool | None:
+        """(B, nu) mask of the actuators this slot changes at time t (True: all, None: none)."""
+        window = self.window(t)
+        if window is None or self.kind != "intermittent":
+            return window
+        # Python float % (floor modulo), per member, as the scalar law
+        on = np.array([[s is not None and ((t - s.start) % s.period) < s.duty * s.period]
+                       for s in self.specs])
+        m = window & on
+        return m if m.any() else None
+
+    def apply(self, t: float, phi: np.ndarray, psi: np.ndarray, first: np.ndarray) -> None:
+        """Update phi, psi (B, nu) in place on the active actuators (the kinds' table)."""
+        m = self.active(t)
+        if m is None:
             return
+        k = self.kind
         if k == "paper":
-            f, b = _paper_phi_psi(t, dims[idx])
-            phi[idx] *= f
-            psi[idx] += b
-        elif k in ("constant", "step"):
-            phi[idx] *= spec.gain
-            psi[idx] += spec.bias
+            f, b = _paper_phi_psi(t, first)
+            np.multiply(phi, f, out=phi, where=m)
+            np.add(psi, b, out=psi, where=m)
+        elif k in ("constant", "step", "intermittent"):
+            np.multiply(phi, self.gain, out=phi, where=m)
+            np.add(psi, self.bias, out=psi, where=m)
         elif k == "ramp":
-            r = min(1.0, (t - spec.start) / (spec.end - spec.start))
-            phi[idx] *= 1.0 + (spec.gain - 1.0) * r
-            psi[idx] += spec.bias * r
-        elif k == "sinusoid":
-            phi[idx] *= spec.gain + spec.amplitude * math.sin(
-                2 * math.pi * spec.frequency * t + spec.phase)
-            psi[idx] += spec.bias
+            r = np.minimum(1.0, (t - self.start) / (self.end - self.start))
+            np.multiply(phi, 1.0 + (self.gain - 1.0) * r, out=phi, where=m)
+            np.add(psi, self.bias * r, out=psi, where=m)
+        elif k == "sinusoid":  # math.sin per member: one scalar sine per spec
+            factor = np.array([[1.0 if s is None else s.gain + s.amplitude * math.sin(
+                2 * math.pi * s.frequency * t + s.phase)] for s in self.specs])
+            np.multiply(phi, factor, out=phi, where=m)
+            np.add(psi, self.bias, out=psi, where=m)
         elif k == "sign_reversal":
-            phi[idx] *= -1.0
-            psi[idx] *= -1.0
+            np.multiply(phi, -1.0, out=phi, where=m)
+            np.multiply(psi, -1.0, out=psi, where=m)
         elif k == "stuck":
-            phi[idx] = 0.0
-            psi[idx] = spec.bias
+            np.copyto(phi, 0.0, where=m)
+            np.copyto(psi, self.bias, where=m)
         elif k == "dead":
-            phi[idx] = 0.0
-            psi[idx] = 0.0
-        elif k == "intermittent":
-            if ((t - spec.start) % spec.period) < spec.duty * spec.period:
-                phi[idx] *= spec.gain
-                psi[idx] += spec.bias
+            np.copyto(phi, 0.0, where=m)
+            np.copyto(psi, 0.0, where=m)
+        else:  # pragma: no cover - FaultSpec validates the kind
+            raise ConfigError(f"unsupported fault kind {k!r}")
 
-    return update
+
+class BatchFaults:
+    """g(x, t), phi(t), psi(t) of B members at once: (gain, bias, g), each (B, nu).
+
+    The one implementation of the fault kinds; ``FaultInjector.evaluate`` is its B = 1 case.
+    Every member keeps its own ``FaultInjector`` (which validates its config and selects the
+    actuators); the specs are applied slot by slot (the k-th spec of every member), grouped by
+    kind, so that each member sees its specs in the order given.
+    """
+
+    def __init__(self, injectors: Sequence[FaultInjector]):
+        self.injectors = list(injectors)
+        first = self.injectors[0]
+        self.nu = len(first.names)
+        self.agent = first.agent
+        self.dim = first.dim
+        self.n = first.n_followers
+        b_count = len(self.injectors)
+        self._first = first.dim == 0
+        # control coefficient g_i(x, t): one call per kind present
+        self._p = np.array([inj._p for inj in self.injectors])  # (B, N)
+        offsets = [inj.config.coefficient.offset for inj in self.injectors]
+        self._offset = offsets[0] if len(set(offsets)) == 1 else np.array(offsets)[:, None]
+        kinds: dict[str, list[int]] = {}
+        for b, inj in enumerate(self.injectors):
+            kinds.setdefault(inj.config.coefficient.kind, []).append(b)
+        self._coef_groups = [(kind, np.asarray(rows)) for kind, rows in kinds.items()]
+        # fault specs: slot k holds the k-th spec of each member, one _Slot per kind
+        specs = [list(inj.config.faults) if inj.config.enabled else [] for inj in self.injectors]
+        self._slots: list[_Slot] = []
+        for k in range(max((len(s) for s in specs), default=0)):
+            by_kind: dict[str, list] = {}
+            for b, member_specs in enumerate(specs):
+                if k < len(member_specs):
+                    spec = member_specs[k]
+                    by_kind.setdefault(spec.kind, []).append(
+                        (b, spec, self.injectors[b]._select(spec)))
+            self._slots += [_Slot(kind, entries, b_count, self.nu)
+                            for kind, entries in by_kind.items()]
+
+    def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """g_i(x_i, t), (B, N), for positions/velocities (B, N, n) (or (N, n) when B = 1)."""
+        if len(self._coef_groups) == 1:
+            return coefficient(self._coef_groups[0][0], self._p, self._offset, t, position,
+                               velocity)
+        out = np.empty(self._p.shape)
+        offset = np.broadcast_to(self._offset, (len(self._p), 1))
+        for kind, rows in self._coef_groups:
+            out[rows] = coefficient(kind, self._p[rows], offset[rows], t, position[rows],
+                                    velocity[rows])
+        return out
+
+    def profiles(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """phi, psi (B, nu) at time t."""
+        phi = np.ones((len(self.injectors), self.nu))
+        psi = np.zeros((len(self.injectors), self.nu))
+        for slot in self._slots:
+            slot.apply(t, phi, psi, self._first)
+        return phi, psi
+
+    def evaluate(self, t: float, position: np.ndarray, velocity: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(gain, bias, g) per member and actuator, (B, nu) each."""
+        phi, psi = self.profiles(t)
+        g = self.coefficient(t, position, velocity)[:, self.agent]
+        return g * phi, g * psi, g
 
 
 class FaultInjector:
-    """Evaluates g, phi, psi per actuator and writes them into the model (one per simulation).
+    """Evaluates g, phi, psi per actuator for one simulation (``BatchFaults`` with B = 1).
 
     Args:
         actuator_names: names of the nu actuators in ctrl order (e.g. "arm1/tau1").
@@ -195,11 +341,10 @@ class FaultInjector:
             raise ConfigError(f"faults.coefficient.p has {len(p)} entries but the scene has "
                               f"{self.n_followers} followers")
         self._p = np.asarray(p, dtype=float)
-        self._ops = []
         if config.enabled:
             for spec in config.faults:
-                self._ops.append((_compile_spec(spec, self.dim), self._select(spec)))
-        self._nu = len(self.names)
+                self._select(spec)  # unknown actuators fail here
+        self._batch = BatchFaults([self])
 
     def _select(self, spec: FaultSpec) -> np.ndarray:
         chosen = np.zeros(len(self.names), dtype=bool)
@@ -216,32 +361,15 @@ class FaultInjector:
 
     def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """g_i(x_i, t) per follower, shape (N,)."""
-        kind = self.config.coefficient.kind
-        if kind == "none":
-            return np.ones(self.n_followers)
-        if kind == "constant":
-            return self._p.copy()
-        if kind == "paper_arms":
-            return self._p * (math.cos(t) + self.config.coefficient.offset)
-        r2 = np.sum(position * position, axis=-1) + np.sum(velocity * velocity, axis=-1)
-        if kind == "paper_agents":
-            return self._p * np.cos(r2)
-        return self._p * (np.cos(r2) + self.config.coefficient.offset)  # shifted_agents
+        return self._batch.coefficient(t, position, velocity)[0]
 
     def evaluate(self, t: float, position: np.ndarray, velocity: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (gain, bias, g) per actuator at time t for follower states (N, n)."""
-        phi = np.ones(self._nu)
-        psi = np.zeros(self._nu)
-        for update, idx in self._ops:
-            update(t, phi, psi, idx)
-        g = self.coefficient(t, position, velocity)[self.agent]
-        return g * phi, g * psi, g
+        gain, bias, g = self._batch.evaluate(t, position, velocity)
+        return gain[0], bias[0], g[0]
 
     def is_faulty(self, t: float) -> np.ndarray:
         """(nu,) True where some fault spec is active at t (for highlighting in viewers)."""
-        phi = np.ones(self._nu)
-        psi = np.zeros(self._nu)
-        for update, idx in self._ops:
-            update(t, phi, psi, idx)
-        return (phi != 1.0) | (psi != 0.0)
+        phi, psi = self._batch.profiles(t)
+        return (phi[0] != 1.0) | (psi[0] != 0.0)

@@ -14,6 +14,7 @@ The terms are held over the step (zero-order hold), like ctrl.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -23,12 +24,16 @@ from ftf_mj.errors import ConfigError
 
 
 def regressor_agents(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-    """f_i(x_i), shape (..., N, r=2, n=2), rows = parameters, columns = dimensions."""
+    """f_i(x_i), shape (..., N, r=2, n=2), rows = parameters, columns = dimensions.
+
+    Example A's known f_i(x_i) = [[-sin x^1_{i,1}, x^2_{i,2}], [x^1_{i,2}, -x^2_{i,1}]]; the
+    drift is f_i^T theta_i (the formation controller's regressor).
+    """
     f = np.empty(position.shape[:-1] + (2, 2))
-    f[..., 0, 0] = -np.sin(position[..., 0])
+    np.negative(np.sin(position[..., 0]), out=f[..., 0, 0])
     f[..., 0, 1] = velocity[..., 1]
     f[..., 1, 0] = velocity[..., 0]
-    f[..., 1, 1] = -position[..., 1]
+    np.negative(position[..., 1], out=f[..., 1, 1])
     return f
 
 
@@ -47,7 +52,9 @@ class AgentsPlant:
         object.__setattr__(self, "theta", tuple(tuple(float(v) for v in r) for r in self.theta))
         object.__setattr__(self, "offsets", tuple(tuple(float(v) for v in r)
                                                   for r in self.offsets))
-        object.__setattr__(self, "_theta", np.asarray(self.theta, dtype=float))
+        theta = np.asarray(self.theta, dtype=float)
+        object.__setattr__(self, "_theta1", theta[:, 0].copy())  # theta_{i,1}, (N,)
+        object.__setattr__(self, "_theta2", theta[:, 1].copy())  # theta_{i,2}
         if len(self.theta) != len(self.offsets):
             raise ConfigError(f"AgentsPlant.theta has {len(self.theta)} rows but offsets has "
                               f"{len(self.offsets)}: one per follower")
@@ -59,15 +66,18 @@ class AgentsPlant:
     def force(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """(..., N, 2) generalised force on the slides."""
         out = np.zeros(position.shape)
+        p1, p2 = position[..., 0], position[..., 1]
+        v1, v2 = velocity[..., 0], velocity[..., 1]
+        f1, f2 = out[..., 0], out[..., 1]
         if self.drift:  # f^T theta written out (the einsum of regressor_agents, 3x cheaper)
-            th = self._theta
-            out[..., 0] = -np.sin(position[..., 0]) * th[:, 0] + velocity[..., 0] * th[:, 1]
-            out[..., 1] = velocity[..., 1] * th[:, 0] - position[..., 1] * th[:, 1]
+            th1, th2 = self._theta1, self._theta2
+            f1 = -np.sin(p1) * th1 + v1 * th2
+            f2 = v2 * th1 - p2 * th2
         if self.disturbance:
-            out[..., 0] += 0.1 * np.sin(position[..., 0] + position[..., 1]) - 0.3 * math.cos(
-                0.3 * t)
-            out[..., 1] += 0.2 * np.cos(velocity[..., 0] * velocity[..., 1]) + 0.5 * math.sin(
-                0.5 * t)
+            f1 = f1 + (0.1 * np.sin(p1 + p2) - 0.3 * math.cos(0.3 * t))
+            f2 = f2 + (0.2 * np.cos(v1 * v2) + 0.5 * math.sin(0.5 * t))
+        out[..., 0] = f1
+        out[..., 1] = f2
         return out
 
 
@@ -89,17 +99,27 @@ class ArmsPlant:
         if len(self.scale) != 2 or not all(v > 0 and math.isfinite(v) for v in self.scale):
             raise ConfigError(f"ArmsPlant.scale (v1, v2) must be two positive numbers, got "
                               f"{self.scale!r}")
+        object.__setattr__(self, "_viscous_t", np.asarray(self.friction_viscous, float).T.copy())
+        object.__setattr__(self, "_coulomb_t", np.asarray(self.friction_coulomb, float).T.copy())
 
     def force(self, t: float, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """(..., N, 2) joint torques -F(q') + d(t)."""
         out = np.zeros(q.shape)
         if self.friction:
-            fv = np.asarray(self.friction_viscous)
-            fc = np.asarray(self.friction_coulomb)
-            out -= np.tanh(qdot) @ fv.T + np.sign(qdot) @ fc.T
+            out -= np.tanh(qdot) @ self._viscous_t + np.sign(qdot) @ self._coulomb_t
         if self.disturbance:
-            i = np.arange(1, q.shape[-2] + 1, dtype=float)
-            w1, w2 = math.pi * t / (10 * i), math.pi * t / (20 * i)
+            ten_i, twenty_i = _periods(q.shape[-2])
+            w1, w2 = math.pi * t / ten_i, math.pi * t / twenty_i
             out[..., 0] += 0.2 * np.sin(w1) + 0.4 * np.sin(w2)
             out[..., 1] += 0.4 * np.cos(w1) + 0.8 * np.cos(w2)
         return out
+
+
+@functools.lru_cache(maxsize=8)
+def _periods(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(10 i, 20 i) for i = 1..N, the divisors of pi t in d_i(t) (read-only, shared)."""
+    i = np.arange(1, n + 1, dtype=float)
+    out = (10 * i, 20 * i)
+    for a in out:
+        a.flags.writeable = False
+    return out

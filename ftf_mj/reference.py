@@ -58,28 +58,36 @@ class Leader:
     def initial_state(self) -> np.ndarray:
         return np.array([self.config.position0, self.config.velocity0], dtype=float)
 
-    def _accel(self, t: float, p1: float, p2: float, v1: float, v2: float) -> tuple[float, float]:
+    def _input(self, t: float) -> tuple[float, float]:
+        """u_0(t) = a (sin t, cos t)."""
         a = self.config.input_amplitude
-        return (0.1 * math.cos(0.1 * p1 + v2) + a * math.sin(t),
-                0.2 * math.sin(p2 + 0.2 * v1) + a * math.cos(t))
+        return a * math.sin(t), a * math.cos(t)
+
+    @staticmethod
+    def _accel(u: tuple[float, float], p1: float, p2: float, v1: float, v2: float
+               ) -> tuple[float, float]:
+        """o_0 for the input u = u_0(t)."""
+        return (0.1 * math.cos(0.1 * p1 + v2) + u[0], 0.2 * math.sin(p2 + 0.2 * v1) + u[1])
 
     def acceleration(self, t: float, s: np.ndarray) -> np.ndarray:
-        return np.array(self._accel(t, s[0, 0], s[0, 1], s[1, 0], s[1, 1]))
+        return np.array(self._accel(self._input(t), s[0, 0], s[0, 1], s[1, 0], s[1, 1]))
 
     def output(self, t: float, s: np.ndarray) -> np.ndarray:
         return s
 
     def step(self, t: float, s: np.ndarray, dt: float) -> np.ndarray:
         """Classical RK4 on (position, velocity), scalar arithmetic (it runs every step)."""
-        p1, p2, v1, v2 = float(s[0, 0]), float(s[0, 1]), float(s[1, 0]), float(s[1, 1])
+        (p1, p2), (v1, v2) = s.tolist()
         f = self._accel
         h = dt / 2
-        a1 = f(t, p1, p2, v1, v2)
-        a2 = f(t + h, p1 + h * v1, p2 + h * v2, v1 + h * a1[0], v2 + h * a1[1])
+        u_mid = self._input(t + h)  # the two middle stages share it
+        a1 = f(self._input(t), p1, p2, v1, v2)
+        a2 = f(u_mid, p1 + h * v1, p2 + h * v2, v1 + h * a1[0], v2 + h * a1[1])
         w1, w2 = v1 + h * a1[0], v2 + h * a1[1]
-        a3 = f(t + h, p1 + h * w1, p2 + h * w2, v1 + h * a2[0], v2 + h * a2[1])
+        a3 = f(u_mid, p1 + h * w1, p2 + h * w2, v1 + h * a2[0], v2 + h * a2[1])
         u1, u2 = v1 + h * a2[0], v2 + h * a2[1]
-        a4 = f(t + dt, p1 + dt * u1, p2 + dt * u2, v1 + dt * a3[0], v2 + dt * a3[1])
+        a4 = f(self._input(t + dt), p1 + dt * u1, p2 + dt * u2, v1 + dt * a3[0],
+               v2 + dt * a3[1])
         y1, y2 = v1 + dt * a3[0], v2 + dt * a3[1]
         return np.array([
             [p1 + dt / 6 * (v1 + 2 * w1 + 2 * u1 + y1), p2 + dt / 6 * (v2 + 2 * w2 + 2 * u2 + y2)],

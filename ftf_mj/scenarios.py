@@ -111,15 +111,19 @@ def manipulators() -> Scenario:
         kind="manipulators",
         description="Example B: six Table I arms track the circle in task space under the "
                     "paper's faults, friction, disturbances and signed coefficients",
-        sim=SimConfig(duration=30.0, dt=1e-4, integrator="RK4", record_every=20),
+        # dt = 2e-4: explicit Euler on the adaptive states needs dt <= 2e-4 (ERRATA; measured)
+        sim=SimConfig(duration=30.0, dt=2e-4, integrator="RK4", record_every=10),
         graph=GraphConfig(preset="default"),
         faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_arms", offset=1.2),
                            faults=(FaultSpec(kind="paper"),)),
         plant=ArmsPlant(),
         reference=CircleConfig(),
         estimator=MANIPULATORS_ESTIMATOR,
-        gains=TaskSpaceGains(nussbaum="kappa2_cos"),
-        initial=ArmsInitial(),
+        gains=TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0, lambda_a=1.0,
+                             gamma_eps=1.0, k_kappa=2.0, delta0=0.05, delta_decay=0.1,
+                             nussbaum="kappa2_cos", nussbaum_scale=1.0, kappa0=0.0),
+        initial=ArmsInitial(start_offset=(0.05, -0.05), elbow=-1.0, theta_hat_scale=0.8,
+                            a_hat_scale=0.9, chi="tip"),
         arms=TABLE_I,
     )
 

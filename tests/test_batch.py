@@ -10,15 +10,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import short
 
 from ftf_mj.config import CoefficientSpec, FaultSpec
 from ftf_mj.errors import ConfigError
-from ftf_mj.faults import COEFFICIENT_KINDS, FAULT_KINDS, FaultConfig, FaultInjector
-from ftf_mj.sim.batch import (BatchFaults, BatchSimulation, batch_rollout, check_batchable,
-                              controller_key)
+from ftf_mj.faults import COEFFICIENT_KINDS, FAULT_KINDS, BatchFaults, FaultConfig, FaultInjector
+from ftf_mj.sim.batch import BatchSimulation, batch_rollout, check_batchable, controller_key
 from ftf_mj.sim.loop import Simulation, rollout
-
-from conftest import short
 
 DT = "sim.dt=5e-4"  # coarse step: short tests, and the paper's laws may diverge (all the better)
 

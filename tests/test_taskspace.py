@@ -167,8 +167,8 @@ def test_non_neighbour_perturbation_leaves_agent_unchanged(rng):
     tau, dst, _ = ctrl(obs, st)
     others = [0, 3, 4, 5]
     st2 = {k: v.copy() for k, v in st.items()}
-    for k in st2:
-        st2[k][others] += rng.normal(0.0, 0.1, st2[k][others].shape)
+    for v in st2.values():
+        v[others] += rng.normal(0.0, 0.1, v[others].shape)
     q2 = obs.q.copy()
     q2[others] += 0.1
     qd2 = obs.qdot.copy()
@@ -215,7 +215,7 @@ def test_singular_approximate_jacobian_raises(rng):
 
 def test_check_gains_conditions():
     assert check_gains(GAINS) == []
-    for bad in (dict(alpha_x=0.75), dict(alpha_x=0.5), dict(k_s=1.0), dict(k_s=0.5)):
+    for bad in ({"alpha_x": 0.75}, {"alpha_x": 0.5}, {"k_s": 1.0}, {"k_s": 0.5}):
         gains = TaskSpaceGains(**{**GAINS.__dict__, **bad})
         with pytest.raises(ConfigError, match="alpha_x|K_s"):
             check_gains(gains)
@@ -248,10 +248,10 @@ def test_nussbaum_divergence_propagates(rng):
 # closed loop on a numpy plant: M q'' + C q' + G + F = g_i(t) tau_a + d_i (Section V-B)
 
 
-def _rollout(faults: np.ndarray, duration=2.5, dt=2e-4):
+def _rollout(faults: np.ndarray, duration=2.0, dt=2e-4):
     """Arms 1 and 2 of Table I (p = -0.1 and +0.2: opposite, unknown control signs), graph
     0 -> 1 -> 2, a batch of two runs with faults off / on. The fault schedule is the paper's
-    compressed in time (phase 1 from t = 1 s, phase 2 from t = 1.75 s) to keep the test short.
+    compressed in time (phase 1 from t = 0.8 s, phase 2 from t = 1.4 s) to keep the test short.
     Plant: RK4 with the input held over the step; controller: explicit Euler. Returns the
     tracking error norm (B, steps, 2) and the largest |kappa|, |tau| seen."""
     n = 2
@@ -285,8 +285,25 @@ def _rollout(faults: np.ndarray, duration=2.5, dt=2e-4):
         return Observation(t=t, position=x, velocity=xdot, leader=leader, pinning=pin, q=q,
                            qdot=qd), xd
 
+    th = [theta[:, k] for k in range(5)]
+
+    def qdd(q, v, torque):
+        """dyn.joint_acceleration written out (4 calls per step dominate the test's time)."""
+        c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
+        g1, g2 = 9.81 * np.cos(q[..., 0]), 9.81 * np.cos(q[..., 0] + q[..., 1])
+        m11, m12 = th[0] + th[1] + 2 * th[2] * c2, th[1] + th[2] * c2
+        h = th[2] * s2
+        w1, w2 = v[..., 0], v[..., 1]
+        b1 = torque[..., 0] + h * (2 * w1 + w2) * w2 - th[3] * g1 - th[4] * g2
+        b2 = torque[..., 1] - h * w1 * w1 - th[4] * g2
+        det = m11 * th[1] - m12 * m12
+        return np.stack([th[1] * b1 - m12 * b2, m11 * b2 - m12 * b1], -1) / det[..., None]
+
+    probe = np.random.default_rng(0).normal(size=(3, batch, n, 2))
+    np.testing.assert_allclose(qdd(*probe), dyn.joint_acceleration(*probe, theta), rtol=1e-12,
+                               atol=1e-12)
     st = ctrl.initial_state(observe(0.0)[0])
-    steps = int(round(duration / dt))
+    steps = round(duration / dt)
     err = np.empty((batch, steps, n))
     kmax = tmax = 0.0
     i = np.arange(1, n + 1)
@@ -295,9 +312,9 @@ def _rollout(faults: np.ndarray, duration=2.5, dt=2e-4):
         obs, xd = observe(t)
         tau, dst, _ = ctrl(obs, st)
         err[:, k] = np.linalg.norm(obs.position - xd, axis=-1)
-        if t < 1.0:
+        if t < 0.8:
             phi, psi = 1.0, np.zeros(2)
-        elif t < 1.75:
+        elif t < 1.4:
             phi, psi = 0.2 * np.sin(t) + 0.4, np.array([2.0, 2.0 * np.cos(t)])
         else:
             phi, psi = 0.3 * np.cos(t) + 0.6, np.array([np.sin(0.1 * t), 3.0])
@@ -309,14 +326,11 @@ def _rollout(faults: np.ndarray, duration=2.5, dt=2e-4):
                         -1)
         ext = coef * (phi * tau + psi) + dist - dyn.friction(qd)
         q0, v0 = q, qd
-        k1q, k1v = v0, dyn.joint_acceleration(q0, v0, ext, theta)
-        k2q, k2v = v0 + 0.5 * dt * k1v, dyn.joint_acceleration(q0 + 0.5 * dt * k1q,
-                                                               v0 + 0.5 * dt * k1v, ext, theta)
-        k3q, k3v = v0 + 0.5 * dt * k2v, dyn.joint_acceleration(q0 + 0.5 * dt * k2q,
-                                                               v0 + 0.5 * dt * k2v, ext, theta)
-        k4q, k4v = v0 + dt * k3v, dyn.joint_acceleration(q0 + dt * k3q, v0 + dt * k3v, ext,
-                                                         theta)
-        q = q0 + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        k1v = qdd(q0, v0, ext)
+        k2v = qdd(q0 + 0.5 * dt * v0, v0 + 0.5 * dt * k1v, ext)
+        k3v = qdd(q0 + 0.5 * dt * (v0 + 0.5 * dt * k1v), v0 + 0.5 * dt * k2v, ext)
+        k4v = qdd(q0 + dt * (v0 + 0.5 * dt * k2v), v0 + dt * k3v, ext)
+        q = q0 + dt * v0 + dt * dt / 6 * (k1v + k2v + k3v)  # RK4, position stages folded in
         qd = v0 + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
         for key in st:
             st[key] = st[key] + dt * dst[key]
@@ -328,11 +342,11 @@ def _rollout(faults: np.ndarray, duration=2.5, dt=2e-4):
 
 def test_closed_loop_tracks_with_unknown_signs_faults_off_and_on():
     dt = 2e-4
-    err, kmax, tmax, st = _rollout(np.array([False, True]), duration=2.5, dt=dt)
+    err, kmax, tmax, st = _rollout(np.array([False, True]), duration=2.0, dt=dt)
     start = err[:, 0]  # ~0.07 m: the tips start 5 cm off the circle in x and y
     last = np.sqrt((err[:, -int(0.5 / dt):] ** 2).mean(axis=1))  # RMS over the last 0.5 s
     assert np.all(start > 0.06)
-    # the error shrinks by at least a factor 3 in 2.5 s, faults off and on (measured: ~10x)
+    # the error shrinks by at least a factor 3 in 2 s, faults off and on (measured: 4-8x)
     assert np.all(last < start / 3), (start, last)
     # the Nussbaum gains found opposite signs: N(kappa) < 0 for arm 1 (p < 0), > 0 for arm 2
     nu = st["kappa"] ** 2 * np.cos(st["kappa"])

@@ -54,7 +54,9 @@ class LeaderEstimator:
     """Estimator of the leader state (x_{0,1}, ..., x_{0,m}) for all N followers at once.
 
     Stateless: ``initial_state`` builds the state, ``derivative`` maps (state, leader) to its
-    time derivative. Arrays carry any leading batch axes in front of the agent axis N.
+    time derivative. Arrays carry any leading batch axes in front of the agent axis N; so may
+    the graph (a stack of G graphs, ``adjacency`` (G, N, N) and ``pinning`` (G, N), for a batch
+    of G simulations with different graphs).
     """
 
     def __init__(self, graph: CommGraph, gains: EstimatorGains, order: int, dim: int):
@@ -68,17 +70,26 @@ class LeaderEstimator:
                               f"m = {order} needs one per state (kappa_1..kappa_m)")
         self.graph = graph
         self.gains = gains
-        self.order = int(order)
-        self.dim = int(dim)
-        n = graph.n_followers
-        self._A = np.asarray(graph.adjacency)
-        self._degree = self._A.sum(axis=1)[:, None]  # (N, 1): d_ii
-        self._pinning = np.asarray(graph.pinning)[:, None]  # (N, 1): a_i0
+        self.order = m = int(order)
+        self.dim = d = int(dim)
+        self._shape = (graph.n_followers, m, d)
+        self._A = np.asarray(graph.adjacency, dtype=float)  # (..., N, N): a_ij
+        self._degree = self._A.sum(axis=-1)[..., None]  # (..., N, 1): d_ii
+        self._pinning = np.asarray(graph.pinning, dtype=float)[..., None]  # (..., N, 1): a_i0
         self._pinned = self._pinning > 0
-        self._kappa = np.asarray(gains.kappa)[:, None]  # (m, 1)
-        # exponent per order: gamma for k < m, beta for k = m, as (E0) and (Ea) print
-        self._exponent = np.array([gains.gamma] * (order - 1) + [gains.beta])[:, None]
-        self._shape = (n, self.order, self.dim)
+        self._graph_batch = self._A.shape[:-2]
+        # One call works on m + 2 blocks of shape (..., N, n): own = [xhat_1 .. xhat_m, eta, xi]
+        # against target = [x_{0,1} .. x_{0,m}, rho, x_{0,m}]. The first m + 1 blocks are
+        # consensus errors (e_{i,k}, e^eta_i), the last is the error x_{0,m} - xi_i of (Fa),
+        # (Fb), which has no neighbour terms and leader weight 1 instead of a_i0. The block
+        # axis leads, so that a block is one contiguous piece, and the per-block constants are
+        # expanded to the full shape once per batch shape (``_constants``): numpy is about 3x
+        # slower on strided or broadcast operands than on equal-shaped contiguous ones.
+        self._blocks = m + 1  # consensus blocks
+        # exponent per block: gamma for k < m, beta for k = m, as (E0) and (Ea) print; alpha
+        # for (Eb). The 1/2 of (Fa) stays a square root (what ``x ** 0.5`` computes).
+        self._exponent = [gains.gamma] * (m - 1) + [gains.beta, gains.alpha]
+        self._cache: dict[tuple[int, ...], dict[str, np.ndarray]] = {}
 
     @property
     def n_followers(self) -> int:
@@ -107,15 +118,51 @@ class LeaderEstimator:
         zeros = np.zeros(batch + (n, d))
         return {"xhat": xhat, "eta": zeros.copy(), "xi": zeros.copy(), "rho": zeros.copy()}
 
-    def _disagreement(self, own: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """sum_j a_ij (own_j - own_i) + a_i0 (target_i - own_i); own, target (..., N, X).
+    def _inputs(self, state: State, leader: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(xhat, eta, xi, rho, leader) as float arrays with one common batch shape."""
+        xhat = np.asarray(state["xhat"], dtype=float)
+        eta = np.asarray(state["eta"], dtype=float)
+        xi = np.asarray(state["xi"], dtype=float)
+        rho = np.asarray(state["rho"], dtype=float)
+        leader = np.asarray(leader, dtype=float)
+        n, m, d = self._shape
+        if xhat.shape[-3:] != self._shape or leader.shape[-3:] != self._shape:
+            raise ConfigError(f"estimator expects xhat and leader of shape (..., {n}, {m}, {d}),"
+                              f" got {xhat.shape} and {leader.shape}")
+        batch = xhat.shape[:-3]
+        rows = batch + (n, d)
+        if (leader.shape == xhat.shape and eta.shape == rows and xi.shape == rows
+                and rho.shape == rows and (not self._graph_batch or self._graph_batch == batch)):
+            return xhat, eta, xi, rho, leader
+        batch = np.broadcast_shapes(batch, leader.shape[:-3], eta.shape[:-2], xi.shape[:-2],
+                                    rho.shape[:-2], self._graph_batch)
+        return (np.broadcast_to(xhat, batch + self._shape),
+                *(np.broadcast_to(v, batch + (n, d)) for v in (eta, xi, rho)),
+                np.broadcast_to(leader, batch + self._shape))
 
-        ``target`` enters only through rows with a_i0 > 0 (masked, never multiplied by 0, so a
-        NaN in an unpinned leader row cannot leak).
-        """
-        local = self._A @ own - self._degree * own
-        leader_term = np.where(self._pinned, self._pinning * (target - own), 0.0)
-        return local + leader_term
+    def _constants(self, batch: tuple[int, ...]) -> dict[str, np.ndarray]:
+        """Gains and graph weights expanded to the block shapes of a call with these batch
+        axes (built on first use, then reused: they depend on nothing else)."""
+        const = self._cache.get(batch)
+        if const is not None:
+            return const
+        g, m, c = self.gains, self.order, self._blocks
+        rows = batch + (self.graph.n_followers, self.dim)  # (..., N, n)
+        pinning = np.broadcast_to(self._pinning, rows)
+        ndim = len(batch)
+        const = {
+            "axes": (ndim + 1, *range(ndim + 1), ndim + 2),  # (..., N, m, n) -> (m, ..., N, n)
+            "inverse": (*range(1, ndim + 2), 0, ndim + 2),  # and back
+            "pinned": np.broadcast_to(self._pinned, (m + 2,) + rows).copy(),
+            "weight": np.stack([pinning] * c + [np.ones(rows)]),  # a_i0, and 1 for (Fa)/(Fb)
+            "degree": np.stack([np.broadcast_to(self._degree, rows)] * c),
+            "exponent": np.stack([np.full(rows, a) for a in self._exponent]),
+            "kappa": np.stack([np.full(rows, k) for k in g.kappa]),  # kappa_k
+            "kappa_xi": g.kappa_xi * pinning,  # kappa_xi a_i0 of (Fa)
+            "kappa_rho": g.kappa_rho * pinning,  # kappa_rho a_i0 of (Fb)
+        }
+        self._cache[batch] = const
+        return const
 
     def derivative(self, state: State, leader: np.ndarray) -> State:
         """Time derivative of every state entry (same keys and shapes as ``state``).
@@ -124,28 +171,36 @@ class LeaderEstimator:
         with a_i0 = 0 are ignored). ``dstate["xhat"]`` is also the derivative of the local
         reference, which the controllers reuse.
         """
-        g = self.gains
-        xhat, eta, xi, rho = (np.asarray(state[k], dtype=float) for k in STATE_KEYS)
-        leader = np.asarray(leader, dtype=float)
-        n, m, d = self._shape
-        if xhat.shape[-3:] != self._shape or leader.shape[-3:] != self._shape:
-            raise ConfigError(f"estimator expects xhat and leader of shape (..., {n}, {m}, {d}),"
-                              f" got {xhat.shape} and {leader.shape}")
-        batch = np.broadcast_shapes(xhat.shape[:-3], leader.shape[:-3])
-        xhat = np.broadcast_to(xhat, batch + self._shape)
-        leader = np.broadcast_to(leader, batch + self._shape)
-        # consensus errors of all orders at once: flatten (m, n) -> m*n columns for A @ x
-        e_x = self._disagreement(xhat.reshape(batch + (n, m * d)),
-                                 leader.reshape(batch + (n, m * d))).reshape(batch + self._shape)
-        drive = np.concatenate([xhat[..., 1:, :], eta[..., None, :]], axis=-2)
-        dxhat = drive + self._kappa * sig(e_x, self._exponent)  # (E0), (Ea)
-        e_eta = self._disagreement(eta, rho)
-        deta = g.kappa_eta * (sig(e_eta, g.alpha) + sgn(e_eta))  # (Eb)
-        leader_m = leader[..., m - 1, :]
-        err = np.where(self._pinned, leader_m - xi, 0.0)
-        drho = g.kappa_rho * self._pinning * sgn(err)  # (Fb)
-        dxi = rho + g.kappa_xi * self._pinning * sig(err, 0.5)  # (Fa)
-        return {"xhat": dxhat, "eta": deta, "xi": dxi, "rho": drho}
+        xhat, eta, xi, rho, leader = self._inputs(state, leader)
+        const = self._constants(xhat.shape[:-3])
+        m, c = self.order, self._blocks
+        axes = const["axes"]
+        by_order = leader.transpose(axes)  # (m, ..., N, n): x_{0,k}
+        own = np.concatenate((xhat.transpose(axes), eta[None], xi[None]))
+        target = np.concatenate((by_order, rho[None], by_order[m - 1:]))
+        # leader terms a_i0 (target_i - own_i), only in rows with a_i0 > 0 (masked, never
+        # multiplied by 0, so a NaN in an unpinned leader row cannot leak)
+        e = np.zeros(own.shape)
+        np.multiply(const["weight"], target - own, out=e, where=const["pinned"])
+        # + sum_j a_ij (own_j - own_i): e_{i,k} and e^eta_i
+        mine = own[:c]
+        local = self._A @ mine
+        local -= const["degree"] * mine
+        e[:c] += local
+        # sig^a(e) = sgn(e) |e|^a of every block at once (a: gamma, beta, alpha, 1/2)
+        sign = np.sign(e)
+        magnitude = np.abs(e)
+        power = np.empty(e.shape)
+        np.power(magnitude[:c], const["exponent"], out=power[:c])
+        np.sqrt(magnitude[c], out=power[c])
+        s = sign * power
+        # (E0), (Ea): xhat_{i,k}' = xhat_{i,k+1} (eta_i for k = m) + kappa_k sig(e_{i,k})
+        dxhat = own[1:c] + const["kappa"] * s[:m]
+        deta = self.gains.kappa_eta * (s[m] + sign[m])  # (Eb)
+        drho = const["kappa_rho"] * sign[c]  # (Fb)
+        dxi = rho + const["kappa_xi"] * s[c]  # (Fa)
+        return {"xhat": dxhat.transpose(const["inverse"]).copy(), "eta": deta, "xi": dxi,
+                "rho": drho}
 
 
 __all__ = ["LeaderEstimator", "sig", "sgn", "STATE_KEYS"]

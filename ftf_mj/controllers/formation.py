@@ -29,6 +29,7 @@ Symbols (paper -> code):
     eps_hat_i       state["eps_hat"] (..., N, n)     estimate of eps_i 1_n (bound of D_i)
     theta_hat_i     state["theta_hat"] (..., N, r)   estimate of theta_i
     f_i             regressor(position, velocity)    (..., N, r, n), drift f_i^T theta_i
+                                                     (Example A: ftf_mj.plant.regressor_agents)
     N(kappa)        signals["nussbaum"]              ``ftf_mj.controllers.nussbaum``
 """
 
@@ -40,24 +41,12 @@ import numpy as np
 
 from ftf_mj.config import EstimatorGains, FormationGains
 from ftf_mj.controllers.base import Observation, State
-from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator
+from ftf_mj.controllers.estimator import LeaderEstimator
 from ftf_mj.controllers.nussbaum import get_nussbaum
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
 
 Regressor = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-
-def example_a_regressor(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-    """Example A's known f_i(x_i) = [[-sin x^1_{i,1}, x^2_{i,2}], [x^1_{i,2}, -x^2_{i,1}]].
-
-    position, velocity: (..., N, 2) -> (..., N, r = 2, n = 2); the drift is f_i^T theta_i.
-    """
-    p1, p2 = position[..., 0], position[..., 1]
-    v1, v2 = velocity[..., 0], velocity[..., 1]
-    row1 = np.stack([-np.sin(p1), v2], axis=-1)
-    row2 = np.stack([v1, -p2], axis=-1)
-    return np.stack([row1, row2], axis=-2)
 
 
 class FormationController:
@@ -114,19 +103,18 @@ class FormationController:
         g = self.gains
         y = np.asarray(obs.position, dtype=float)
         v = np.asarray(obs.velocity, dtype=float)
-        dstate = self.estimator.derivative({k: state[k] for k in STATE_KEYS}, obs.leader)
+        dstate = self.estimator.derivative(state, obs.leader)
         xhat, dxhat = state["xhat"], dstate["xhat"]
         kappa, eps_hat, theta_hat = state["kappa"], state["eps_hat"], state["theta_hat"]
 
         z1 = y - xhat[..., 0, :] - self.offsets  # (S1)
-        z2 = v - xhat[..., 1, :]
-        z2_tilde = z2 + g.k1 * z1  # (S2): z~_2 = z_2 - z*_2, z*_2 = -k1 z~_1
+        z2_tilde = (v - xhat[..., 1, :]) + g.k1 * z1  # (S2): z~_2 = z_2 - z*_2, z*_2 = -k1 z~_1
         dz2_star = -g.k1 * (v - dxhat[..., 0, :])  # (S4), local information only
         f = self.regressor(y, v)  # (..., N, r, n)
-        delta = g.delta0 * np.exp(-g.delta_decay * obs.t)
+        delta = g.delta0 if g.delta_decay == 0 else g.delta0 * np.exp(-g.delta_decay * obs.t)
         z_delta = z2_tilde / np.sqrt(z2_tilde ** 2 + delta ** 2)  # (S13)
-        u_bar = (g.k2 * z2_tilde + z1 - dz2_star + np.einsum("...rn,...r->...n", f, theta_hat)
-                 + z_delta * eps_hat)  # (S12)
+        drift = (f * theta_hat[..., :, None]).sum(axis=-2)  # f^T theta_hat
+        u_bar = g.k2 * z2_tilde + z1 - dz2_star + drift + z_delta * eps_hat  # (S12)
         if g.feedforward:  # deviation: local reference acceleration, see the module docstring
             u_bar = u_bar - dxhat[..., 1, :]
         try:
@@ -134,15 +122,15 @@ class FormationController:
         except Divergence as exc:
             raise exc.at(obs.t) from None
         u = nussbaum[..., None] * u_bar
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             agent = int(np.argwhere(~np.isfinite(u))[0][-2]) + 1
             raise Divergence("commanded input u = N(kappa) u_bar is not finite", t=obs.t,
                              agent=agent, quantity="u")
         dstate["eps_hat"] = g.gamma_eps * z_delta * z2_tilde  # (S13)
-        dstate["kappa"] = g.k_kappa * np.sum(z2_tilde * u_bar, axis=-1)  # (S14)
-        dstate["theta_hat"] = g.gamma_theta * np.einsum("...rn,...n->...r", f, z2_tilde)  # (S14)
+        dstate["kappa"] = g.k_kappa * (z2_tilde * u_bar).sum(axis=-1)  # (S14)
+        dstate["theta_hat"] = g.gamma_theta * (f * z2_tilde[..., None, :]).sum(axis=-1)  # (S14)
         signals = {"nussbaum": nussbaum, "z1": z1, "z2_tilde": z2_tilde, "u_bar": u_bar}
         return u, dstate, signals
 
 
-__all__ = ["FormationController", "example_a_regressor"]
+__all__ = ["FormationController"]

@@ -63,6 +63,8 @@ class NussbaumFunction:
         For an (..., N) array the error names the first offending agent (1-based).
         """
         kappa = np.asarray(kappa, dtype=float)
+        if kappa.size and np.abs(kappa).max() <= self.kappa_max:  # False for NaN too
+            return kappa
         bad = ~(np.abs(kappa) <= self.kappa_max)  # also catches NaN
         if np.any(bad):
             where = np.argwhere(bad)[0] if kappa.ndim else ()
@@ -76,7 +78,8 @@ class NussbaumFunction:
     def __call__(self, kappa: np.ndarray) -> np.ndarray:
         """N(kappa), elementwise; raises Divergence beyond kappa_max."""
         kappa = self.check(kappa)
-        return self.scale * self.core(kappa) + self.offset
+        core = self.core(kappa)
+        return (core if self.scale == 1.0 else self.scale * core) + self.offset  # 1 x = x
 
     def derivative(self, kappa: np.ndarray) -> np.ndarray:
         """dN/dkappa, elementwise; raises Divergence beyond kappa_max."""

@@ -152,11 +152,13 @@ class TaskSpaceController:
         """State at t = 0; batch axes are taken from ``obs.position`` (..., N, 2)."""
         x = np.asarray(obs.position, dtype=float)
         batch = x.shape[:-2]
+        # Built from the unbatched zero state and broadcast here: passing a (..., N, 2, 2) xhat0
+        # to LeaderEstimator.initial_state is ambiguous when N == 2 (it reads as (..., N, n)).
+        state = {k: np.broadcast_to(v, batch + v.shape).copy()
+                 for k, v in self.estimator.initial_state().items()}
         if self.estimate_from_tip:
-            xhat0 = np.stack([x, np.asarray(obs.velocity, dtype=float)], axis=-2)
-        else:
-            xhat0 = np.zeros(batch + (self.n, 2, 2))
-        state = self.estimator.initial_state(xhat0)
+            state["xhat"][..., 0, :] = x
+            state["xhat"][..., 1, :] = obs.velocity
         state["int_sx"] = np.zeros(batch + (self.n, 2))
         state["kappa"] = np.broadcast_to(self.kappa0, batch + (self.n,)).copy()
         state["eps_hat"] = np.broadcast_to(self.eps_hat0, batch + (self.n, 2)).copy()

@@ -30,23 +30,22 @@ per controller group   ``controller``, ``estimator``, ``gains``, ``initial``, ``
                        different values make separate groups inside the same physics batch
 =====================  ===================================================================
 
-Graphs: ``LeaderEstimator`` keeps the adjacency as an (N, N) matrix. A controller group whose
-members have different graphs gets its estimator's graph arrays stacked to (G, N, N)
-(``stack_estimator_graphs``), which the estimator's ``A @ x`` and broadcasting then handle per
-member; a controller without a ``LeaderEstimator`` is split into one group per graph instead.
+Graphs: ``LeaderEstimator`` takes graph arrays with leading axes. A controller group whose
+members have different graphs is built with a ``GraphStack`` of them ((G, N, N) adjacency,
+(G, N) pinning), which the estimator's ``A @ x`` and broadcasting then handle per member; a
+controller without a ``LeaderEstimator`` is split into one group per graph instead.
 
 Exactness: elementwise numpy arithmetic gives the same bits on (N, ...) and (B, N, ...)
-arrays, and ``Batch`` is bit-identical to ``mj_step`` per simulation. The fault profiles of
-``ftf_mj.faults`` are vectorised across members here (``BatchFaults``) with the same
-floating-point operations in the same order (scalar ``math`` functions stay scalar); the arm
-tips are read from the same sensors as ``Simulation.task_space``.
+arrays, and ``Batch`` is bit-identical to ``mj_step`` per simulation. The fault profiles are
+``ftf_mj.faults.BatchFaults``, of which the serial ``FaultInjector.evaluate`` is the B = 1
+case; the input, warning and state checks, and the arm tips' task space, are the functions of
+``ftf_mj.sim.loop`` that ``Simulation.step`` / ``observe`` use.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from collections.abc import Sequence
 
@@ -58,10 +57,21 @@ from ftf_mj.config import Scenario, to_dict
 from ftf_mj.controllers.base import Observation, State
 from ftf_mj.controllers.estimator import LeaderEstimator
 from ftf_mj.errors import ConfigError, Divergence
-from ftf_mj.faults import FaultInjector, _paper_phi_psi, paper_p
+from ftf_mj.faults import BatchFaults, FaultInjector
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.reference import make_reference
-from ftf_mj.sim.loop import _BAD_WARNINGS, MAX_CTRL, RunResult, _check_finite, build_model
+from ftf_mj.sim.loop import (
+    _BAD_WARNINGS,
+    RunResult,
+    StepFrame,
+    _check_finite,
+    build_model,
+    input_divergence,
+    inputs_ok,
+    state_divergence,
+    task_space,
+    warning_divergence,
+)
 from ftf_mj.sim.scene import index_scene
 
 #: Fields every member of one batch shares (they are compiled into the one MjModel).
@@ -140,187 +150,22 @@ def _same_graph(a: CommGraph, b: CommGraph) -> bool:
                       and np.array_equal(a.pinning, b.pinning))
 
 
-_ESTIMATOR_GRAPH_ARRAYS = ("_A", "_degree", "_pinning", "_pinned")
-
-
 def _estimators(controller) -> list[LeaderEstimator]:
     return [v for v in vars(controller).values() if isinstance(v, LeaderEstimator)]
 
 
 def graph_stackable(controller) -> bool:
-    """Whether ``stack_estimator_graphs`` can give ``controller`` per-member graphs: its
-    graph enters through ``LeaderEstimator``s that cache the arrays it replaces."""
-    estimators = _estimators(controller)
-    return bool(estimators) and all(hasattr(e, name) for e in estimators
-                                    for name in _ESTIMATOR_GRAPH_ARRAYS)
-
-
-def stack_estimator_graphs(controller, graphs: Sequence[CommGraph]) -> None:
-    """Give every ``LeaderEstimator`` of ``controller`` the stacked (G, N, N) adjacency and
-    (G, N, 1) pinning of ``graphs``.
-
-    Relies on the estimator's cached arrays ``_A``, ``_degree``, ``_pinning``, ``_pinned``
-    (``ftf_mj/controllers/estimator.py``; ``graph_stackable`` checks they exist) and on the
-    controller reading its graph only through the estimator (true of the registered laws;
-    ``tests/test_batch.py`` checks the result against the serial loop).
-    """
-    if not graph_stackable(controller):
-        raise ConfigError(f"{type(controller).__name__} cannot take a stack of graphs")
-    stack = GraphStack(tuple(graphs))
-    adjacency = stack.adjacency
-    pinning = stack.pinning[..., None]
-    for est in _estimators(controller):
-        est._A = adjacency
-        est._degree = adjacency.sum(axis=-1)[..., None]  # d_ii, as the estimator's axis=1
-        est._pinning = pinning
-        est._pinned = pinning > 0
-        est.graph = stack
-    if hasattr(controller, "graph"):
-        controller.graph = stack
-
-
-# -- faults ------------------------------------------------------------------------------------
-
-
-class BatchFaults:
-    """``FaultInjector.evaluate`` for B members at once: (gain, bias, g), each (B, nu).
-
-    Every member keeps its own ``FaultInjector`` (which validates its config and selects the
-    actuators); the profiles are applied slot by slot (the k-th spec of every member), grouped
-    by kind, with the arithmetic of ``ftf_mj.faults._compile_spec`` in the same order.
-    """
-
-    def __init__(self, injectors: Sequence[FaultInjector]):
-        self.injectors = list(injectors)
-        first = self.injectors[0]
-        self.nu = len(first.names)
-        self.agent = first.agent
-        self.dim = first.dim
-        self.n = first.n_followers
-        b_count = len(self.injectors)
-        # control coefficient g_i(x, t), grouped by kind
-        self._p = np.empty((b_count, self.n))
-        self._offset = np.empty((b_count, 1))
-        kinds: dict[str, list[int]] = {}
-        for b, inj in enumerate(self.injectors):
-            coef = inj.config.coefficient
-            self._p[b] = coef.p or paper_p(self.n)
-            self._offset[b] = coef.offset
-            kinds.setdefault(coef.kind, []).append(b)
-        self._coef_groups = [(kind, np.asarray(m)) for kind, m in kinds.items()]
-        self._coef_all = len(self._coef_groups) == 1
-        # fault specs: slot k holds the k-th spec of each member, grouped by kind
-        specs = [list(inj.config.faults) if inj.config.enabled else [] for inj in self.injectors]
-        self._slots = []
-        for k in range(max((len(s) for s in specs), default=0)):
-            by_kind: dict[str, list[tuple[int, object]]] = {}
-            for b, member_specs in enumerate(specs):
-                if k < len(member_specs):
-                    by_kind.setdefault(member_specs[k].kind, []).append((b, member_specs[k]))
-            slot = []
-            for kind, entries in by_kind.items():
-                members = np.array([b for b, _ in entries])
-                mask = np.zeros((len(entries), self.nu), dtype=bool)
-                for row, (b, spec) in enumerate(entries):
-                    mask[row, self.injectors[b]._select(spec)] = True
-                params = {name: np.array([getattr(s, name) for _, s in entries], dtype=float)
-                          for name in ("start", "end", "gain", "bias", "amplitude", "frequency",
-                                       "phase", "period", "duty")}
-                slot.append((kind, members, mask, params, [s for _, s in entries]))
-            self._slots.append(slot)
-
-    def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """g_i(x_i, t), (B, N), as ``FaultInjector.coefficient`` per member."""
-        out = np.empty((len(self.injectors), self.n))
-        r2 = None
-        for kind, members in self._coef_groups:
-            sel = slice(None) if self._coef_all else members
-            p = self._p[sel]
-            if kind == "none":
-                out[sel] = 1.0
-            elif kind == "constant":
-                out[sel] = p
-            elif kind == "paper_arms":
-                out[sel] = p * (math.cos(t) + self._offset[sel])
-            else:
-                if r2 is None:
-                    r2 = (np.sum(position * position, axis=-1)
-                          + np.sum(velocity * velocity, axis=-1))
-                if kind == "paper_agents":
-                    out[sel] = p * np.cos(r2[sel])
-                else:  # shifted_agents
-                    out[sel] = p * (np.cos(r2[sel]) + self._offset[sel])
-        return out
-
-    def _profiles(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """phi, psi (B, nu) at time t."""
-        b_count = len(self.injectors)
-        phi = np.ones((b_count, self.nu))
-        psi = np.zeros((b_count, self.nu))
-        for slot in self._slots:
-            for kind, members, mask, p, specs in slot:
-                if kind == "ramp":
-                    active = t >= p["start"]
-                else:
-                    active = (p["start"] <= t) & (t < p["end"])
-                if kind == "intermittent":  # Python float % (floor modulo), as the serial law
-                    active = active & np.array([((t - s.start) % s.period) < s.duty * s.period
-                                                for s in specs])
-                if not active.any():
-                    continue
-                m = mask & active[:, None]
-                f, g = phi[members], psi[members]
-                if kind == "paper":
-                    fp, bp = _paper_phi_psi(t, self.dim)
-                    f = np.where(m, f * fp, f)
-                    g = np.where(m, g + bp, g)
-                elif kind in ("constant", "step", "intermittent"):
-                    f = np.where(m, f * p["gain"][:, None], f)
-                    g = np.where(m, g + p["bias"][:, None], g)
-                elif kind == "ramp":
-                    r = np.minimum(1.0, (t - p["start"]) / (p["end"] - p["start"]))[:, None]
-                    f = np.where(m, f * (1.0 + (p["gain"][:, None] - 1.0) * r), f)
-                    g = np.where(m, g + p["bias"][:, None] * r, g)
-                elif kind == "sinusoid":  # math.sin per member: the serial law's scalar sine
-                    factor = np.array([s.gain + s.amplitude * math.sin(
-                        2 * math.pi * s.frequency * t + s.phase) for s in specs])
-                    f = np.where(m, f * factor[:, None], f)
-                    g = np.where(m, g + p["bias"][:, None], g)
-                elif kind == "sign_reversal":
-                    f = np.where(m, f * -1.0, f)
-                    g = np.where(m, g * -1.0, g)
-                elif kind == "stuck":
-                    f = np.where(m, 0.0, f)
-                    g = np.where(m, p["bias"][:, None], g)
-                elif kind == "dead":
-                    f = np.where(m, 0.0, f)
-                    g = np.where(m, 0.0, g)
-                else:  # pragma: no cover - FaultSpec validates the kind
-                    raise ConfigError(f"BatchFaults: unsupported fault kind {kind!r}")
-                phi[members] = f
-                psi[members] = g
-        return phi, psi
-
-    def evaluate(self, t: float, position: np.ndarray, velocity: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(gain, bias, g) per member and actuator, (B, nu) each."""
-        phi, psi = self._profiles(t)
-        g = self.coefficient(t, position, velocity)[:, self.agent]
-        return g * phi, g * psi, g
+    """Whether ``controller``'s law can be built with a ``GraphStack`` (per-member graphs):
+    its graph enters through ``LeaderEstimator``s, which take stacked graph arrays (true of
+    the registered laws; ``tests/test_batch.py`` checks the result against the serial loop)."""
+    return bool(_estimators(controller))
 
 
 # -- the batched world -------------------------------------------------------------------------
 
 
-@dataclasses.dataclass
-class BatchStepFrame:
-    """What one batched step applied, (B, ...) arrays as ``StepFrame``'s."""
-
-    gain: np.ndarray
-    bias: np.ndarray
-    coefficient: np.ndarray
-    applied: np.ndarray
-    plant_force: np.ndarray
+#: What one batched step applied: ``StepFrame`` with (B, ...) arrays.
+BatchStepFrame = StepFrame
 
 
 class _Reference:
@@ -380,8 +225,7 @@ class BatchSimulation:
         self._qpos_idx = idx.qpos_adr.ravel()
         self._dof_idx = idx.dof_adr.ravel()
         self._act_idx = idx.actuator_ids.ravel()
-        self._warning_codes = list(_BAD_WARNINGS.items())
-        self._bad_codes = np.array([code for code, _ in self._warning_codes])
+        self._bad_codes = np.array(list(_BAD_WARNINGS))
         self._leader = None
         self._stage = int(mujoco.mjtStage.mjSTAGE_NONE)
         if self.is_arms:
@@ -389,12 +233,13 @@ class BatchSimulation:
             # mj_step (framepos / framelinvel: the velocity stage suffices)
             self._stage = int(mujoco.mjtStage.mjSTAGE_VEL)
             self.sensordata = bt.bind("sensordata")
-            self._scale = np.asarray(first.plant.scale)
+            self._scale = np.asarray(first.plant.scale, dtype=float)
             m = self.model
-            self._tip_pos_adr = np.array([m.sensor(f"arm{i}/tip_pos").adr[0] + np.arange(3)
-                                          for i in range(1, self.n + 1)])
-            self._tip_vel_adr = np.array([m.sensor(f"arm{i}/tip_vel").adr[0] + np.arange(3)
-                                          for i in range(1, self.n + 1)])
+            self._tip_pos_xz = np.array([m.sensor(f"arm{i}/tip_pos").adr[0] + np.array([0, 2])
+                                         for i in range(1, self.n + 1)])
+            self._tip_vel_xz = np.array([m.sensor(f"arm{i}/tip_vel").adr[0] + np.array([0, 2])
+                                         for i in range(1, self.n + 1)])
+            self._base_xz = idx.base[:, (0, 2)].copy()
         self.reset()
 
     def _groups(self, key_of) -> list[tuple[object, np.ndarray]]:
@@ -423,7 +268,7 @@ class BatchSimulation:
         for ref in self._references:
             ref.state = ref.reference.initial_state()
         self._leader = None
-        self._update_markers()
+        self.update_markers()
         bt.forward()
 
     def leader_state(self) -> np.ndarray:
@@ -471,35 +316,28 @@ class BatchSimulation:
 
     def task_space(self) -> tuple[np.ndarray, np.ndarray]:
         """(B, N, 2) task-space position and velocity from the tip sensors
-        (``Simulation.task_space``)."""
-        sd = self.sensordata
-        tip = sd[:, self._tip_pos_adr] - self.index.base
-        position = tip[..., (0, 2)] * self._scale
-        velocity = sd[:, self._tip_vel_adr][..., (0, 2)]
-        return position, velocity * self._scale
+        (``ftf_mj.sim.loop.task_space``, as ``Simulation.task_space``)."""
+        return task_space(self.sensordata, self._tip_pos_xz, self._tip_vel_xz, self._base_xz,
+                          self._scale)
 
     # -- one step ---------------------------------------------------------------------------
-    def step(self, u: np.ndarray, ids: np.ndarray | None = None
-             ) -> tuple[BatchStepFrame, dict[int, Exception]]:
+    def step(self, u: np.ndarray, ids: np.ndarray | None = None, *, markers: bool = True
+             ) -> tuple[StepFrame, dict[int, Exception]]:
         """Advance members ``ids`` (all if None) by one dt with inputs ``u`` (B, N, 2).
 
         Returns the frame (B, ...) and the members that failed this step with the exception
         the serial ``Simulation.step`` raises (``Divergence``), or a ``SimulationError``.
+        ``markers`` as ``Simulation.step``'s.
         """
         t = self.t
         ids = np.arange(self.nsim) if ids is None else np.asarray(ids, dtype=int)
         failures: dict[int, Exception] = {}
         # (a) the input check of Simulation.step, per member
-        uk = u[ids]
-        bad = ~(np.abs(uk) < MAX_CTRL)  # NaN compares False, as Simulation.step's check
-        if bad.any():
-            for row in np.flatnonzero(bad.any(axis=(1, 2))):
-                b = int(ids[row])
-                i = int(np.argwhere(bad[row])[0][0])
-                failures[b] = Divergence(
-                    f"commanded input {u[b, i].tolist()} is not finite or exceeds "
-                    f"{MAX_CTRL:g} (MuJoCo would silently zero it)", t=t, agent=i + 1,
-                    quantity="ctrl")
+        if not inputs_ok(u[ids]):
+            for b in ids:
+                exc = input_divergence(u[b], t)
+                if exc is not None:
+                    failures[int(b)] = exc
             ids = np.array([b for b in ids if b not in failures], dtype=int)
         # faults at the step's start, ctrl = u, plant terms (a, b)
         q, qdot = self.joint_state()
@@ -532,9 +370,9 @@ class BatchSimulation:
             ref.state = ref.reference.step(t, ref.state, self.dt)
         self._leader = None
         self.t = int(self.steps[ids[0]]) * self.dt if len(ids) else (self.t + self.dt)
-        self._update_markers()
-        frame = BatchStepFrame(gain, bias, g, gain * ctrl + bias, plant)
-        return frame, failures
+        if markers:
+            self.update_markers()
+        return StepFrame(gain, bias, g, ctrl, plant), failures
 
     def _check_after_step(self, ids: np.ndarray, t: float) -> dict[int, Divergence]:
         """(d) MuJoCo bad-* warnings, then non-finite state, as ``Simulation.step``."""
@@ -545,17 +383,8 @@ class BatchSimulation:
         if counts.any():
             warnings = self.batch.warning[ids]  # (k, mjNWARNING, (lastinfo, number))
             for row in np.flatnonzero(counts.any(axis=1)):
-                for code, name in self._warning_codes:
-                    if warnings[row, code, 1] > 0:
-                        dof = int(warnings[row, code, 0])
-                        agent = None
-                        for i, adr in enumerate(self.index.dof_adr):
-                            if dof in adr:
-                                agent = i + 1
-                        failures[int(ids[row])] = Divergence(
-                            f"MuJoCo warning mjWARN_BAD{name.upper()} (info {dof})", t=t,
-                            agent=agent, quantity=name)
-                        break
+                failures[int(ids[row])] = warning_divergence(
+                    warnings[row, :, 1], warnings[row, :, 0], self.index.dof_adr, t)
         qpos, qvel = ((self.qpos, self.qvel) if len(ids) == self.nsim
                       else (self.qpos[ids], self.qvel[ids]))
         finite = np.isfinite(qvel).all(axis=1) & np.isfinite(qpos).all(axis=1)
@@ -563,18 +392,9 @@ class BatchSimulation:
             return failures
         for row in np.flatnonzero(~finite):
             b = int(ids[row])
-            if b in failures:
-                continue
-            failures[b] = Divergence("MuJoCo state became non-finite", t=t + self.dt,
-                                     quantity="state")
-            for name, arr, adr in (("qpos", self.qpos[b], self.index.qpos_adr),
-                                   ("qvel", self.qvel[b], self.index.dof_adr)):
-                bad = ~np.isfinite(arr[adr])
-                if bad.any():
-                    i = int(np.argwhere(bad)[0][0])
-                    failures[b] = Divergence("MuJoCo state became non-finite", t=t + self.dt,
-                                             agent=i + 1, quantity=name)
-                    break
+            if b not in failures:
+                failures[b] = state_divergence(self.qpos[b], self.qvel[b], self.index.qpos_adr,
+                                               self.index.dof_adr, t + self.dt)
         return failures
 
     def park(self, members: Sequence[int]) -> None:
@@ -585,7 +405,7 @@ class BatchSimulation:
             self.qpos[members] = 0.0
             self.qvel[members] = 0.0
 
-    def _update_markers(self) -> None:
+    def update_markers(self) -> None:
         """Mocap markers of the leader / desired points (visual only, as the serial loop)."""
         leader = self.leader_state()[:, 0]  # (B, n)
         if self.is_arms:
@@ -693,11 +513,10 @@ class _Runner:
         members = group.members
         whole = len(members) == self.nsim and bool(np.all(members == np.arange(self.nsim)))
         group.rows = None if whole else members
-        sim = self.sim
-        ctrl = self.make_controller(self.scs[members[0]], sim.graphs[members[0]])
-        graphs = [sim.graphs[b] for b in members]
-        if not all(_same_graph(graphs[0], g) for g in graphs[1:]):
-            stack_estimator_graphs(ctrl, graphs)
+        graphs = [self.sim.graphs[b] for b in members]
+        graph = graphs[0] if all(_same_graph(graphs[0], g) for g in graphs[1:]) else GraphStack(
+            tuple(graphs))
+        ctrl = self.make_controller(self.scs[members[0]], graph)
         group.controller = ctrl
         name = getattr(ctrl, "name", type(ctrl).__name__)
         for b in members:
@@ -857,14 +676,15 @@ class _Runner:
                 running = None if self.active.all() else np.flatnonzero(self.active)
                 leader = sim.leader_state()
                 acc = sim.leader_acceleration()
-                frame, failures = sim.step(u_all, running)  # 3. faults, plant, mj_step
+                record = k % every == 0
+                frame, failures = sim.step(u_all, running, markers=record)  # 3. faults, plant
                 if failures:
                     for b, exc in failures.items():
                         group = next(g for g in self.groups if b in g.members)
                         status = "diverged" if isinstance(exc, Divergence) else "error"
                         self.stop(b, status, exc, self.state_row(group, b))
                     running = np.flatnonzero(self.active)
-                if k % every == 0:  # 4. record the members that stepped
+                if record:  # 4. record the members that stepped
                     common = {"t": np.full(self.nsim, t), "position": obs.position,
                               "velocity": obs.velocity, "leader": leader, "leader_acc": acc,
                               "u": u_all, "gain": frame.gain, "bias": frame.bias,
@@ -914,6 +734,7 @@ class _Runner:
                         self.results[b].cause = (f"interrupted by the user at t = {sim.t:.3f}"
                                                  f" s")
         finally:
+            sim.update_markers()
             if bar is not None:
                 bar.close()
         wall = time.perf_counter() - start
@@ -941,5 +762,4 @@ def batch_rollout(scenarios: Sequence[Scenario], *, graphs: Sequence[CommGraph] 
 
 
 __all__ = ["BatchFaults", "BatchSimulation", "BatchStepFrame", "GraphStack", "batch_rollout",
-           "check_batchable", "controller_key", "graph_stackable", "scene_key",
-           "stack_estimator_graphs"]
+           "check_batchable", "controller_key", "graph_stackable", "scene_key"]

@@ -27,7 +27,6 @@ status and keeps the trajectory up to that time.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -67,16 +66,86 @@ def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     return agents_spec(scenario.n_followers, dt=sim.dt, integrator=sim.integrator)
 
 
+# -- the checks of one step (shared with the batch runner, ftf_mj/sim/batch.py) ----------------
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """``np.isfinite(x).all()``, cheaper on small arrays (count_nonzero is no ufunc reduction)."""
+    return np.count_nonzero(np.isfinite(x)) == np.size(x)
+
+
+def inputs_ok(u: np.ndarray) -> bool:
+    """Whether every |u| < MAX_CTRL (False for NaN too)."""
+    return np.count_nonzero(np.abs(u) < MAX_CTRL) == np.size(u)
+
+
+def input_divergence(u: np.ndarray, t: float) -> Divergence | None:
+    """The check (3) of the loop on one simulation's input u (N, n): a Divergence naming the
+    first follower whose input is not finite or beyond MAX_CTRL, else None."""
+    bad = ~(np.abs(u) < MAX_CTRL)  # NaN compares False
+    if not bad.any():
+        return None
+    i = int(np.argwhere(bad)[0][0])
+    return Divergence(f"commanded input {np.asarray(u)[i].tolist()} is not finite or exceeds "
+                      f"{MAX_CTRL:g} (MuJoCo would silently zero it)", t=t, agent=i + 1,
+                      quantity="ctrl")
+
+
+def warning_divergence(number, lastinfo, dof_adr: np.ndarray, t: float) -> Divergence | None:
+    """A Divergence for the first MuJoCo bad-qacc / bad-qvel / bad-qpos / bad-ctrl warning of
+    one simulation, else None. ``number[code]``, ``lastinfo[code]``: MuJoCo's warning counters
+    (``MjData.warning``), ``dof_adr`` (N, 2) to name the follower."""
+    for code, name in _BAD_WARNINGS.items():
+        if number[code] > 0:
+            dof = int(lastinfo[code])
+            agent = None
+            for i, adr in enumerate(dof_adr):
+                if dof in adr:
+                    agent = i + 1
+            return Divergence(f"MuJoCo warning mjWARN_BAD{name.upper()} (info {dof})", t=t,
+                              agent=agent, quantity=name)
+    return None
+
+
+def state_divergence(qpos: np.ndarray, qvel: np.ndarray, qpos_adr: np.ndarray,
+                     dof_adr: np.ndarray, t: float) -> Divergence | None:
+    """A Divergence naming the first follower with a non-finite joint position (then
+    velocity) in one simulation's qpos / qvel, else None."""
+    if all_finite(qvel) and all_finite(qpos):
+        return None
+    for name, arr, adr in (("qpos", qpos, qpos_adr), ("qvel", qvel, dof_adr)):
+        bad = ~np.isfinite(arr[adr])
+        if bad.any():
+            i = int(np.argwhere(bad)[0][0])
+            return Divergence("MuJoCo state became non-finite", t=t, agent=i + 1, quantity=name)
+    return Divergence("MuJoCo state became non-finite", t=t, quantity="state")
+
+
+def task_space(sensordata: np.ndarray, tip_pos_xz: np.ndarray, tip_vel_xz: np.ndarray,
+               base_xz: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Measured task-space x_i = (v1, v2) * (tip - base) in the arm's (x, z) plane, and its
+    velocity, from the tip sensors: ``sensordata`` (..., nsensordata), the (N, 2) sensor
+    addresses of each tip's x and z, the bases' (N, 2) world (x, z)."""
+    position = (sensordata[..., tip_pos_xz] - base_xz) * scale
+    velocity = sensordata[..., tip_vel_xz] * scale
+    return position, velocity
+
+
 @dataclass
 class StepFrame:
-    """What one ``Simulation.step`` applied: per-actuator gain, bias, coefficient g, the applied
-    force g phi u + g psi, and the plant term (N, 2) written to qfrc_applied."""
+    """What one ``Simulation.step`` applied: per-actuator gain, bias, coefficient g and ctrl,
+    and the plant term (N, 2) written to qfrc_applied; ``applied`` = g phi u + g psi."""
 
     gain: np.ndarray
     bias: np.ndarray
     coefficient: np.ndarray
-    applied: np.ndarray
+    ctrl: np.ndarray
     plant_force: np.ndarray
+
+    @property
+    def applied(self) -> np.ndarray:
+        """The actuator force g phi ctrl + g psi (MuJoCo's affine actuator)."""
+        return self.gain * self.ctrl + self.bias
 
 
 class Simulation:
@@ -97,25 +166,35 @@ class Simulation:
         self.n = n
         self.dt = scenario.sim.dt
         self.is_arms = scenario.kind == "manipulators"
-        # cached views into model/data (platform notes §1c)
-        self._gain = self.model.actuator_gainprm[:, 0]
-        self._bias = self.model.actuator_biasprm[:, 0]
+        self._cache_views()
+        self._pinning = self.graph.pinning.copy()
+        self._pinned_rows = np.flatnonzero(self._pinning > 0)
+        if self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
+            m = self.model
+            self._tip_pos_xz = np.array([m.sensor(f"arm{i}/tip_pos").adr[0] + np.array([0, 2])
+                                         for i in range(1, n + 1)])
+            self._tip_vel_xz = np.array([m.sensor(f"arm{i}/tip_vel").adr[0] + np.array([0, 2])
+                                         for i in range(1, n + 1)])
+            self._base_xz = self.index.base[:, (0, 2)].copy()
+            self._scale = np.asarray(scenario.plant.scale, dtype=float)
+        self.reset()
+
+    def _cache_views(self) -> None:
+        """Views into model/data and index arrays, looked up once (platform notes §1c)."""
+        m, d, idx = self.model, self.data, self.index
+        self._gain = m.actuator_gainprm[:, 0]
+        self._bias = m.actuator_biasprm[:, 0]
         self._nominal_gain = self._gain.copy()
         self._nominal_bias = self._bias.copy()
-        self._qpos_idx = self.index.qpos_adr.ravel()
-        self._dof_idx = self.index.dof_adr.ravel()
-        self._act_idx = self.index.actuator_ids.ravel()  # (agent, input) order -> actuator id
-        self._pinning = self.graph.pinning.copy()
-        self._pinned = self._pinning > 0
-        self._scale = np.asarray(scenario.plant.scale) if self.is_arms else None
-        self._warnings = [(self.data.warning[code], name) for code, name in _BAD_WARNINGS.items()]
-        self._ctrl = np.empty(self.model.nu)
-        if self.is_arms:  # sensor addresses of each arm's tip position / velocity (3 each)
-            self._tip_pos_adr = np.array([self.model.sensor(f"arm{i}/tip_pos").adr[0] + np.arange(3)
-                                          for i in range(1, n + 1)])
-            self._tip_vel_adr = np.array([self.model.sensor(f"arm{i}/tip_vel").adr[0] + np.arange(3)
-                                          for i in range(1, n + 1)])
-        self.reset()
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._ctrl, self._qfrc_applied = d.ctrl, d.qfrc_applied
+        self._qpos_idx = idx.qpos_adr.ravel()
+        self._dof_idx = idx.dof_adr.ravel()
+        # ctrl[actuator_ids[i, k]] = u[i, k]: ctrl = u.ravel()[ctrl_order]
+        self._ctrl_order = np.argsort(idx.actuator_ids.ravel())
+        # the followers' dofs are all of qfrc_applied: no need to zero it first
+        self._all_dofs = np.array_equal(np.sort(self._dof_idx), np.arange(m.nv))
+        self._warnings = [d.warning[code] for code in _BAD_WARNINGS]
 
     # -- state ------------------------------------------------------------------------------
     def reset(self, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None) -> None:
@@ -131,7 +210,7 @@ class Simulation:
         self.reference_state = self.reference.initial_state()
         self.steps = 0
         mujoco.mj_forward(m, d)
-        self._update_markers()
+        self.update_markers()
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) joint positions and velocities at t = 0 from the scenario."""
@@ -143,13 +222,17 @@ class Simulation:
         """True leader / desired state (m, n) at the current time."""
         return self.reference.output(self.t, self.reference_state)
 
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) joint positions and velocities (copies)."""
+        return (self._qpos[self._qpos_idx].reshape(self.n, 2),
+                self._qvel[self._dof_idx].reshape(self.n, 2))
+
     # -- measurement ------------------------------------------------------------------------
     def observe(self) -> Observation:
-        d = self.data
-        q = d.qpos[self._qpos_idx].reshape(self.n, 2)
-        qdot = d.qvel[self._dof_idx].reshape(self.n, 2)
+        q, qdot = self.joint_state()
         leader = self.leader_state()
-        masked = np.where(self._pinned[:, None, None], leader[None], 0.0)
+        masked = np.zeros((self.n,) + leader.shape)  # exactly zero where a_i0 = 0
+        masked[self._pinned_rows] = leader
         if not self.is_arms:
             return Observation(self.t, q, qdot, masked, self._pinning)
         position, velocity = self.task_space(q, qdot)
@@ -158,72 +241,56 @@ class Simulation:
     def task_space(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Measured task-space x_i = (v1, v2) * (tip - base) in the arm's (x, z) plane, and its
         velocity, from the tip sensors (``mj_forward`` after each step keeps them current)."""
-        sd = self.data.sensordata
-        tip = sd[self._tip_pos_adr] - self.index.base
-        position = tip[:, (0, 2)] * self._scale
-        velocity = sd[self._tip_vel_adr][:, (0, 2)]
-        return position, velocity * self._scale
+        return task_space(self.data.sensordata, self._tip_pos_xz, self._tip_vel_xz,
+                          self._base_xz, self._scale)
 
     # -- one step ---------------------------------------------------------------------------
-    def step(self, u: np.ndarray) -> StepFrame:
-        """Apply faults + plant terms, write ctrl = u (N, 2), advance MuJoCo by one dt."""
+    def step(self, u: np.ndarray, *, markers: bool = True) -> StepFrame:
+        """Apply faults + plant terms, write ctrl = u (N, 2), advance MuJoCo by one dt.
+
+        ``markers=False`` leaves the mocap markers of the leader / desired points (visual only)
+        where they are; ``update_markers()`` brings them up to date.
+        """
         m, d, t = self.model, self.data, self.t
         u = np.asarray(u, dtype=float).reshape(self.n, 2)
-        if not (np.abs(u) < MAX_CTRL).all():  # NaN compares False: one check for both
-            bad = ~(np.abs(u) < MAX_CTRL)
-            i = int(np.argwhere(bad)[0][0])
-            raise Divergence(f"commanded input {u[i].tolist()} is not finite or exceeds "
-                             f"{MAX_CTRL:g} (MuJoCo would silently zero it)", t=t, agent=i + 1,
-                             quantity="ctrl")
-        q = d.qpos[self._qpos_idx].reshape(self.n, 2)
-        qdot = d.qvel[self._dof_idx].reshape(self.n, 2)
+        if not inputs_ok(u):
+            raise input_divergence(u, t)
+        q, qdot = self.joint_state()
         gain, bias, g = self.injector.evaluate(t, q, qdot)  # g(x, t) at the step's start
         self._gain[:] = gain
         self._bias[:] = bias
-        ctrl = self._ctrl
-        ctrl[self._act_idx] = u.ravel()
-        d.ctrl[:] = ctrl
+        ctrl = u.ravel()[self._ctrl_order]
+        self._ctrl[:] = ctrl
         plant = self.scenario.plant.force(t, q, qdot)
-        d.qfrc_applied[:] = 0.0
-        d.qfrc_applied[self._dof_idx] = plant.ravel()
+        if not self._all_dofs:
+            self._qfrc_applied[:] = 0.0
+        self._qfrc_applied[self._dof_idx] = plant.ravel()
         mujoco.mj_step(m, d)
         self.steps += 1
-        for w, _ in self._warnings:  # cached live views: ~0.1 us each
+        for w in self._warnings:  # cached live views: ~0.1 us each
             if w.number:
                 self.check_warnings()
-        if not (np.isfinite(d.qvel).all() and np.isfinite(d.qpos).all()):
-            self._raise_state_divergence()
+        if not (all_finite(self._qvel) and all_finite(self._qpos)):
+            raise state_divergence(self._qpos, self._qvel, self.index.qpos_adr,
+                                   self.index.dof_adr, t + self.dt)
         self.reference_state = self.reference.step(t, self.reference_state, self.dt)
         self.t = self.steps * self.dt
         if self.is_arms:
             mujoco.mj_forward(m, d)  # site kinematics of the new state for observe()
-        self._update_markers()
-        return StepFrame(gain, bias, g, gain * ctrl + bias, plant)
-
-    def _raise_state_divergence(self) -> None:
-        d = self.data
-        for name, arr, adr in (("qpos", d.qpos, self.index.qpos_adr),
-                               ("qvel", d.qvel, self.index.dof_adr)):
-            bad = ~np.isfinite(arr[adr])
-            if bad.any():
-                i = int(np.argwhere(bad)[0][0])
-                raise Divergence("MuJoCo state became non-finite", t=self.t + self.dt,
-                                 agent=i + 1, quantity=name)
-        raise Divergence("MuJoCo state became non-finite", t=self.t + self.dt, quantity="state")
+        if markers:
+            self.update_markers()
+        return StepFrame(gain, bias, g, ctrl, plant)
 
     def check_warnings(self) -> None:
         """Raise on any MuJoCo bad-qacc / bad-qvel / bad-qpos / bad-ctrl warning."""
-        for w, name in self._warnings:
-            if w.number > 0:
-                dof = w.lastinfo
-                agent = None
-                for i, adr in enumerate(self.index.dof_adr):
-                    if dof in adr:
-                        agent = i + 1
-                raise Divergence(f"MuJoCo warning mjWARN_BAD{name.upper()} (info {dof})",
-                                 t=self.t, agent=agent, quantity=name)
+        warnings = self.data.warning
+        exc = warning_divergence([w.number for w in warnings], [w.lastinfo for w in warnings],
+                                 self.index.dof_adr, self.t)
+        if exc is not None:
+            raise exc
 
-    def _update_markers(self) -> None:
+    def update_markers(self) -> None:
+        """Move the mocap markers of the leader / desired points to the current time."""
         d = self.data
         leader = self.leader_state()[0]
         if self.is_arms:
@@ -298,7 +365,7 @@ def frame_values(obs: Observation, u: np.ndarray, frame: StepFrame, leader: np.n
 
 def _check_finite(name: str, arrays: State, t: float) -> None:
     for key, v in arrays.items():
-        if not np.all(np.isfinite(v)):
+        if not all_finite(v):
             bad = np.argwhere(~np.isfinite(np.asarray(v)))
             agent = int(bad[0][0]) + 1 if np.ndim(v) >= 1 else None
             raise Divergence(f"{name} {key} became non-finite", t=t, agent=agent, quantity=key)
@@ -339,7 +406,7 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
             if record:
                 leader = sim.leader_state()
                 acc = sim.reference.acceleration(t, sim.reference_state)
-            frame = sim.step(u)
+            frame = sim.step(u, markers=record)  # markers are visual: at the recording rate
             if record:
                 values = frame_values(obs, u, frame, leader, acc, state, signals)
                 rec.record(values)
@@ -364,6 +431,7 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
         result.status = "interrupted"
         result.cause = f"interrupted by the user at t = {sim.t:.3f} s"
     finally:
+        sim.update_markers()
         if bar is not None:
             bar.close()
     result.wall_time = time.perf_counter() - start
@@ -384,4 +452,6 @@ def _progress_bar(scenario: Scenario, n_steps: int):
                 unit="step", unit_scale=True, leave=False, file=sys.stderr)
 
 
-__all__ = ["Simulation", "rollout", "RunResult", "StepFrame", "build_model", "build_spec"]
+__all__ = ["MAX_CTRL", "RunResult", "Simulation", "StepFrame", "all_finite", "build_model",
+           "build_spec", "input_divergence", "inputs_ok", "rollout", "state_divergence",
+           "task_space", "warning_divergence"]
