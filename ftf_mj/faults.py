@@ -143,15 +143,22 @@ def _square_sum(x: np.ndarray) -> np.ndarray:
 
 
 def coefficient(kind: str, p: np.ndarray, offset: np.ndarray | float, t: float,
-                position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-    """g_i(x_i, t) of one coefficient kind; p (..., N), positions/velocities (..., N, n)."""
+                position: np.ndarray, velocity: np.ndarray,
+                agent: np.ndarray | None = None) -> np.ndarray:
+    """g_i(x_i, t) of one coefficient kind for follower states (..., N, n).
+
+    ``p`` (..., N) per follower, or (..., nu) per actuator with ``agent`` (nu,) the follower
+    of each actuator.
+    """
     if kind == "none":
-        return np.ones(np.broadcast_shapes(p.shape, position.shape[:-1]))
+        return np.ones(p.shape)
     if kind == "constant":
         return p.copy()
     if kind == "paper_arms":
         return p * (math.cos(t) + offset)
     r2 = _square_sum(position) + _square_sum(velocity)  # |x_{i,1}|^2 + |x_{i,2}|^2
+    if agent is not None:
+        r2 = r2[..., agent]
     if kind == "paper_agents":
         return p * np.cos(r2)
     return p * (np.cos(r2) + offset)  # shifted_agents
@@ -271,6 +278,8 @@ class BatchFaults:
         self._first = first.dim == 0
         # control coefficient g_i(x, t): one call per kind present
         self._p = np.array([inj._p for inj in self.injectors])  # (B, N)
+        self._p_actuator = self._p[:, self.agent]  # (B, nu)
+        self._healthy = (np.ones((b_count, self.nu)), np.zeros((b_count, self.nu)))
         offsets = [inj.config.coefficient.offset for inj in self.injectors]
         self._offset = offsets[0] if len(set(offsets)) == 1 else np.array(offsets)[:, None]
         kinds: dict[str, list[int]] = {}
@@ -290,22 +299,24 @@ class BatchFaults:
             self._slots += [_Slot(kind, entries, b_count, self.nu)
                             for kind, entries in by_kind.items()]
 
-    def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """g_i(x_i, t), (B, N), for positions/velocities (B, N, n) (or (N, n) when B = 1)."""
+    def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray,
+                    per_actuator: bool = False) -> np.ndarray:
+        """g_i(x_i, t), (B, N), for positions/velocities (B, N, n) (or (N, n) when B = 1);
+        (B, nu), each actuator's follower's, with ``per_actuator``."""
+        p, agent = (self._p_actuator, self.agent) if per_actuator else (self._p, None)
         if len(self._coef_groups) == 1:
-            return coefficient(self._coef_groups[0][0], self._p, self._offset, t, position,
-                               velocity)
-        out = np.empty(self._p.shape)
-        offset = np.broadcast_to(self._offset, (len(self._p), 1))
+            return coefficient(self._coef_groups[0][0], p, self._offset, t, position, velocity,
+                               agent)
+        out = np.empty(p.shape)
+        offset = np.broadcast_to(self._offset, (len(p), 1))
         for kind, rows in self._coef_groups:
-            out[rows] = coefficient(kind, self._p[rows], offset[rows], t, position[rows],
-                                    velocity[rows])
+            out[rows] = coefficient(kind, p[rows], offset[rows], t, position[rows],
+                                    velocity[rows], agent)
         return out
 
     def profiles(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """phi, psi (B, nu) at time t."""
-        phi = np.ones((len(self.injectors), self.nu))
-        psi = np.zeros((len(self.injectors), self.nu))
+        phi, psi = self._healthy[0].copy(), self._healthy[1].copy()  # phi = 1, psi = 0
         for slot in self._slots:
             slot.apply(t, phi, psi, self._first)
         return phi, psi
@@ -314,7 +325,7 @@ class BatchFaults:
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(gain, bias, g) per member and actuator, (B, nu) each."""
         phi, psi = self.profiles(t)
-        g = self.coefficient(t, position, velocity)[:, self.agent]
+        g = self.coefficient(t, position, velocity, per_actuator=True)
         return g * phi, g * psi, g
 
 

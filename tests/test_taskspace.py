@@ -149,11 +149,11 @@ def test_batch_axes_equal_separate_calls(rng):
     assert tau_b.shape == (3, 6, 2)
     for b, (_, obs, st) in enumerate(cases):
         tau, dst, sig = ctrl(obs, st)
-        np.testing.assert_allclose(tau_b[b], tau, rtol=1e-13, atol=1e-13)
+        np.testing.assert_array_equal(tau_b[b], tau)
         for k in dst:
-            np.testing.assert_allclose(dst_b[k][b], dst[k], rtol=1e-13, atol=1e-13, err_msg=k)
+            np.testing.assert_array_equal(dst_b[k][b], dst[k], err_msg=k)
         for k in sig:
-            np.testing.assert_allclose(sig_b[k][b], sig[k], rtol=1e-13, atol=1e-13, err_msg=k)
+            np.testing.assert_array_equal(sig_b[k][b], sig[k], err_msg=k)
     # and a batch initial state
     st0 = ctrl.initial_state(obs_b)
     assert st0["kappa"].shape == (3, 6) and st0["xhat"].shape == (3, 6, 2, 2)

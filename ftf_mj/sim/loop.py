@@ -131,6 +131,13 @@ def task_space(sensordata: np.ndarray, tip_pos_xz: np.ndarray, tip_vel_xz: np.nd
     return position, velocity
 
 
+def _selector(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is one ascending run (basic indexing is cheaper)."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 @dataclass
 class StepFrame:
     """What one ``Simulation.step`` applied: per-actuator gain, bias, coefficient g and ctrl,
@@ -190,6 +197,7 @@ class Simulation:
         self._ctrl, self._qfrc_applied = d.ctrl, d.qfrc_applied
         self._qpos_idx = idx.qpos_adr.ravel()
         self._dof_idx = idx.dof_adr.ravel()
+        self._qpos_sel, self._dof_sel = _selector(self._qpos_idx), _selector(self._dof_idx)
         # ctrl[actuator_ids[i, k]] = u[i, k]: ctrl = u.ravel()[ctrl_order]
         self._ctrl_order = np.argsort(idx.actuator_ids.ravel())
         # the followers' dofs are all of qfrc_applied: no need to zero it first
@@ -222,10 +230,11 @@ class Simulation:
         """True leader / desired state (m, n) at the current time."""
         return self.reference.output(self.t, self.reference_state)
 
-    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 2) joint positions and velocities (copies)."""
-        return (self._qpos[self._qpos_idx].reshape(self.n, 2),
-                self._qvel[self._dof_idx].reshape(self.n, 2))
+    def joint_state(self, copy: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) joint positions and velocities (``copy=False``: possibly views of MjData)."""
+        q = self._qpos[self._qpos_sel].reshape(self.n, 2)
+        qdot = self._qvel[self._dof_sel].reshape(self.n, 2)
+        return (q.copy(), qdot.copy()) if copy else (q, qdot)
 
     # -- measurement ------------------------------------------------------------------------
     def observe(self) -> Observation:
@@ -255,7 +264,7 @@ class Simulation:
         u = np.asarray(u, dtype=float).reshape(self.n, 2)
         if not inputs_ok(u):
             raise input_divergence(u, t)
-        q, qdot = self.joint_state()
+        q, qdot = self.joint_state(copy=False)  # read before mj_step only
         gain, bias, g = self.injector.evaluate(t, q, qdot)  # g(x, t) at the step's start
         self._gain[:] = gain
         self._bias[:] = bias
