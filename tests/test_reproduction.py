@@ -53,3 +53,43 @@ def test_agents_full_30s_converges():
     assert m["status"] == "converged", m
     _check_estimator(m)
     assert m["max_rms_tracking_error"] < 0.05
+
+
+def test_manipulators_reduced_duration():
+    """5 s with the t = 3 s fault onset: estimator settled within 2 s, every arm within 5 cm
+    of the circle at the end (initial offset 7 cm, transients at the onset), the negative-
+    coefficient arms (1, 3, 5) have found a negative N(kappa)."""
+    result = rollout(short("manipulators", 5.0))
+    m = compute_metrics(result)
+    assert result.status == "completed", m["cause"]
+    _check_estimator(m)
+    pos_err, _ = tracking_errors(result)
+    assert pos_err[-1].max() < 0.05
+    nus = result.trajectory["signal/nussbaum"][-1]
+    assert np.all(nus[[0, 2, 4]] < 0) and np.all(nus[[1, 3, 5]] > 0)
+
+
+def test_manipulators_paper_nussbaum_diverges_clearly():
+    result = rollout(short("manipulators-paper", 4.0))
+    m = compute_metrics(result)
+    assert m["status"] == "diverged" and m["diverged_agent"] in range(1, 7)
+    assert m["cause"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("extra", [(), ("faults.enabled=false",)])
+def test_manipulators_full_30s_converges(extra):
+    result = rollout(short("manipulators", 30.0, *extra))
+    m = compute_metrics(result)
+    assert m["status"] == "converged", m
+    _check_estimator(m)
+    assert m["max_rms_tracking_error"] < 0.02
+    if not extra:  # the faults, including negative coefficients, were active
+        gain = result.trajectory["gain"]
+        assert (gain < 0).any() and (result.trajectory["bias"] != 0).any()
+
+
+@pytest.mark.slow
+def test_pd_baseline_fails_on_the_faulty_scenario():
+    m = compute_metrics(rollout(short("manipulators", 30.0, "controller=pd")))
+    assert m["status"] in ("diverged", "not_converged")
