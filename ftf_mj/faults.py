@@ -122,24 +122,23 @@ class FaultConfig:
     faults: tuple[FaultSpec, ...] = (FaultSpec(kind="paper"),)
 
 
-def _paper_phi_psi(t: float, first: np.ndarray) -> tuple[float, np.ndarray | float]:
-    """The paper's piecewise fault, Eqs. (gfunction)/(ggfunction); ``first`` marks the
-    actuators of each agent's first input (dim 0)."""
+def _paper_phi_psi(t: float, dim: np.ndarray) -> tuple[float, np.ndarray | float]:
+    """The paper's piecewise fault, Eqs. (gfunction)/(ggfunction); ``dim`` = 0/1 per actuator."""
     if t < 3.0:
         return 1.0, 0.0
     if t < 6.0:
-        return 0.2 * math.sin(t) + 0.4, np.where(first, 2.0, 2.0 * math.cos(t))
-    return 0.3 * math.cos(t) + 0.6, np.where(first, math.sin(0.1 * t), 3.0)
+        return 0.2 * math.sin(t) + 0.4, np.array([2.0, 2.0 * math.cos(t)])[dim]
+    return 0.3 * math.cos(t) + 0.6, np.array([math.sin(0.1 * t), 3.0])[dim]
 
 
 def _square_sum(x: np.ndarray) -> np.ndarray:
     """sum_j x_j^2 over the last axis, added in index order: bitwise ``(x * x).sum(-1)`` (numpy
     adds fewer than 8 terms in order) without the reduction's call overhead."""
-    sq = x * x
-    total = sq[..., 0]
+    sq = (x * x).reshape(-1, x.shape[-1])  # 2-D: its columns are cheap 1-D views
+    total = sq[:, 0]
     for j in range(1, sq.shape[-1]):
-        total = total + sq[..., j]
-    return total
+        total = total + sq[:, j]
+    return total.reshape(x.shape[:-1])
 
 
 def coefficient(kind: str, p: np.ndarray, offset: np.ndarray | float, t: float,
@@ -158,7 +157,7 @@ def coefficient(kind: str, p: np.ndarray, offset: np.ndarray | float, t: float,
         return p * (math.cos(t) + offset)
     r2 = _square_sum(position) + _square_sum(velocity)  # |x_{i,1}|^2 + |x_{i,2}|^2
     if agent is not None:
-        r2 = r2[..., agent]
+        r2 = r2.take(agent, axis=-1)
     if kind == "paper_agents":
         return p * np.cos(r2)
     return p * (np.cos(r2) + offset)  # shifted_agents
@@ -223,31 +222,31 @@ class _Slot:
         m = window & on
         return m if m.any() else None
 
-    def apply(self, t: float, phi: np.ndarray, psi: np.ndarray, first: np.ndarray) -> None:
+    def apply(self, t: float, phi: np.ndarray, psi: np.ndarray, dim: np.ndarray) -> None:
         """Update phi, psi (B, nu) in place on the active actuators (the kinds' table)."""
         m = self.active(t)
         if m is None:
             return
         k = self.kind
         if k == "paper":
-            f, b = _paper_phi_psi(t, first)
-            np.multiply(phi, f, out=phi, where=m)
-            np.add(psi, b, out=psi, where=m)
+            f, b = _paper_phi_psi(t, dim)
+            _update(np.multiply, phi, f, m)
+            _update(np.add, psi, b, m)
         elif k in ("constant", "step", "intermittent"):
-            np.multiply(phi, self.gain, out=phi, where=m)
-            np.add(psi, self.bias, out=psi, where=m)
+            _update(np.multiply, phi, self.gain, m)
+            _update(np.add, psi, self.bias, m)
         elif k == "ramp":
             r = np.minimum(1.0, (t - self.start) / (self.end - self.start))
-            np.multiply(phi, 1.0 + (self.gain - 1.0) * r, out=phi, where=m)
-            np.add(psi, self.bias * r, out=psi, where=m)
+            _update(np.multiply, phi, 1.0 + (self.gain - 1.0) * r, m)
+            _update(np.add, psi, self.bias * r, m)
         elif k == "sinusoid":  # math.sin per member: one scalar sine per spec
             factor = np.array([[1.0 if s is None else s.gain + s.amplitude * math.sin(
                 2 * math.pi * s.frequency * t + s.phase)] for s in self.specs])
-            np.multiply(phi, factor, out=phi, where=m)
-            np.add(psi, self.bias, out=psi, where=m)
+            _update(np.multiply, phi, factor, m)
+            _update(np.add, psi, self.bias, m)
         elif k == "sign_reversal":
-            np.multiply(phi, -1.0, out=phi, where=m)
-            np.multiply(psi, -1.0, out=psi, where=m)
+            _update(np.multiply, phi, -1.0, m)
+            _update(np.multiply, psi, -1.0, m)
         elif k == "stuck":
             np.copyto(phi, 0.0, where=m)
             np.copyto(psi, self.bias, where=m)
@@ -256,6 +255,14 @@ class _Slot:
             np.copyto(psi, 0.0, where=m)
         else:  # pragma: no cover - FaultSpec validates the kind
             raise ConfigError(f"unsupported fault kind {k!r}")
+
+
+def _update(op: np.ufunc, x: np.ndarray, value, mask: np.ndarray | bool) -> None:
+    """x = op(x, value) in place where ``mask`` (True: everywhere, without a mask)."""
+    if mask is True:
+        op(x, value, out=x)
+    else:
+        op(x, value, out=x, where=mask)
 
 
 class BatchFaults:
@@ -275,7 +282,6 @@ class BatchFaults:
         self.dim = first.dim
         self.n = first.n_followers
         b_count = len(self.injectors)
-        self._first = first.dim == 0
         # control coefficient g_i(x, t): one call per kind present
         self._p = np.array([inj._p for inj in self.injectors])  # (B, N)
         self._p_actuator = self._p[:, self.agent]  # (B, nu)
@@ -301,8 +307,8 @@ class BatchFaults:
 
     def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray,
                     per_actuator: bool = False) -> np.ndarray:
-        """g_i(x_i, t), (B, N), for positions/velocities (B, N, n) (or (N, n) when B = 1);
-        (B, nu), each actuator's follower's, with ``per_actuator``."""
+        """g_i(x_i, t), (B, N), for positions/velocities (B, N, n); (B, nu), each actuator's
+        follower's, with ``per_actuator``."""
         p, agent = (self._p_actuator, self.agent) if per_actuator else (self._p, None)
         if len(self._coef_groups) == 1:
             return coefficient(self._coef_groups[0][0], p, self._offset, t, position, velocity,
@@ -318,7 +324,7 @@ class BatchFaults:
         """phi, psi (B, nu) at time t."""
         phi, psi = self._healthy[0].copy(), self._healthy[1].copy()  # phi = 1, psi = 0
         for slot in self._slots:
-            slot.apply(t, phi, psi, self._first)
+            slot.apply(t, phi, psi, self.dim)
         return phi, psi
 
     def evaluate(self, t: float, position: np.ndarray, velocity: np.ndarray
@@ -372,12 +378,12 @@ class FaultInjector:
 
     def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """g_i(x_i, t) per follower, shape (N,)."""
-        return self._batch.coefficient(t, position, velocity)[0]
+        return self._batch.coefficient(t, position[None], velocity[None])[0]
 
     def evaluate(self, t: float, position: np.ndarray, velocity: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (gain, bias, g) per actuator at time t for follower states (N, n)."""
-        gain, bias, g = self._batch.evaluate(t, position, velocity)
+        gain, bias, g = self._batch.evaluate(t, position[None], velocity[None])
         return gain[0], bias[0], g[0]
 
     def is_faulty(self, t: float) -> np.ndarray:

@@ -50,6 +50,19 @@ def sgn(x: np.ndarray) -> np.ndarray:
     return np.sign(x)
 
 
+def order_major(xhat: np.ndarray) -> np.ndarray:
+    """A copy of ``xhat`` (..., N, m, n) stored order by order (the order axis outermost in
+    memory), so that every ``xhat[..., k, :]`` is contiguous.
+
+    ``derivative`` returns ``dstate["xhat"]`` in this layout and numpy's elementwise ops keep
+    it, so an estimate that starts order-major stays so under the loop's Euler update. The
+    layout only changes speed (numpy is about 3x slower on strided operands), never values.
+    """
+    ndim = xhat.ndim
+    blocks = np.ascontiguousarray(np.moveaxis(xhat, -2, 0), dtype=float)
+    return blocks.transpose(*range(1, ndim - 1), 0, ndim - 1)
+
+
 class LeaderEstimator:
     """Estimator of the leader state (x_{0,1}, ..., x_{0,m}) for all N followers at once.
 
@@ -116,7 +129,8 @@ class LeaderEstimator:
                                   f"(..., {n}, {d}), got {xhat0.shape}")
         batch = xhat.shape[:-3]
         zeros = np.zeros(batch + (n, d))
-        return {"xhat": xhat, "eta": zeros.copy(), "xi": zeros.copy(), "rho": zeros.copy()}
+        return {"xhat": order_major(xhat), "eta": zeros.copy(), "xi": zeros.copy(),
+                "rho": zeros.copy()}
 
     def _inputs(self, state: State, leader: np.ndarray) -> tuple[np.ndarray, ...]:
         """(xhat, eta, xi, rho, leader) as float arrays with one common batch shape."""
@@ -194,13 +208,13 @@ class LeaderEstimator:
         np.power(magnitude[:c], const["exponent"], out=power[:c])
         np.sqrt(magnitude[c], out=power[c])
         s = sign * power
-        # (E0), (Ea): xhat_{i,k}' = xhat_{i,k+1} (eta_i for k = m) + kappa_k sig(e_{i,k})
+        # (E0), (Ea): xhat_{i,k}' = xhat_{i,k+1} (eta_i for k = m) + kappa_k sig(e_{i,k}),
+        # returned order-major (see ``order_major``)
         dxhat = own[1:c] + const["kappa"] * s[:m]
         deta = self.gains.kappa_eta * (s[m] + sign[m])  # (Eb)
         drho = const["kappa_rho"] * sign[c]  # (Fb)
         dxi = rho + const["kappa_xi"] * s[c]  # (Fa)
-        return {"xhat": dxhat.transpose(const["inverse"]).copy(), "eta": deta, "xi": dxi,
-                "rho": drho}
+        return {"xhat": dxhat.transpose(const["inverse"]), "eta": deta, "xi": dxi, "rho": drho}
 
 
-__all__ = ["LeaderEstimator", "sig", "sgn", "STATE_KEYS"]
+__all__ = ["STATE_KEYS", "LeaderEstimator", "order_major", "sgn", "sig"]

@@ -41,7 +41,7 @@ import numpy as np
 
 from ftf_mj.config import EstimatorGains, FormationGains
 from ftf_mj.controllers.base import Observation, State
-from ftf_mj.controllers.estimator import LeaderEstimator
+from ftf_mj.controllers.estimator import LeaderEstimator, order_major
 from ftf_mj.controllers.nussbaum import get_nussbaum
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
@@ -87,8 +87,8 @@ class FormationController:
         r = np.shape(self.regressor(np.asarray(obs.position), np.asarray(obs.velocity)))[-2]
         try:
             estimate = self.estimator.initial_state(self.xhat0)
-            state = {"xhat": np.broadcast_to(estimate["xhat"],
-                                             batch + (n_agents, self.order, self.dim)).copy()}
+            state = {"xhat": order_major(np.broadcast_to(
+                estimate["xhat"], batch + (n_agents, self.order, self.dim)))}
             for key in ("eta", "xi", "rho"):
                 state[key] = np.broadcast_to(estimate[key], batch + (n_agents, self.dim)).copy()
             state["kappa"] = np.broadcast_to(self.kappa0, batch + (n_agents,)).copy()
@@ -122,7 +122,7 @@ class FormationController:
         except Divergence as exc:
             raise exc.at(obs.t) from None
         u = nussbaum[..., None] * u_bar
-        if not np.isfinite(u).all():
+        if np.count_nonzero(np.isfinite(u)) != u.size:  # any non-finite (cheaper than all())
             agent = int(np.argwhere(~np.isfinite(u))[0][-2]) + 1
             raise Divergence("commanded input u = N(kappa) u_bar is not finite", t=obs.t,
                              agent=agent, quantity="u")

@@ -63,7 +63,7 @@ class NussbaumFunction:
         For an (..., N) array the error names the first offending agent (1-based).
         """
         kappa = np.asarray(kappa, dtype=float)
-        if kappa.size and np.abs(kappa).max() <= self.kappa_max:  # False for NaN too
+        if np.count_nonzero(np.abs(kappa) <= self.kappa_max) == kappa.size:  # not NaN either
             return kappa
         bad = ~(np.abs(kappa) <= self.kappa_max)  # also catches NaN
         if np.any(bad):

@@ -273,7 +273,7 @@ class Simulation:
         plant = self.scenario.plant.force(t, q, qdot)
         if not self._all_dofs:
             self._qfrc_applied[:] = 0.0
-        self._qfrc_applied[self._dof_idx] = plant.ravel()
+        self._qfrc_applied[self._dof_sel] = plant.ravel()
         mujoco.mj_step(m, d)
         self.steps += 1
         for w in self._warnings:  # cached live views: ~0.1 us each
