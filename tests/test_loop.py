@@ -101,3 +101,26 @@ def test_singular_initial_configuration_is_rejected():
                          ['initial.q=[[0.1,0.0],[0.1,0.5],[0.1,0.5],[0.1,0.5],[0.1,0.5],[0.1,0.5]]'])
     with pytest.raises(ConfigError, match="arm 1 is singular"):
         Simulation(sc)
+
+
+class _CtrlC(_Exploding):
+    """Simulates the user pressing Ctrl-C at t = 0.03 s."""
+
+    def __call__(self, obs, state):
+        if obs.t >= 0.03:
+            raise KeyboardInterrupt
+        return np.zeros((6, 2)), {"c": np.ones(6)}, {}
+
+
+def test_ctrl_c_keeps_what_was_recorded(tmp_path):
+    from ftf_mj.sim.io import load_run, save_run
+
+    result = rollout(short("agents", 0.2), _CtrlC())
+    assert result.status == "interrupted"
+    assert result.trajectory["t"][-1] == pytest.approx(0.03, abs=5e-3)
+    m = compute_metrics(result)
+    m["partial"] = True
+    save_run(tmp_path, result, m)
+    _, metrics, traj = load_run(tmp_path)
+    assert metrics["status"] == "interrupted" and metrics["partial"]
+    assert traj["t"].shape == result.trajectory["t"].shape
