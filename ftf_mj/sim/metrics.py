@@ -120,6 +120,13 @@ def compute_metrics(result: RunResult) -> dict:
     settle = [a["estimation_settling_time"] for a in per_agent]
     metrics["max_estimation_settling_time"] = (None if any(s is None for s in settle)
                                                else max(settle))
+    agent = result.agent
+    if result.status == "diverged" and agent and "coefficient" in tr and tr["coefficient"].size:
+        g = tr["coefficient"][-1, 2 * (agent - 1)]
+        if g < 0:
+            metrics["note"] = (f"follower {agent}'s control coefficient is negative (g = {g:.3g}):"
+                               f" a law that assumes the nominal positive direction pushes it the "
+                               f"wrong way")
     if result.status == "completed":
         ok = all(r is not None and r < TRACKING_TOL[kind] for r in rms)
         metrics["status"] = "converged" if ok else "not_converged"
@@ -155,6 +162,8 @@ def format_table(metrics: dict) -> str:
         who = f"agent {metrics['diverged_agent']}, " if metrics.get("diverged_agent") else ""
         lines.append(f"status: DIVERGED at t = {metrics['diverged_at']:.3f} s ({who}"
                      f"{metrics['diverged_quantity']}): {metrics['cause']}")
+        if metrics.get("note"):
+            lines.append(f"note: {metrics['note']}")
     else:
         w = metrics.get("window", [0, 0])
         lines.append(f"status: {status} (RMS error over t in [{w[0]:.1f}, {w[1]:.1f}] s vs "
