@@ -79,6 +79,12 @@ class FormationController:
         self.eps_hat0 = np.asarray(eps_hat0, dtype=float)
         self.kappa0 = np.asarray(kappa0, dtype=float)
         self.xhat0 = xhat0
+        # the gains as 0-d float64 arrays: the same products, cheaper for numpy than floats
+        g = formation_gains
+        self._k = {name: np.array(value, dtype=float) for name, value in (
+            ("k1", g.k1), ("minus_k1", -g.k1), ("k2", g.k2), ("k_kappa", g.k_kappa),
+            ("gamma_eps", g.gamma_eps), ("gamma_theta", g.gamma_theta),
+            ("delta0_squared", g.delta0 ** 2))}
 
     def initial_state(self, obs: Observation) -> State:
         """Estimator state (xhat, eta, xi, rho) plus kappa, eps_hat, theta_hat at t = 0."""
@@ -100,7 +106,7 @@ class FormationController:
         return state
 
     def __call__(self, obs: Observation, state: State) -> tuple[np.ndarray, State, State]:
-        g = self.gains
+        g, k = self.gains, self._k
         y = np.asarray(obs.position, dtype=float)
         v = np.asarray(obs.velocity, dtype=float)
         dstate = self.estimator.derivative(state, obs.leader)
@@ -108,13 +114,16 @@ class FormationController:
         kappa, eps_hat, theta_hat = state["kappa"], state["eps_hat"], state["theta_hat"]
 
         z1 = y - xhat[..., 0, :] - self.offsets  # (S1)
-        z2_tilde = (v - xhat[..., 1, :]) + g.k1 * z1  # (S2): z~_2 = z_2 - z*_2, z*_2 = -k1 z~_1
-        dz2_star = -g.k1 * (v - dxhat[..., 0, :])  # (S4), local information only
+        z2_tilde = (v - xhat[..., 1, :]) + k["k1"] * z1  # (S2): z~_2 = z_2 - z*_2, z*_2 = -k1 z~_1
+        dz2_star = k["minus_k1"] * (v - dxhat[..., 0, :])  # (S4), local information only
         f = self.regressor(y, v)  # (..., N, r, n)
-        delta = g.delta0 if g.delta_decay == 0 else g.delta0 * np.exp(-g.delta_decay * obs.t)
-        z_delta = z2_tilde / np.sqrt(z2_tilde ** 2 + delta ** 2)  # (S13)
+        if g.delta_decay == 0:
+            delta_squared = k["delta0_squared"]
+        else:
+            delta_squared = (g.delta0 * np.exp(-g.delta_decay * obs.t)) ** 2
+        z_delta = z2_tilde / np.sqrt(z2_tilde ** 2 + delta_squared)  # (S13)
         drift = (f * theta_hat[..., :, None]).sum(axis=-2)  # f^T theta_hat
-        u_bar = g.k2 * z2_tilde + z1 - dz2_star + drift + z_delta * eps_hat  # (S12)
+        u_bar = k["k2"] * z2_tilde + z1 - dz2_star + drift + z_delta * eps_hat  # (S12)
         if g.feedforward:  # deviation: local reference acceleration, see the module docstring
             u_bar = u_bar - dxhat[..., 1, :]
         try:
@@ -126,9 +135,9 @@ class FormationController:
             agent = int(np.argwhere(~np.isfinite(u))[0][-2]) + 1
             raise Divergence("commanded input u = N(kappa) u_bar is not finite", t=obs.t,
                              agent=agent, quantity="u")
-        dstate["eps_hat"] = g.gamma_eps * z_delta * z2_tilde  # (S13)
-        dstate["kappa"] = g.k_kappa * (z2_tilde * u_bar).sum(axis=-1)  # (S14)
-        dstate["theta_hat"] = g.gamma_theta * (f * z2_tilde[..., None, :]).sum(axis=-1)  # (S14)
+        dstate["eps_hat"] = k["gamma_eps"] * z_delta * z2_tilde  # (S13)
+        dstate["kappa"] = k["k_kappa"] * (z2_tilde * u_bar).sum(axis=-1)  # (S14)
+        dstate["theta_hat"] = k["gamma_theta"] * (f * z2_tilde[..., None, :]).sum(axis=-1)  # (S14)
         signals = {"nussbaum": nussbaum, "z1": z1, "z2_tilde": z2_tilde, "u_bar": u_bar}
         return u, dstate, signals
 
