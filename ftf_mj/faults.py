@@ -131,14 +131,12 @@ def _paper_phi_psi(t: float, dim: np.ndarray) -> tuple[float, np.ndarray | float
     return 0.3 * math.cos(t) + 0.6, np.array([math.sin(0.1 * t), 3.0])[dim]
 
 
-def _square_sum(x: np.ndarray) -> np.ndarray:
-    """sum_j x_j^2 over the last axis, added in index order: bitwise ``(x * x).sum(-1)`` (numpy
-    adds fewer than 8 terms in order) without the reduction's call overhead."""
-    sq = (x * x).reshape(-1, x.shape[-1])  # 2-D: its columns are cheap 1-D views
-    total = sq[:, 0]
-    for j in range(1, sq.shape[-1]):
-        total = total + sq[:, j]
-    return total.reshape(x.shape[:-1])
+def _radius2(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """|x_{i,1}|^2 + |x_{i,2}|^2, bitwise ``(p * p).sum(-1) + (v * v).sum(-1)``."""
+    pp, vv = position * position, velocity * velocity
+    if pp.shape[-1] == 2:  # planar: the same additions, cheaper than numpy's reduction
+        return (pp[..., 0] + pp[..., 1]) + (vv[..., 0] + vv[..., 1])
+    return pp.sum(axis=-1) + vv.sum(axis=-1)
 
 
 def coefficient(kind: str, p: np.ndarray, offset: np.ndarray | float, t: float,
@@ -155,7 +153,7 @@ def coefficient(kind: str, p: np.ndarray, offset: np.ndarray | float, t: float,
         return p.copy()
     if kind == "paper_arms":
         return p * (math.cos(t) + offset)
-    r2 = _square_sum(position) + _square_sum(velocity)  # |x_{i,1}|^2 + |x_{i,2}|^2
+    r2 = _radius2(position, velocity)
     if agent is not None:
         r2 = r2.take(agent, axis=-1)
     if kind == "paper_agents":
@@ -192,30 +190,25 @@ class _Slot:
         self.gain, self.bias = params["gain"], params["bias"]
         self.breaks = sorted({s.start for _, s, _ in entries} | {s.end for _, s, _ in entries})
         self._segment = (math.inf, -math.inf)  # empty: recomputed on the first call
-        self._window: np.ndarray | None = None
+        self._in_window: np.ndarray | bool | None = None
 
-    def window(self, t: float) -> np.ndarray | bool | None:
+    def _window(self, t: float) -> np.ndarray | bool | None:
         """(B, nu) mask of the actuators whose spec is in its [start, end) window at t
-        (True: all of them, None: none)."""
-        lo, hi = self._segment
-        if not lo <= t < hi:
-            k = bisect.bisect_right(self.breaks, t)
-            self._segment = (self.breaks[k - 1] if k else -math.inf,
-                             self.breaks[k] if k < len(self.breaks) else math.inf)
-            if self.kind == "ramp":  # held at r = 1 after its end
-                active = self.member & (self.start <= t)
-            else:
-                active = self.member & (self.start <= t) & (t < self.end)
-            window = self.mask & active
-            # True (no mask needed) when the slot acts on every actuator of every member
-            self._window = None if not window.any() else (True if window.all() else window)
-        return self._window
+        (True: all of them, None: none), recomputed when t leaves the cached segment."""
+        k = bisect.bisect_right(self.breaks, t)
+        self._segment = (self.breaks[k - 1] if k else -math.inf,
+                         self.breaks[k] if k < len(self.breaks) else math.inf)
+        if self.kind == "ramp":  # held at r = 1 after its end
+            active = self.member & (self.start <= t)
+        else:
+            active = self.member & (self.start <= t) & (t < self.end)
+        window = self.mask & active
+        # True (no mask needed) when the slot acts on every actuator of every member
+        self._in_window = None if not window.any() else (True if window.all() else window)
+        return self._in_window
 
-    def active(self, t: float) -> np.ndarray | bool | None:
-        """(B, nu) mask of the actuators this slot changes at time t (True: all, None: none)."""
-        window = self.window(t)
-        if window is None or self.kind != "intermittent":
-            return window
+    def _intermittent(self, t: float, window: np.ndarray | bool) -> np.ndarray | None:
+        """The window restricted to the "on" part of each member's period."""
         # Python float % (floor modulo), per member, as the scalar law
         on = np.array([[s is not None and ((t - s.start) % s.period) < s.duty * s.period]
                        for s in self.specs])
@@ -224,29 +217,33 @@ class _Slot:
 
     def apply(self, t: float, phi: np.ndarray, psi: np.ndarray, dim: np.ndarray) -> None:
         """Update phi, psi (B, nu) in place on the active actuators (the kinds' table)."""
-        m = self.active(t)
+        lo, hi = self._segment
+        m = self._in_window if lo <= t < hi else self._window(t)
+        k = self.kind
+        if m is not None and k == "intermittent":
+            m = self._intermittent(t, m)
         if m is None:
             return
-        k = self.kind
+        where = {} if m is True else {"where": m}  # no mask when it covers everything
         if k == "paper":
             f, b = _paper_phi_psi(t, dim)
-            _update(np.multiply, phi, f, m)
-            _update(np.add, psi, b, m)
+            np.multiply(phi, f, out=phi, **where)
+            np.add(psi, b, out=psi, **where)
         elif k in ("constant", "step", "intermittent"):
-            _update(np.multiply, phi, self.gain, m)
-            _update(np.add, psi, self.bias, m)
+            np.multiply(phi, self.gain, out=phi, **where)
+            np.add(psi, self.bias, out=psi, **where)
         elif k == "ramp":
             r = np.minimum(1.0, (t - self.start) / (self.end - self.start))
-            _update(np.multiply, phi, 1.0 + (self.gain - 1.0) * r, m)
-            _update(np.add, psi, self.bias * r, m)
+            np.multiply(phi, 1.0 + (self.gain - 1.0) * r, out=phi, **where)
+            np.add(psi, self.bias * r, out=psi, **where)
         elif k == "sinusoid":  # math.sin per member: one scalar sine per spec
             factor = np.array([[1.0 if s is None else s.gain + s.amplitude * math.sin(
                 2 * math.pi * s.frequency * t + s.phase)] for s in self.specs])
-            _update(np.multiply, phi, factor, m)
-            _update(np.add, psi, self.bias, m)
+            np.multiply(phi, factor, out=phi, **where)
+            np.add(psi, self.bias, out=psi, **where)
         elif k == "sign_reversal":
-            _update(np.multiply, phi, -1.0, m)
-            _update(np.multiply, psi, -1.0, m)
+            np.multiply(phi, -1.0, out=phi, **where)
+            np.multiply(psi, -1.0, out=psi, **where)
         elif k == "stuck":
             np.copyto(phi, 0.0, where=m)
             np.copyto(psi, self.bias, where=m)
@@ -255,14 +252,6 @@ class _Slot:
             np.copyto(psi, 0.0, where=m)
         else:  # pragma: no cover - FaultSpec validates the kind
             raise ConfigError(f"unsupported fault kind {k!r}")
-
-
-def _update(op: np.ufunc, x: np.ndarray, value, mask: np.ndarray | bool) -> None:
-    """x = op(x, value) in place where ``mask`` (True: everywhere, without a mask)."""
-    if mask is True:
-        op(x, value, out=x)
-    else:
-        op(x, value, out=x, where=mask)
 
 
 class BatchFaults:
@@ -287,7 +276,8 @@ class BatchFaults:
         self._p_actuator = self._p[:, self.agent]  # (B, nu)
         self._healthy = (np.ones((b_count, self.nu)), np.zeros((b_count, self.nu)))
         offsets = [inj.config.coefficient.offset for inj in self.injectors]
-        self._offset = offsets[0] if len(set(offsets)) == 1 else np.array(offsets)[:, None]
+        one = len(set(offsets)) == 1  # a 0-d array: cheaper for numpy than a float
+        self._offset = np.array(offsets[0]) if one else np.array(offsets)[:, None]
         kinds: dict[str, list[int]] = {}
         for b, inj in enumerate(self.injectors):
             kinds.setdefault(inj.config.coefficient.kind, []).append(b)
@@ -308,8 +298,11 @@ class BatchFaults:
     def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray,
                     per_actuator: bool = False) -> np.ndarray:
         """g_i(x_i, t), (B, N), for positions/velocities (B, N, n); (B, nu), each actuator's
-        follower's, with ``per_actuator``."""
+        follower's, with ``per_actuator``. B = 1 also takes one simulation's (N, n) states
+        (and then gives (N,) or (nu,))."""
         p, agent = (self._p_actuator, self.agent) if per_actuator else (self._p, None)
+        if position.ndim == 2:
+            p = p[0]
         if len(self._coef_groups) == 1:
             return coefficient(self._coef_groups[0][0], p, self._offset, t, position, velocity,
                                agent)
@@ -329,8 +322,13 @@ class BatchFaults:
 
     def evaluate(self, t: float, position: np.ndarray, velocity: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(gain, bias, g) per member and actuator, (B, nu) each."""
+        """(gain, bias, g) per member and actuator, (B, nu) each, for states (B, N, n).
+
+        B = 1 also takes one simulation's (N, n) states and then gives (nu,) arrays
+        (``FaultInjector.evaluate``)."""
         phi, psi = self.profiles(t)
+        if position.ndim == 2:
+            phi, psi = phi[0], psi[0]
         g = self.coefficient(t, position, velocity, per_actuator=True)
         return g * phi, g * psi, g
 
@@ -378,13 +376,12 @@ class FaultInjector:
 
     def coefficient(self, t: float, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """g_i(x_i, t) per follower, shape (N,)."""
-        return self._batch.coefficient(t, position[None], velocity[None])[0]
+        return self._batch.coefficient(t, position, velocity)
 
     def evaluate(self, t: float, position: np.ndarray, velocity: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (gain, bias, g) per actuator at time t for follower states (N, n)."""
-        gain, bias, g = self._batch.evaluate(t, position[None], velocity[None])
-        return gain[0], bias[0], g[0]
+        return self._batch.evaluate(t, position, velocity)
 
     def is_faulty(self, t: float) -> np.ndarray:
         """(nu,) True where some fault spec is active at t (for highlighting in viewers)."""

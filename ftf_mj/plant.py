@@ -22,6 +22,8 @@ import numpy as np
 
 from ftf_mj.errors import ConfigError
 
+_C01, _C02 = np.array(0.1), np.array(0.2)  # d_i's factors as 0-d arrays (cheaper than floats)
+
 
 def regressor_agents(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     """f_i(x_i), shape (..., N, r=2, n=2), rows = parameters, columns = dimensions.
@@ -53,7 +55,8 @@ class AgentsPlant:
         object.__setattr__(self, "offsets", tuple(tuple(float(v) for v in r)
                                                   for r in self.offsets))
         theta = np.asarray(self.theta, dtype=float)
-        object.__setattr__(self, "_theta1", theta[:, 0].copy())  # theta_{i,1}, (N,)
+        object.__setattr__(self, "_minus_theta1", -theta[:, 0])  # -theta_{i,1}, (N,)
+        object.__setattr__(self, "_theta1", theta[:, 0].copy())
         object.__setattr__(self, "_theta2", theta[:, 1].copy())  # theta_{i,2}
         if len(self.theta) != len(self.offsets):
             raise ConfigError(f"AgentsPlant.theta has {len(self.theta)} rows but offsets has "
@@ -71,11 +74,11 @@ class AgentsPlant:
         f1, f2 = out[..., 0], out[..., 1]
         if self.drift:  # f^T theta written out (the einsum of regressor_agents, 3x cheaper)
             th1, th2 = self._theta1, self._theta2
-            f1 = -np.sin(p1) * th1 + v1 * th2
+            f1 = np.sin(p1) * self._minus_theta1 + v1 * th2  # -sin(p) th = sin(p) (-th)
             f2 = v2 * th1 - p2 * th2
         if self.disturbance:
-            f1 = f1 + (0.1 * np.sin(p1 + p2) - 0.3 * math.cos(0.3 * t))
-            f2 = f2 + (0.2 * np.cos(v1 * v2) + 0.5 * math.sin(0.5 * t))
+            f1 = f1 + (_C01 * np.sin(p1 + p2) - 0.3 * math.cos(0.3 * t))
+            f2 = f2 + (_C02 * np.cos(v1 * v2) + 0.5 * math.sin(0.5 * t))
         out[..., 0] = f1
         out[..., 1] = f2
         return out

@@ -76,23 +76,31 @@ class Leader:
         return s
 
     def step(self, t: float, s: np.ndarray, dt: float) -> np.ndarray:
-        """Classical RK4 on (position, velocity), scalar arithmetic (it runs every step)."""
+        """Classical RK4 on (position, velocity), scalar arithmetic (it runs every step).
+
+        o_0 is written out at each stage (``_accel``'s formula; function calls would cost
+        more than the arithmetic); the input u_0 is shared by the two middle stages.
+        """
         (p1, p2), (v1, v2) = s.tolist()
-        f = self._accel
+        cos, sin = math.cos, math.sin
         h = dt / 2
-        u_mid = self._input(t + h)  # the two middle stages share it
-        a1 = f(self._input(t), p1, p2, v1, v2)
-        a2 = f(u_mid, p1 + h * v1, p2 + h * v2, v1 + h * a1[0], v2 + h * a1[1])
-        w1, w2 = v1 + h * a1[0], v2 + h * a1[1]
-        a3 = f(u_mid, p1 + h * w1, p2 + h * w2, v1 + h * a2[0], v2 + h * a2[1])
-        u1, u2 = v1 + h * a2[0], v2 + h * a2[1]
-        a4 = f(self._input(t + dt), p1 + dt * u1, p2 + dt * u2, v1 + dt * a3[0],
-               v2 + dt * a3[1])
-        y1, y2 = v1 + dt * a3[0], v2 + dt * a3[1]
+        u1, u2 = self._input(t)  # stage 1
+        a1 = 0.1 * cos(0.1 * p1 + v2) + u1
+        b1 = 0.2 * sin(p2 + 0.2 * v1) + u2
+        u1, u2 = self._input(t + h)  # stages 2 and 3
+        w1, w2 = v1 + h * a1, v2 + h * b1
+        a2 = 0.1 * cos(0.1 * (p1 + h * v1) + w2) + u1
+        b2 = 0.2 * sin((p2 + h * v2) + 0.2 * w1) + u2
+        y1, y2 = v1 + h * a2, v2 + h * b2
+        a3 = 0.1 * cos(0.1 * (p1 + h * w1) + y2) + u1
+        b3 = 0.2 * sin((p2 + h * w2) + 0.2 * y1) + u2
+        u1, u2 = self._input(t + dt)  # stage 4
+        z1, z2 = v1 + dt * a3, v2 + dt * b3
+        a4 = 0.1 * cos(0.1 * (p1 + dt * y1) + z2) + u1
+        b4 = 0.2 * sin((p2 + dt * y2) + 0.2 * z1) + u2
         return np.array([
-            [p1 + dt / 6 * (v1 + 2 * w1 + 2 * u1 + y1), p2 + dt / 6 * (v2 + 2 * w2 + 2 * u2 + y2)],
-            [v1 + dt / 6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0]),
-             v2 + dt / 6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1])]])
+            [p1 + dt / 6 * (v1 + 2 * w1 + 2 * y1 + z1), p2 + dt / 6 * (v2 + 2 * w2 + 2 * y2 + z2)],
+            [v1 + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4), v2 + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)]])
 
 
 class Circle:

@@ -162,3 +162,14 @@ def test_observation_of_a_batch_is_each_members_observation():
         one = Simulation(sc).observe()
         for name in ("position", "velocity", "leader", "pinning", "q", "qdot"):
             np.testing.assert_array_equal(getattr(obs, name)[b], getattr(one, name), name)
+
+
+def test_pd_initial_state_has_the_batch_axes():
+    """FormationPD.initial_state honours leading batch axes of the observation."""
+    sc = short("agents", 0.1, "controller=pd")
+    obs = BatchSimulation([sc, sc, sc]).observe()
+    from ftf_mj.controllers import make_controller
+
+    state = make_controller(sc, Simulation(sc).graph).initial_state(obs)
+    assert state["xhat"].shape == (3, 6, 2, 2) and state["rho"].shape == (3, 6, 2)
+    assert all(not np.any(v) for v in state.values())

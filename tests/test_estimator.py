@@ -190,3 +190,26 @@ def test_bad_configuration():
         LeaderEstimator(GRAPH, EstimatorGains(), order=3, dim=2)
     with pytest.raises(ConfigError, match="xhat0"):
         LeaderEstimator(GRAPH, EstimatorGains(), order=2, dim=2).initial_state(np.ones(3))
+
+
+def test_a_stack_of_graphs_is_each_graph():
+    """(G, N, N) adjacency and (G, N) pinning (a batch of G graphs): member g of the batched
+    derivative equals the derivative with graph g alone, bit for bit."""
+    graphs = [build_graph(GraphConfig(preset="random", extra_edges=e), 6, seed=s)
+              for s, e in ((1, 0), (2, 2), (3, 1))]
+
+    class Stack:
+        n_followers = 6
+        adjacency = np.stack([g.adjacency for g in graphs])
+        pinning = np.stack([g.pinning for g in graphs])
+
+    rng = np.random.default_rng(6)
+    stacked = LeaderEstimator(Stack(), EstimatorGains(), order=2, dim=2)
+    state = random_state(rng, (3,))
+    leader = rng.normal(size=(3, 6, 2, 2))
+    batched = stacked.derivative(state, leader)
+    for b, graph in enumerate(graphs):
+        single = LeaderEstimator(graph, EstimatorGains(), order=2, dim=2).derivative(
+            {k: v[b] for k, v in state.items()}, leader[b])
+        for key in STATE_KEYS:
+            np.testing.assert_array_equal(batched[key][b], single[key], err_msg=key)

@@ -124,3 +124,35 @@ def test_ctrl_c_keeps_what_was_recorded(tmp_path):
     _, metrics, traj = load_run(tmp_path)
     assert metrics["status"] == "interrupted" and metrics["partial"]
     assert traj["t"].shape == result.trajectory["t"].shape
+
+
+def test_markers_are_optional_per_step_and_current_after_a_rollout():
+    """The mocap markers are visual only: step(markers=False) leaves them, rollout brings them
+    to the final time."""
+    sim = Simulation(get_scenario("agents"))
+    marker = sim.index.mocap[0]
+    before = sim.data.mocap_pos[marker].copy()
+    sim.step(np.zeros((6, 2)), markers=False)
+    np.testing.assert_array_equal(sim.data.mocap_pos[marker], before)
+    sim.update_markers()
+    np.testing.assert_array_equal(sim.data.mocap_pos[marker][:2], sim.leader_state()[0])
+    sc = short("agents", 0.05)
+    sim = Simulation(sc)
+    rollout(sc, simulation=sim)
+    np.testing.assert_array_equal(sim.data.mocap_pos[marker][:2], sim.leader_state()[0])
+
+
+def test_step_checks_name_the_follower():
+    from ftf_mj.sim.loop import input_divergence, state_divergence
+
+    u = np.zeros((6, 2))
+    assert input_divergence(u, 0.0) is None
+    u[3, 1] = 2e10
+    exc = input_divergence(u, 0.5)
+    assert exc.agent == 4 and exc.quantity == "ctrl" and exc.t == 0.5
+    sim = Simulation(get_scenario("agents"))
+    qpos, qvel = sim.data.qpos.copy(), sim.data.qvel.copy()
+    assert state_divergence(qpos, qvel, sim.index.qpos_adr, sim.index.dof_adr, 0.0) is None
+    qvel[sim.index.dof_adr[2, 0]] = np.nan
+    exc = state_divergence(qpos, qvel, sim.index.qpos_adr, sim.index.dof_adr, 0.1)
+    assert exc.agent == 3 and exc.quantity == "qvel"

@@ -41,7 +41,8 @@ class FormationPD:
         self.gains = gains
 
     def initial_state(self, obs: Observation) -> State:
-        return self.estimator.initial_state()
+        """The estimator's zero state, with the observation's batch axes."""
+        return self.estimator.initial_state(np.zeros(np.shape(obs.position)))
 
     def __call__(self, obs: Observation, state: State):
         d = self.estimator.derivative(state, obs.leader)

@@ -49,14 +49,21 @@ class ConsensusGains:
     k_damp: float = 0.0
 
 
-def _disagreement(graph: CommGraph, x: np.ndarray, leader: np.ndarray) -> np.ndarray:
+class _Graph:
+    """A graph's arrays for ``_disagreement``, with any leading (stacked-graph) axes."""
+
+    def __init__(self, graph: CommGraph):
+        self.adjacency = np.asarray(graph.adjacency, dtype=float)  # (..., N, N)
+        self.degree = self.adjacency.sum(axis=-1)[..., None]  # (..., N, 1)
+        self.pinning = np.asarray(graph.pinning, dtype=float)[..., None]  # (..., N, 1)
+        self.pinned = self.pinning > 0
+
+
+def _disagreement(graph: _Graph, x: np.ndarray, leader: np.ndarray) -> np.ndarray:
     """sum_j a_ij (x_i - x_j) + a_i0 (x_i - leader_i) for x (..., N, n), leader (..., N, n);
     the leader row enters only where a_i0 > 0 (never multiplied by 0: no NaN can leak)."""
-    a = np.asarray(graph.adjacency)
-    degree = a.sum(axis=1)[:, None]
-    pinning = np.asarray(graph.pinning)[:, None]
-    local = degree * x - a @ x
-    return local + np.where(pinning > 0, pinning * (x - leader), 0.0)
+    local = graph.degree * x - graph.adjacency @ x
+    return local + np.where(graph.pinned, graph.pinning * (x - leader), 0.0)
 
 
 class FormationConsensus:
@@ -67,6 +74,7 @@ class FormationConsensus:
     def __init__(self, graph: CommGraph, offsets: np.ndarray,
                  gains: ConsensusGains = ConsensusGains()):
         self.graph = graph
+        self._graph = _Graph(graph)
         self.offsets = np.asarray(offsets, float)
         self.gains = gains
 
@@ -78,8 +86,8 @@ class FormationConsensus:
         y = np.asarray(obs.position, float) - self.offsets
         v = np.asarray(obs.velocity, float)
         leader = np.asarray(obs.leader, float)
-        u = -(g.k_p * _disagreement(self.graph, y, leader[..., 0, :])
-              + g.k_d * _disagreement(self.graph, v, leader[..., 1, :]))
+        u = -(g.k_p * _disagreement(self._graph, y, leader[..., 0, :])
+              + g.k_d * _disagreement(self._graph, v, leader[..., 1, :]))
         return u, {}, {}
 
 
@@ -92,6 +100,7 @@ class TaskSpaceConsensus:
                  gains: ConsensusGains = ConsensusGains(k_p=400.0, k_d=60.0, k_damp=20.0),
                  g: float = GRAVITY):
         self.graph = graph
+        self._graph = _Graph(graph)
         self.theta = np.asarray(theta_nominal, float)
         self.a = np.asarray(a_nominal, float)
         self.gains = gains
@@ -105,8 +114,8 @@ class TaskSpaceConsensus:
         x = np.asarray(obs.position, float)
         xdot = np.asarray(obs.velocity, float)
         leader = np.asarray(obs.leader, float)
-        force = -(g.k_p * _disagreement(self.graph, x, leader[..., 0, :])
-                  + g.k_d * _disagreement(self.graph, xdot, leader[..., 1, :])
+        force = -(g.k_p * _disagreement(self._graph, x, leader[..., 0, :])
+                  + g.k_d * _disagreement(self._graph, xdot, leader[..., 1, :])
                   + g.k_damp * xdot)
         jac = jacobian_from_params(obs.q, self.a)
         tau = gravity(obs.q, self.theta, self.g) + np.einsum("...ji,...j->...i", jac, force)

@@ -139,27 +139,25 @@ class LeaderEstimator:
         xi = np.asarray(state["xi"], dtype=float)
         rho = np.asarray(state["rho"], dtype=float)
         leader = np.asarray(leader, dtype=float)
+        batch = xhat.shape[:-3]
+        rows = batch + self._shape[::2]  # (..., N, n)
+        if (xhat.shape[-3:] == self._shape and leader.shape == xhat.shape
+                and eta.shape == xi.shape == rho.shape == rows
+                and self._graph_batch in ((), batch)):
+            return xhat, eta, xi, rho, leader  # the usual case: nothing to broadcast
         n, m, d = self._shape
         if xhat.shape[-3:] != self._shape or leader.shape[-3:] != self._shape:
             raise ConfigError(f"estimator expects xhat and leader of shape (..., {n}, {m}, {d}),"
                               f" got {xhat.shape} and {leader.shape}")
-        batch = xhat.shape[:-3]
-        rows = batch + (n, d)
-        if (leader.shape == xhat.shape and eta.shape == rows and xi.shape == rows
-                and rho.shape == rows and (not self._graph_batch or self._graph_batch == batch)):
-            return xhat, eta, xi, rho, leader
-        batch = np.broadcast_shapes(batch, leader.shape[:-3], eta.shape[:-2], xi.shape[:-2],
-                                    rho.shape[:-2], self._graph_batch)
+        batch = np.broadcast_shapes(xhat.shape[:-3], leader.shape[:-3], eta.shape[:-2],
+                                    xi.shape[:-2], rho.shape[:-2], self._graph_batch)
         return (np.broadcast_to(xhat, batch + self._shape),
                 *(np.broadcast_to(v, batch + (n, d)) for v in (eta, xi, rho)),
                 np.broadcast_to(leader, batch + self._shape))
 
     def _constants(self, batch: tuple[int, ...]) -> dict[str, np.ndarray]:
         """Gains and graph weights expanded to the block shapes of a call with these batch
-        axes (built on first use, then reused: they depend on nothing else)."""
-        const = self._cache.get(batch)
-        if const is not None:
-            return const
+        axes (built on first use and kept in ``_cache``: they depend on nothing else)."""
         g, m, c = self.gains, self.order, self._blocks
         rows = batch + (self.graph.n_followers, self.dim)  # (..., N, n)
         pinning = np.broadcast_to(self._pinning, rows)
@@ -172,6 +170,7 @@ class LeaderEstimator:
             "degree": np.stack([np.broadcast_to(self._degree, rows)] * c),
             "exponent": np.stack([np.full(rows, a) for a in self._exponent]),
             "kappa": np.stack([np.full(rows, k) for k in g.kappa]),  # kappa_k
+            "kappa_eta": np.array(g.kappa_eta, dtype=float),  # 0-d: cheaper than a float
             "kappa_xi": g.kappa_xi * pinning,  # kappa_xi a_i0 of (Fa)
             "kappa_rho": g.kappa_rho * pinning,  # kappa_rho a_i0 of (Fb)
         }
@@ -186,7 +185,7 @@ class LeaderEstimator:
         reference, which the controllers reuse.
         """
         xhat, eta, xi, rho, leader = self._inputs(state, leader)
-        const = self._constants(xhat.shape[:-3])
+        const = self._cache.get(xhat.shape[:-3]) or self._constants(xhat.shape[:-3])
         m, c = self.order, self._blocks
         axes = const["axes"]
         by_order = leader.transpose(axes)  # (m, ..., N, n): x_{0,k}
@@ -211,7 +210,7 @@ class LeaderEstimator:
         # (E0), (Ea): xhat_{i,k}' = xhat_{i,k+1} (eta_i for k = m) + kappa_k sig(e_{i,k}),
         # returned order-major (see ``order_major``)
         dxhat = own[1:c] + const["kappa"] * s[:m]
-        deta = self.gains.kappa_eta * (s[m] + sign[m])  # (Eb)
+        deta = const["kappa_eta"] * (s[m] + sign[m])  # (Eb)
         drho = const["kappa_rho"] * sign[c]  # (Fb)
         dxi = rho + const["kappa_xi"] * s[c]  # (Fa)
         return {"xhat": dxhat.transpose(const["inverse"]), "eta": deta, "xi": dxi, "rho": drho}

@@ -77,7 +77,9 @@ class NussbaumFunction:
 
     def __call__(self, kappa: np.ndarray) -> np.ndarray:
         """N(kappa), elementwise; raises Divergence beyond kappa_max."""
-        kappa = self.check(kappa)
+        kappa = np.asarray(kappa, dtype=float)
+        if np.count_nonzero(np.abs(kappa) <= self.kappa_max) != kappa.size:  # check(), inlined
+            self.check(kappa)
         core = self.core(kappa)
         return (core if self.scale == 1.0 else self.scale * core) + self.offset  # 1 x = x
 

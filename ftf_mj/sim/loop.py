@@ -75,7 +75,7 @@ def all_finite(x: np.ndarray) -> bool:
 
 
 def inputs_ok(u: np.ndarray) -> bool:
-    """Whether every |u| < MAX_CTRL (False for NaN too)."""
+    """Whether every |u| < MAX_CTRL (False for NaN too): the check (3) of the loop."""
     return np.count_nonzero(np.abs(u) < MAX_CTRL) == np.size(u)
 
 
@@ -230,11 +230,10 @@ class Simulation:
         """True leader / desired state (m, n) at the current time."""
         return self.reference.output(self.t, self.reference_state)
 
-    def joint_state(self, copy: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 2) joint positions and velocities (``copy=False``: possibly views of MjData)."""
-        q = self._qpos[self._qpos_sel].reshape(self.n, 2)
-        qdot = self._qvel[self._dof_sel].reshape(self.n, 2)
-        return (q.copy(), qdot.copy()) if copy else (q, qdot)
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) joint positions and velocities (copies)."""
+        return (self._qpos[self._qpos_sel].reshape(self.n, 2).copy(),
+                self._qvel[self._dof_sel].reshape(self.n, 2).copy())
 
     # -- measurement ------------------------------------------------------------------------
     def observe(self) -> Observation:
@@ -262,9 +261,10 @@ class Simulation:
         """
         m, d, t = self.model, self.data, self.t
         u = np.asarray(u, dtype=float).reshape(self.n, 2)
-        if not inputs_ok(u):
+        if np.count_nonzero(np.abs(u) < MAX_CTRL) != u.size:  # NaN compares False too
             raise input_divergence(u, t)
-        q, qdot = self.joint_state(copy=False)  # read before mj_step only
+        q = self._qpos[self._qpos_sel].reshape(self.n, 2)  # views, read before mj_step only
+        qdot = self._qvel[self._dof_sel].reshape(self.n, 2)
         gain, bias, g = self.injector.evaluate(t, q, qdot)  # g(x, t) at the step's start
         self._gain[:] = gain
         self._bias[:] = bias
@@ -279,7 +279,9 @@ class Simulation:
         for w in self._warnings:  # cached live views: ~0.1 us each
             if w.number:
                 self.check_warnings()
-        if not (all_finite(self._qvel) and all_finite(self._qpos)):
+        qpos, qvel = self._qpos, self._qvel
+        if (np.count_nonzero(np.isfinite(qvel)) != qvel.size  # all_finite(), inlined
+                or np.count_nonzero(np.isfinite(qpos)) != qpos.size):
             raise state_divergence(self._qpos, self._qvel, self.index.qpos_adr,
                                    self.index.dof_adr, t + self.dt)
         self.reference_state = self.reference.step(t, self.reference_state, self.dt)
