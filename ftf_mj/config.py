@@ -45,14 +45,27 @@ def _exponent(obj: Any, *names: str) -> None:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Time stepping. The plant is stepped by MuJoCo (``integrator``), the controller and
-    estimator states by explicit Euler with the same step, zero-order hold in between."""
+    """Time stepping and where the control law runs.
+
+    ``law = "native"``: the paper's law is a compiled MuJoCo callback and its states live in
+    MuJoCo's ``act``, so ``integrator`` integrates plant and controller together
+    (``control = "continuous"``: the law is evaluated at every integrator stage, the paper's
+    continuous-time closed loop; ``control = "zoh"``: ctrl is held for ``control_period`` and
+    the controller states are updated once per period, a digital controller).
+    ``law = "numpy"``: the readable numpy reference of the same law (and any Python
+    controller) is sampled once per ``control_period`` by the runner, ctrl held in between,
+    its states integrated by explicit Euler over the period. ``control_period = 0`` means one
+    physics step.
+    """
 
     duration: float = 30.0
-    dt: float = 1e-4
+    dt: float = 1e-3
     integrator: str = "RK4"  # MuJoCo: Euler | RK4 | implicit | implicitfast
     seed: int = 0
     record_every: int = 10  # keep every k-th step in the Trajectory
+    law: str = "native"  # native | numpy
+    control: str = "continuous"  # continuous | zoh (native law only)
+    control_period: float = 0.0  # seconds; 0 = dt
 
     def __post_init__(self) -> None:
         _positive(self, "duration", "dt")
@@ -64,12 +77,29 @@ class SimConfig:
         if not isinstance(self.record_every, int) or self.record_every < 1:
             raise ConfigError(f"SimConfig.record_every must be an integer >= 1, got "
                               f"{self.record_every!r}")
-        if not isinstance(self.seed, int):
-            raise ConfigError(f"SimConfig.seed must be an integer, got {self.seed!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ConfigError(f"SimConfig.seed must be a non-negative integer, got "
+                              f"{self.seed!r}")
+        if self.law not in ("native", "numpy"):
+            raise ConfigError(f"SimConfig.law must be 'native' or 'numpy', got {self.law!r}")
+        if self.control not in ("continuous", "zoh"):
+            raise ConfigError(f"SimConfig.control must be 'continuous' or 'zoh', got "
+                              f"{self.control!r}")
+        _positive(self, "control_period", allow_zero=True)
+        if self.control_period:
+            ratio = self.control_period / self.dt
+            if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+                raise ConfigError(f"SimConfig.control_period ({self.control_period:g} s) must "
+                                  f"be a whole number of physics steps (dt = {self.dt:g} s)")
 
     @property
     def n_steps(self) -> int:
         return int(round(self.duration / self.dt))
+
+    @property
+    def steps_per_control(self) -> int:
+        """Physics steps per control period (1 when ``control_period`` is 0)."""
+        return max(1, int(round(self.control_period / self.dt))) if self.control_period else 1
 
 
 @dataclass(frozen=True)
@@ -195,9 +225,11 @@ class ArmsInitial:
     """Initial conditions of Example B (the paper gives none).
 
     ``q`` empty = inverse kinematics of each arm to ``start_offset`` + x_d(0) (elbow sign
-    ``elbow``); ``theta_hat_scale``/``a_hat_scale`` scale the *nominal* parameters computed
-    from Table I (a model-based prior, as a user would take from a datasheet); ``chi`` chooses
-    the estimator's chi_i(0): "tip" (the arm's own measured tip) or "zero".
+    ``elbow``); ``theta_hat_scale`` scales the *nominal* dynamic parameters computed from
+    Table I (0: theta_hat(0) = 0, no prior); ``a_hat_factors`` multiplies the nominal kinematic
+    parameters (l1 v1, l2 v1, l1 v2, l2 v2) entry by entry (empty: ``a_hat_scale`` for all
+    four, which makes J_hat(0) a scalar multiple of J); ``chi`` chooses the estimator's
+    chi_i(0): "tip" (the arm's own measured tip) or "zero".
     """
 
     q: tuple[tuple[float, float], ...] = ()
@@ -206,6 +238,7 @@ class ArmsInitial:
     elbow: float = 1.0
     theta_hat_scale: float = 0.8
     a_hat_scale: float = 0.9
+    a_hat_factors: tuple[float, ...] = ()
     kappa: float = 0.0
     eps_hat: float = 0.0
     chi: str = "tip"
@@ -221,6 +254,12 @@ class ArmsInitial:
         if self.chi not in ("tip", "zero"):
             raise ConfigError(f"ArmsInitial.chi must be 'tip' or 'zero', got {self.chi!r}")
         _positive(self, "theta_hat_scale", "a_hat_scale", allow_zero=True)
+        object.__setattr__(self, "a_hat_factors", tuple(float(v) for v in self.a_hat_factors))
+        if self.a_hat_factors:
+            if len(self.a_hat_factors) != 4:
+                raise ConfigError(f"ArmsInitial.a_hat_factors needs 4 entries (l1 v1, l2 v1, "
+                                  f"l1 v2, l2 v2), got {len(self.a_hat_factors)}")
+            _positive(self, "a_hat_factors")
 
 
 @dataclass(frozen=True)

@@ -71,13 +71,14 @@ def _paper_agents(scenario, graph):
 
 def nominal_arm_parameters(scenario) -> tuple[np.ndarray, np.ndarray]:
     """Initial estimates (theta_hat(0), a_hat(0)): the Table I values scaled by the scenario's
-    ``theta_hat_scale``/``a_hat_scale`` (a deliberately wrong model-based prior)."""
+    ``theta_hat_scale`` and ``a_hat_factors`` (or ``a_hat_scale``): a deliberately wrong prior."""
     from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
 
     n = scenario.n_followers
     theta = theta_physical(scenario.arms) * scenario.initial.theta_hat_scale
     v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
-    a = kinematic_params(link_lengths(scenario.arms), v) * scenario.initial.a_hat_scale
+    factors = scenario.initial.a_hat_factors or (scenario.initial.a_hat_scale,) * 4
+    a = kinematic_params(link_lengths(scenario.arms), v) * np.asarray(factors, float)
     return theta, a
 
 
