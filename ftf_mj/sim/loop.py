@@ -1,28 +1,29 @@
-"""The one simulation loop: faults, plant terms and a controller around ``mujoco.mj_step``.
+"""The one runner: a scenario's world in MuJoCo, stepped by ``mj_step``, recorded, checked.
 
-``Simulation`` holds one scenario's world (MjModel/MjData, names, fault injector, plant terms,
-reference); ``rollout`` drives it with a controller. The Gymnasium/PettingZoo/dm_env faces and
-the batch runner call the same ``Simulation.observe``/``Simulation.step``; nothing else steps
-the plant.
+``Simulation`` holds one scenario's compiled world (``ftf_mj.native.scene``): the followers'
+faults (user actuator gain/bias), the plant terms (``mjcb_passive``), the leader and, with
+the native law, the paper's estimator and controller, all evaluated by MuJoCo's native
+callbacks at every integrator stage (``ftf_mj.native.callbacks``), the controller states in
+``act``. ``rollout`` drives it:
 
-Order of one control period at time t (dm_control ``Environment.step`` style):
+* **native law** (``sim.law = "native"``, the paper's controller): ``mj_step(model, data,
+  nstep=record_every)`` between recorded frames, nothing in Python per step. At each frame:
+  ``mj_forward`` (the callbacks evaluate ctrl, signals and derivatives at the frame's time),
+  record, check the status word and MuJoCo's warnings.
+* **a Python controller** (the numpy reference law with ``sim.law = "numpy"``, the PD and
+  consensus baselines, a user's own): sampled once per control period. At a sample:
+  ``obs = sim.observe()``; ``u, dstate, signals = controller(obs, state)``; ``ctrl = u``
+  (held); ``mj_step(nstep=steps_per_control)``; ``state += period * dstate`` (explicit Euler).
 
-1. ``obs = sim.observe()``: measured follower states at t, the leader/desired state at t masked
-   by the pinning gains (row i is zero unless a_i0 > 0);
-2. ``u, dstate, signals = controller(obs, state)`` (``rollout`` only), checked finite;
-3. ``sim.step(u)``:
-   a. faults: g(x, t), phi(t), psi(t) -> ``actuator_gainprm[:, 0] = g phi``,
-      ``actuator_biasprm[:, 0] = g psi``;
-   b. ``ctrl = u``; ``qfrc_applied`` = the paper's plant terms at (t, x) (overwritten);
-   c. ``mj_step`` (MuJoCo integrator, inputs held over the step);
-   d. divergence checks (non-finite state, |ctrl| too large, MuJoCo bad-* warnings);
-   e. the reference advances to t + dt;
-4. record (t, obs, u, applied force, state, signals) every ``record_every`` steps;
-5. ``state += dt * dstate`` (explicit Euler), t += dt.
+Any ``mj_step`` loop a user writes on ``Simulation.model`` / ``.data`` (or on
+``ftf_mj.make_model``) runs the same closed loop; ``rollout`` only adds the recording and
+the checks.
 
-Divergence is never silent: MuJoCo's auto-reset is disabled in the scene, and any check that
-fails raises ``Divergence`` naming time, agent and quantity; ``rollout`` turns it into the run's
-status and keeps the trajectory up to that time.
+Divergence is never silent: MuJoCo's auto-reset is disabled in the scene; the compiled law
+reports a non-finite or oversized input, kappa beyond its Nussbaum function's range, a singular
+J_hat, a non-finite state in the status word (time, agent, quantity); MuJoCo's bad-qacc /
+qvel / qpos / ctrl warnings and non-finite states are checked at every frame. ``rollout``
+turns the first into the run's status and keeps the trajectory recorded up to that time.
 """
 
 from __future__ import annotations
@@ -37,12 +38,13 @@ import numpy as np
 from ftf_mj.config import Scenario
 from ftf_mj.controllers.base import Controller, Observation, State
 from ftf_mj.errors import Divergence
-from ftf_mj.faults import FaultInjector
 from ftf_mj.graph import CommGraph, build_graph
+from ftf_mj.native import callbacks
+from ftf_mj.native import layout as L
+from ftf_mj.native.layout import MAX_CTRL
+from ftf_mj.native.scene import NativeLayout, compile_scene
 from ftf_mj.reference import make_reference
-from ftf_mj.sim.scene import agents_spec, index_scene, manipulators_spec
-
-MAX_CTRL = 1e10  # MuJoCo's mjMAXVAL: larger ctrl is silently zeroed (mjWARN_BADCTRL)
+from ftf_mj.sim.scene import agents_spec, manipulators_spec
 _BAD_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQACC): "qacc",
     int(mujoco.mjtWarning.mjWARN_BADQVEL): "qvel",
@@ -131,17 +133,10 @@ def task_space(sensordata: np.ndarray, tip_pos_xz: np.ndarray, tip_vel_xz: np.nd
     return position, velocity
 
 
-def _selector(index: np.ndarray) -> slice | np.ndarray:
-    """``index`` as a slice when it is one ascending run (basic indexing is cheaper)."""
-    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
-        return slice(int(index[0]), int(index[0]) + len(index))
-    return index
-
-
 @dataclass
 class StepFrame:
-    """What one ``Simulation.step`` applied: per-actuator gain, bias, coefficient g and ctrl,
-    and the plant term (N, 2) written to qfrc_applied; ``applied`` = g phi u + g psi."""
+    """What the actuators applied at one time: per follower input gain g phi, bias g psi,
+    coefficient g and ctrl, and the plant term (N, 2); ``applied`` = g phi ctrl + g psi."""
 
     gain: np.ndarray
     bias: np.ndarray
@@ -151,146 +146,204 @@ class StepFrame:
 
     @property
     def applied(self) -> np.ndarray:
-        """The actuator force g phi ctrl + g psi (MuJoCo's affine actuator)."""
+        """The actuator force g phi ctrl + g psi (MuJoCo's user gain and bias)."""
         return self.gain * self.ctrl + self.bias
 
 
-class Simulation:
-    """One scenario's world. ``reset()`` then alternate ``observe()`` and ``step(u)``."""
+def native_law(scenario: Scenario, controller) -> bool:
+    """Whether ``controller`` runs compiled inside MuJoCo for this scenario."""
+    from ftf_mj.controllers.formation import FormationController
+    from ftf_mj.controllers.taskspace import TaskSpaceController
 
-    def __init__(self, scenario: Scenario, graph: CommGraph | None = None):
+    return scenario.sim.law == "native" and isinstance(
+        controller, (FormationController, TaskSpaceController))
+
+
+class Simulation:
+    """One scenario's world. ``law``: the paper's controller to run natively inside MuJoCo
+    (None: ctrl is written from outside, by ``step``).
+
+    ``reset()`` restores the keyframe ``initial`` (plant, leader and controller states at
+    t = 0); ``observe()`` and ``step(u)`` serve Python controllers and the envs.
+    """
+
+    def __init__(self, scenario: Scenario, graph: CommGraph | None = None, law=None):
         self.scenario = scenario
         self.graph = graph if graph is not None else build_graph(
             scenario.graph, scenario.n_followers, scenario.sim.seed)
-        self.model = build_model(scenario)
+        callbacks.install()
+        mode = "external" if law is None else scenario.sim.control
+        self.law = law
+        self.model, self.native, self.index = compile_scene(
+            scenario, self.graph, build_spec(scenario), mode, law)
         self.data = mujoco.MjData(self.model)
-        n = scenario.n_followers
-        self.index = index_scene(self.model, scenario.kind, n)
-        self.injector = FaultInjector(list(self.index.actuator_names),
-                                      self.index.agent_of_actuator, self.index.dim_of_actuator,
-                                      scenario.faults)
-        self.reference = make_reference(scenario.reference)
-        self.n = n
+        self.n = n = scenario.n_followers
         self.dt = scenario.sim.dt
         self.is_arms = scenario.kind == "manipulators"
-        self._cache_views()
+        self.reference = make_reference(scenario.reference)
         self._pinning = self.graph.pinning.copy()
         self._pinned_rows = np.flatnonzero(self._pinning > 0)
+        m, d = self.model, self.data
         if self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
-            m = self.model
             self._tip_pos_xz = np.array([m.sensor(f"arm{i}/tip_pos").adr[0] + np.array([0, 2])
                                          for i in range(1, n + 1)])
             self._tip_vel_xz = np.array([m.sensor(f"arm{i}/tip_vel").adr[0] + np.array([0, 2])
                                          for i in range(1, n + 1)])
             self._base_xz = self.index.base[:, (0, 2)].copy()
             self._scale = np.asarray(scenario.plant.scale, dtype=float)
+        self._ud = self.native.userdata
+        self._inputs = self.native.inputs.ravel()  # ctrl index of u.ravel()
+        self._input_ids = np.sort(self._inputs)  # actuator ids 0..2N-1 in ctrl order
+        self._warnings = [d.warning[code] for code in _BAD_WARNINGS]
+        self._set_keyframe()
         self.reset()
 
-    def _cache_views(self) -> None:
-        """Views into model/data and index arrays, looked up once (platform notes §1c)."""
-        m, d, idx = self.model, self.data, self.index
-        self._gain = m.actuator_gainprm[:, 0]
-        self._bias = m.actuator_biasprm[:, 0]
-        self._nominal_gain = self._gain.copy()
-        self._nominal_bias = self._bias.copy()
-        self._qpos, self._qvel = d.qpos, d.qvel
-        self._ctrl, self._qfrc_applied = d.ctrl, d.qfrc_applied
-        self._qpos_idx = idx.qpos_adr.ravel()
-        self._dof_idx = idx.dof_adr.ravel()
-        self._qpos_sel, self._dof_sel = _selector(self._qpos_idx), _selector(self._dof_idx)
-        # ctrl[actuator_ids[i, k]] = u[i, k]: ctrl = u.ravel()[ctrl_order]
-        self._ctrl_order = np.argsort(idx.actuator_ids.ravel())
-        # the followers' dofs are all of qfrc_applied: no need to zero it first
-        self._all_dofs = np.array_equal(np.sort(self._dof_idx), np.arange(m.nv))
-        self._warnings = [d.warning[code] for code in _BAD_WARNINGS]
-
     # -- state ------------------------------------------------------------------------------
-    def reset(self, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None) -> None:
-        """Nominal model (gain 1, bias 0), initial state of the scenario, t = 0."""
-        m, d = self.model, self.data
-        mujoco.mj_resetData(m, d)
-        self._gain[:] = self._nominal_gain
-        self._bias[:] = self._nominal_bias
-        q0, v0 = self.initial_state() if qpos is None else (qpos, qvel)
-        d.qpos[self._qpos_idx] = np.asarray(q0, dtype=float).ravel()
-        d.qvel[self._dof_idx] = np.asarray(v0, dtype=float).ravel()
-        self.t = 0.0
-        self.reference_state = self.reference.initial_state()
-        self.steps = 0
-        mujoco.mj_forward(m, d)
-        self.update_markers()
-
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 2) joint positions and velocities at t = 0 from the scenario."""
+    def _set_keyframe(self) -> None:
+        """The keyframe ``initial``: the scenario's joint state, the leader's and (native
+        law) the controller's initial state, computed by the law from the t = 0 observation."""
         from ftf_mj.scenarios import initial_joint_state  # the scenario owns the IK defaults
 
-        return initial_joint_state(self.scenario)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        q0, v0 = initial_joint_state(self.scenario)
+        d.qpos[self.index.qpos_adr.ravel()] = np.asarray(q0, float).ravel()
+        d.qvel[self.index.dof_adr.ravel()] = np.asarray(v0, float).ravel()
+        if self.native.leader_act >= 0:
+            a = self.native.leader_act
+            d.act[a:a + L.LEADER_SIZE] = self.reference.initial_state().ravel()
+        mujoco.mj_forward(m, d)
+        if self.law is not None:
+            state = self.law.initial_state(self.observe())
+            block = L.pack_state(state, self.native.domain)
+            for i, adr in enumerate(self.native.act_adr):
+                d.act[adr:adr + self.native.state_size] = block[i]
+        m.key_qpos[0] = d.qpos
+        m.key_qvel[0] = d.qvel
+        m.key_act[0] = d.act
+        m.key_time[0] = 0.0
+        m.key_ctrl[0] = 0.0
+
+    def reset(self) -> None:
+        """Back to the keyframe ``initial`` (t = 0), kinematics and callbacks evaluated."""
+        mujoco.mj_resetDataKeyframe(self.model, self.data, 0)
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def t(self) -> float:
+        return float(self.data.time)
 
     def leader_state(self) -> np.ndarray:
         """True leader / desired state (m, n) at the current time."""
-        return self.reference.output(self.t, self.reference_state)
+        a = self.native.leader_act
+        if a >= 0:
+            return self.data.act[a:a + L.LEADER_SIZE].reshape(2, 2).copy()
+        return self.reference.output(self.t, None)
+
+    def leader_acceleration(self) -> np.ndarray:
+        return self.reference.acceleration(self.t, self.leader_state())
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) joint positions and velocities (copies)."""
-        return (self._qpos[self._qpos_sel].reshape(self.n, 2).copy(),
-                self._qvel[self._dof_sel].reshape(self.n, 2).copy())
+        d = self.data
+        return (d.qpos[self.index.qpos_adr].copy(), d.qvel[self.index.dof_adr].copy())
+
+    def controller_state(self) -> State:
+        """The native law's state (from ``act``), as the numpy law's dict."""
+        blocks = np.stack([self.data.act[a:a + self.native.state_size]
+                           for a in self.native.act_adr])
+        return L.unpack_state(blocks, self.native.domain)
+
+    def signals(self) -> State:
+        """The native law's diagnostic signals of the last control evaluation."""
+        s0 = self._ud["signal"]
+        k = self.native.n_signals
+        rows = self.data.userdata[s0:s0 + self.n * k].reshape(self.n, k)
+        return L.unpack_signals(rows, self.native.domain)
 
     # -- measurement ------------------------------------------------------------------------
     def observe(self) -> Observation:
+        """What the followers measure at the current time (call after ``mj_forward``)."""
         q, qdot = self.joint_state()
         leader = self.leader_state()
         masked = np.zeros((self.n,) + leader.shape)  # exactly zero where a_i0 = 0
         masked[self._pinned_rows] = leader
         if not self.is_arms:
             return Observation(self.t, q, qdot, masked, self._pinning)
-        position, velocity = self.task_space(q, qdot)
+        position, velocity = task_space(self.data.sensordata, self._tip_pos_xz,
+                                        self._tip_vel_xz, self._base_xz, self._scale)
         return Observation(self.t, position, velocity, masked, self._pinning, q=q, qdot=qdot)
 
-    def task_space(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Measured task-space x_i = (v1, v2) * (tip - base) in the arm's (x, z) plane, and its
-        velocity, from the tip sensors (``mj_forward`` after each step keeps them current)."""
-        return task_space(self.data.sensordata, self._tip_pos_xz, self._tip_vel_xz,
-                          self._base_xz, self._scale)
+    def frame(self) -> StepFrame:
+        """Gain, bias, coefficient and ctrl of the follower inputs and the plant force, as the
+        callbacks evaluated them at the current time (after ``mj_forward``)."""
+        d, ud = self.data, self._ud
+        ids = self._input_ids
+        plant = d.userdata[ud["plant"]:ud["plant"] + 2 * self.n].reshape(self.n, 2).copy()
+        return StepFrame(d.userdata[ud["gain"] + ids].copy(), d.userdata[ud["bias"] + ids].copy(),
+                         d.userdata[ud["coef"] + ids].copy(), d.ctrl[ids].copy(), plant)
 
-    # -- one step ---------------------------------------------------------------------------
-    def step(self, u: np.ndarray, *, markers: bool = True) -> StepFrame:
-        """Apply faults + plant terms, write ctrl = u (N, 2), advance MuJoCo by one dt.
-
-        ``markers=False`` leaves the mocap markers of the leader / desired points (visual only)
-        where they are; ``update_markers()`` brings them up to date.
-        """
-        m, d, t = self.model, self.data, self.t
+    # -- stepping ---------------------------------------------------------------------------
+    def set_input(self, u: np.ndarray) -> None:
+        """ctrl = u (N, 2) on the followers' inputs (checked: finite and below MAX_CTRL)."""
         u = np.asarray(u, dtype=float).reshape(self.n, 2)
         if np.count_nonzero(np.abs(u) < MAX_CTRL) != u.size:  # NaN compares False too
-            raise input_divergence(u, t)
-        q = self._qpos[self._qpos_sel].reshape(self.n, 2)  # views, read before mj_step only
-        qdot = self._qvel[self._dof_sel].reshape(self.n, 2)
-        gain, bias, g = self.injector.evaluate(t, q, qdot)  # g(x, t) at the step's start
-        self._gain[:] = gain
-        self._bias[:] = bias
-        ctrl = u.ravel()[self._ctrl_order]
-        self._ctrl[:] = ctrl
-        plant = self.scenario.plant.force(t, q, qdot)
-        if not self._all_dofs:
-            self._qfrc_applied[:] = 0.0
-        self._qfrc_applied[self._dof_sel] = plant.ravel()
-        mujoco.mj_step(m, d)
-        self.steps += 1
-        for w in self._warnings:  # cached live views: ~0.1 us each
+            raise input_divergence(u, self.t)
+        self.data.ctrl[self._inputs] = u.ravel()
+
+    def advance(self, nstep: int) -> None:
+        """``nstep`` physics steps, then the checks and ``mj_forward`` (kinematics, sensors
+        and callbacks at the new time)."""
+        mujoco.mj_step(self.model, self.data, nstep=nstep)
+        self.check()
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, u: np.ndarray, nstep: int = 1) -> StepFrame:
+        """Hold ctrl = u for ``nstep`` physics steps (external mode); the frame applied at
+        the start."""
+        self.set_input(u)
+        mujoco.mj_forward(self.model, self.data)
+        frame = self.frame()
+        self.advance(nstep)
+        return frame
+
+    def check(self) -> None:
+        """Raise Divergence on the status word, MuJoCo's bad-* warnings or a non-finite
+        state."""
+        d = self.data
+        status = self._ud["status"]
+        if d.userdata[status + L.U_CODE] != 0.0:
+            raise self._status_divergence()
+        for w in self._warnings:
             if w.number:
                 self.check_warnings()
-        qpos, qvel = self._qpos, self._qvel
-        if (np.count_nonzero(np.isfinite(qvel)) != qvel.size  # all_finite(), inlined
-                or np.count_nonzero(np.isfinite(qpos)) != qpos.size):
-            raise state_divergence(self._qpos, self._qvel, self.index.qpos_adr,
-                                   self.index.dof_adr, t + self.dt)
-        self.reference_state = self.reference.step(t, self.reference_state, self.dt)
-        self.t = self.steps * self.dt
-        if self.is_arms:
-            mujoco.mj_forward(m, d)  # site kinematics of the new state for observe()
-        if markers:
-            self.update_markers()
-        return StepFrame(gain, bias, g, ctrl, plant)
+        if not (all_finite(d.qpos) and all_finite(d.qvel) and all_finite(d.act)):
+            raise state_divergence(d.qpos, d.qvel, self.index.qpos_adr, self.index.dof_adr,
+                                   self.t)
+
+    def _status_divergence(self) -> Divergence:
+        s = self.data.userdata[self._ud["status"]:self._ud["status"] + L.STATUS_WIDTH]
+        t, agent, quantity, value = float(s[L.U_TIME]), int(s[L.U_AGENT]), int(
+            s[L.U_QUANTITY]), float(s[L.U_VALUE])
+        law = self.law
+        if quantity == L.Q_KAPPA:
+            fn = law.nussbaum
+            cause = (f"|kappa| = {abs(value):.4g} is beyond kappa_max = {fn.kappa_max:g} of "
+                     f"Nussbaum function {fn.name!r} (N(kappa) would overflow)")
+            name = "kappa"
+        elif quantity == L.Q_J_HAT:
+            cause = (f"approximate Jacobian singular: |det Ĵ| = {abs(value):.3g} < "
+                     f"singular_tol = {law.gains.singular_tol:g} (Ĵ^+ in (SS2) undefined)")
+            name = "J_hat"
+        elif quantity == L.Q_CTRL:
+            cause = (f"commanded input {value:.4g} is not finite or exceeds {MAX_CTRL:g} "
+                     f"(MuJoCo would silently zero it)")
+            name = "ctrl"
+        elif quantity == L.Q_STATE:
+            cause, name = "controller state became non-finite", "state"
+        else:
+            cause, name = "MuJoCo state became non-finite", "qpos"
+        return Divergence(cause, t=t, agent=agent, quantity=name)
 
     def check_warnings(self) -> None:
         """Raise on any MuJoCo bad-qacc / bad-qvel / bad-qpos / bad-ctrl warning."""
@@ -299,16 +352,6 @@ class Simulation:
                                  self.index.dof_adr, self.t)
         if exc is not None:
             raise exc
-
-    def update_markers(self) -> None:
-        """Move the mocap markers of the leader / desired points to the current time."""
-        d = self.data
-        leader = self.leader_state()[0]
-        if self.is_arms:
-            p = leader / self._scale
-            d.mocap_pos[self.index.mocap] = self.index.base + np.array([p[0], 0.0, p[1]])
-        else:
-            d.mocap_pos[self.index.mocap[0]] = [leader[0], leader[1], 0.0]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -360,6 +403,7 @@ class Recorder:
 
 def frame_values(obs: Observation, u: np.ndarray, frame: StepFrame, leader: np.ndarray,
                  leader_acc: np.ndarray, state: State, signals: State) -> dict:
+    """One recorded frame (the Trajectory's columns, docs/outputs.md)."""
     values = {"t": obs.t, "position": obs.position, "velocity": obs.velocity, "leader": leader,
               "leader_acc": leader_acc, "u": u, "gain": frame.gain, "bias": frame.bias,
               "coefficient": frame.coefficient, "applied": frame.applied,
@@ -386,70 +430,115 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
             simulation: Simulation | None = None, callback=None) -> RunResult:
     """Run ``scenario`` for its duration with ``controller`` (default: the scenario's own).
 
-    Returns a RunResult; divergence and Ctrl-C end the run with that status, never a traceback.
+    The paper's law with ``sim.law = "native"`` runs compiled inside MuJoCo; any other
+    controller is sampled by this loop once per control period. Returns a RunResult;
+    divergence and Ctrl-C end the run with that status, never a traceback.
     ``callback(k, values)`` (optional) receives every recorded frame (e.g. a live viewer).
     """
     from ftf_mj.controllers import make_controller
 
-    sim = simulation if simulation is not None else Simulation(scenario)
-    ctrl = controller if controller is not None else make_controller(scenario, sim.graph)
+    if simulation is not None:
+        sim = simulation
+        ctrl = controller if controller is not None else (
+            sim.law if sim.law is not None else make_controller(scenario, sim.graph))
+    else:
+        graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
+        ctrl = controller if controller is not None else make_controller(scenario, graph)
+        sim = Simulation(scenario, graph, law=ctrl if native_law(scenario, ctrl) else None)
+    native = sim.law is not None and ctrl is sim.law
     n_steps = scenario.sim.n_steps
     every = scenario.sim.record_every
-    dt = scenario.sim.dt
     rec = Recorder(n_steps, every)
     result = RunResult(scenario, getattr(ctrl, "name", type(ctrl).__name__), sim.graph, {})
     bar = _progress_bar(scenario, n_steps) if progress else None
     start = time.perf_counter()
-    obs = sim.observe()
     state: State = {}
+    k = 0
     try:
-        try:
-            state = ctrl.initial_state(obs)
-        except Divergence as exc:
-            raise exc.at(0.0) from None
-        for k in range(n_steps):
-            t = sim.t
-            try:
-                u, dstate, signals = ctrl(obs, state)
-            except Divergence as exc:
-                raise exc.at(t) from None
-            record = k % every == 0
-            if record:
-                leader = sim.leader_state()
-                acc = sim.reference.acceleration(t, sim.reference_state)
-            frame = sim.step(u, markers=record)  # markers are visual: at the recording rate
-            if record:
-                values = frame_values(obs, u, frame, leader, acc, state, signals)
-                rec.record(values)
-                if callback is not None:
-                    callback(k, values)
-            for key, dv in dstate.items():
-                state[key] = state[key] + dt * dv
-            if k % 100 == 0:
-                _check_finite("controller state", state, sim.t)
-            obs = sim.observe()
-            if bar is not None and k % 2000 == 0:
-                bar.update(min(2000, n_steps - k))
-        _check_finite("controller state", state, sim.t)
-        sim.check_warnings()
+        if native:
+            k = _run_native(sim, rec, n_steps, every, callback, bar)
+            state = sim.controller_state()
+        else:
+            state, k = _run_sampled(sim, ctrl, rec, n_steps, every, callback, bar)
     except Divergence as exc:
         result.status = "diverged"
         result.diverged_at = exc.t if exc.t is not None else sim.t
         result.cause = exc.cause
         result.agent = exc.agent
         result.quantity = exc.quantity
+        if native:
+            state = sim.controller_state()
     except KeyboardInterrupt:
         result.status = "interrupted"
         result.cause = f"interrupted by the user at t = {sim.t:.3f} s"
     finally:
-        sim.update_markers()
         if bar is not None:
             bar.close()
     result.wall_time = time.perf_counter() - start
-    result.steps = sim.steps
+    result.steps = int(round(sim.t / sim.dt))
     result.trajectory = rec.trajectory()
     result.extra["final_state"] = {k2: np.asarray(v).copy() for k2, v in state.items()}
     return result
+
+
+def _record(sim: Simulation, rec: Recorder, state: State, signals: State, callback, k: int
+            ) -> None:
+    obs = sim.observe()
+    u = sim.data.ctrl[sim.index.actuator_ids]  # (N, 2), follower-major
+    values = frame_values(obs, u, sim.frame(), sim.leader_state(), sim.leader_acceleration(),
+                          state, signals)
+    rec.record(values)
+    if callback is not None:
+        callback(k, values)
+
+
+def _run_native(sim: Simulation, rec: Recorder, n_steps: int, every: int, callback, bar) -> int:
+    """The compiled closed loop: ``mj_step`` in chunks of ``every`` steps, a frame between."""
+    k = 0
+    sim.check()
+    while k < n_steps:
+        _record(sim, rec, sim.controller_state(), sim.signals(), callback, k)
+        nstep = min(every, n_steps - k)
+        sim.advance(nstep)
+        k += nstep
+        if bar is not None:
+            bar.update(nstep)
+    if n_steps % every == 0:
+        _record(sim, rec, sim.controller_state(), sim.signals(), callback, k)
+    return k
+
+
+def _run_sampled(sim: Simulation, ctrl: Controller, rec: Recorder, n_steps: int, every: int,
+                 callback, bar) -> tuple[State, int]:
+    """A Python controller sampled once per control period, its states by explicit Euler."""
+    per = sim.scenario.sim.steps_per_control
+    obs = sim.observe()
+    state: State = {}
+    try:
+        state = ctrl.initial_state(obs)
+    except Divergence as exc:
+        raise exc.at(0.0) from None
+    k = 0
+    while k < n_steps:
+        t = sim.t
+        try:
+            u, dstate, signals = ctrl(obs, state)
+        except Divergence as exc:
+            raise exc.at(t) from None
+        sim.set_input(u)
+        nstep = min(per, n_steps - k)
+        if k % every == 0 or (k // every) != ((k + nstep - 1) // every):
+            mujoco.mj_forward(sim.model, sim.data)  # gains and plant terms at t, with this u
+            _record(sim, rec, state, signals, callback, k)
+        sim.advance(nstep)
+        for key, dv in dstate.items():
+            state[key] = state[key] + (nstep * sim.dt) * dv
+        _check_finite("controller state", state, sim.t)
+        k += nstep
+        obs = sim.observe()
+        if bar is not None:
+            bar.update(nstep)
+    return state, k
 
 
 def _progress_bar(scenario: Scenario, n_steps: int):
@@ -464,5 +553,5 @@ def _progress_bar(scenario: Scenario, n_steps: int):
 
 
 __all__ = ["MAX_CTRL", "RunResult", "Simulation", "StepFrame", "all_finite", "build_model",
-           "build_spec", "input_divergence", "inputs_ok", "rollout", "state_divergence",
-           "task_space", "warning_divergence"]
+           "build_spec", "input_divergence", "inputs_ok", "native_law", "rollout",
+           "state_divergence", "task_space", "warning_divergence"]

@@ -141,8 +141,8 @@ class SceneIndex:
     """Ids and addresses looked up by name once after compiling.
 
     Attributes: ``qpos_adr``/``dof_adr`` (N, 2), ``actuator_ids`` (N, 2) in (agent, input)
-    order, ``actuator_names`` (nu,) in ctrl order, ``agent_of_actuator``/``dim_of_actuator``
-    (nu,), ``tip_site`` (N,) (arms), ``base`` (N, 3) world base positions (arms),
+    order, ``actuator_names`` (2N,) of the followers' inputs in ctrl order (they are the
+    model's first 2N actuators), ``agent_of_actuator``/``dim_of_actuator`` (2N,), ``tip_site`` (N,) (arms), ``base`` (N, 3) world base positions (arms),
     ``mocap`` (N_markers,) mocap ids of the leader / targets.
     """
 
@@ -173,11 +173,12 @@ def index_scene(model: mujoco.MjModel, kind: str, n: int) -> SceneIndex:
     act_ids = np.array([[model.actuator(f"{prefix}{i}/{a}").id for a in acts]
                         for i in range(1, n + 1)])
     order = np.argsort(act_ids.ravel())
-    if not np.array_equal(act_ids.ravel()[order], np.arange(model.nu)):
-        raise RuntimeError("scene actuators are not exactly the followers' inputs")
-    names = tuple(model.actuator(k).name for k in range(model.nu))
-    agent_of = np.empty(model.nu, dtype=int)
-    dim_of = np.empty(model.nu, dtype=int)
+    n_inputs = 2 * n  # the followers' inputs come first; the native law's state actuators after
+    if not np.array_equal(act_ids.ravel()[order], np.arange(n_inputs)):
+        raise RuntimeError("the scene's first actuators are not exactly the followers' inputs")
+    names = tuple(model.actuator(k).name for k in range(n_inputs))
+    agent_of = np.empty(n_inputs, dtype=int)
+    dim_of = np.empty(n_inputs, dtype=int)
     for i in range(n):
         for d in range(2):
             agent_of[act_ids[i, d]] = i

@@ -1,0 +1,203 @@
+"""MuJoCo's native callbacks for ftf_mj scenes: compiled, process-global, inert for other models.
+
+``install()`` sets ``mjcb_control``, ``mjcb_passive``, ``mjcb_act_gain``, ``mjcb_act_bias`` and
+``mjcb_act_dyn`` to numba ``cfunc`` trampolines, so that ``mj_step`` (and ``mujoco.rollout``,
+and MuJoCo's viewer) runs the paper's world with no Python inside:
+
+* ``mjcb_passive``: the plant terms (friction or drift, disturbances) added to ``qfrc_passive``
+  at every integrator stage;
+* ``mjcb_control``: the fault gains g(x,t) phi(t) and biases g(x,t) psi(t) of the stage, the
+  leader, and (native law) the controller: ``ctrl`` and the state derivatives;
+* ``mjcb_act_gain`` / ``mjcb_act_bias``: the follower inputs' user gain and bias;
+* ``mjcb_act_dyn``: the controller states' and the leader's derivatives into ``act_dot``.
+
+Callbacks are global to the process. Each one first reads the model's parameter block
+(``ftf_mj.native.layout``): a model without one (any other MuJoCo model, e.g. Gymnasium's
+``Reacher-v5``) gets exactly what MuJoCo does without a callback (gain 1, bias 0, act_dot 0,
+nothing else touched). Everything is read per model and per data, so different scenarios run
+side by side, in threads too. Callbacks that were installed by someone else are replaced; the
+previous ones are returned by ``install`` for the record.
+
+The heavy kernels are compiled once and cached on disk (numba ``cache=True``); the trampolines,
+which carry this process's struct offsets (``ftf_mj.native.mjstruct``) as constants, are
+compiled at ``install``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import threading
+
+import mujoco
+import numba
+from numba import types
+
+from ftf_mj.native import kernels
+from ftf_mj.native.layout import (
+    H_NA, H_NBODY, H_NMOCAP, H_NQ, H_NSITE, H_NU, H_NUSERDATA, H_NV, H_UD_BIAS, H_UD_GAIN, HEADER,
+    MAGIC, O_ACT, O_ACT_DOT, O_CTRL, O_CVEL, O_MOCAP_POS, O_NNUMERIC, O_NUMERIC_ADR,
+    O_NUMERIC_DATA, O_NUMERIC_SIZE, O_NUSERDATA, O_QFRC_PASSIVE, O_QPOS, O_QVEL, O_SITE_XPOS,
+    O_SUBTREE_COM, O_TIME, O_USERDATA,
+)
+from ftf_mj.native.mjstruct import probe
+from ftf_mj.native.pointers import f64, i32, load_f64, load_i32, load_i64
+
+jit = numba.njit(cache=True, error_model="numpy")
+_EMPTY_ADDRESS = 0
+
+
+@jit
+def parameters(m, off):
+    """The model's parameter block, or an empty array when m is not an ftf_mj model."""
+    if load_i32(m + off[O_NNUMERIC]) < 1:
+        return f64(_EMPTY_ADDRESS, 0)
+    size = i32(load_i64(m + off[O_NUMERIC_SIZE]), 1)[0]
+    if size < HEADER:
+        return f64(_EMPTY_ADDRESS, 0)
+    adr = i32(load_i64(m + off[O_NUMERIC_ADR]), 1)[0]
+    block = f64(load_i64(m + off[O_NUMERIC_DATA]) + 8 * adr, size)
+    if block[0] != MAGIC or load_i32(m + off[O_NUSERDATA]) < block[H_NUSERDATA]:
+        return f64(_EMPTY_ADDRESS, 0)
+    return block
+
+
+@jit
+def _data(d, off, field, n):
+    return f64(load_i64(d + off[field]), n)
+
+
+@jit
+def control_callback(m, d, off):
+    P = parameters(m, off)
+    if P.size == 0:
+        return
+    nq, nv, na, nu = int(P[H_NQ]), int(P[H_NV]), int(P[H_NA]), int(P[H_NU])
+    kernels.control(
+        P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq), _data(d, off, O_QVEL, nv),
+        _data(d, off, O_ACT, na), _data(d, off, O_SITE_XPOS, 3 * int(P[H_NSITE])),
+        _data(d, off, O_CVEL, 6 * int(P[H_NBODY])),
+        _data(d, off, O_SUBTREE_COM, 3 * int(P[H_NBODY])),
+        _data(d, off, O_MOCAP_POS, 3 * int(P[H_NMOCAP])), _data(d, off, O_CTRL, nu),
+        _data(d, off, O_USERDATA, int(P[H_NUSERDATA])))
+
+
+@jit
+def passive_callback(m, d, off):
+    P = parameters(m, off)
+    if P.size == 0:
+        return
+    nq, nv = int(P[H_NQ]), int(P[H_NV])
+    kernels.plant_force(P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq),
+                        _data(d, off, O_QVEL, nv), _data(d, off, O_QFRC_PASSIVE, nv),
+                        _data(d, off, O_USERDATA, int(P[H_NUSERDATA])))
+
+
+@jit
+def gain_callback(m, d, i, off):
+    P = parameters(m, off)
+    if P.size == 0:
+        return 1.0  # MuJoCo's user gain without a callback
+    return _data(d, off, O_USERDATA, int(P[H_NUSERDATA]))[int(P[H_UD_GAIN]) + i]
+
+
+@jit
+def bias_callback(m, d, i, off):
+    P = parameters(m, off)
+    if P.size == 0:
+        return 0.0
+    return _data(d, off, O_USERDATA, int(P[H_NUSERDATA]))[int(P[H_UD_BIAS]) + i]
+
+
+@jit
+def act_dyn_callback(m, d, i, off):
+    P = parameters(m, off)
+    if P.size == 0:
+        return 0.0
+    return kernels.act_dot(P, i, _data(d, off, O_ACT_DOT, int(P[H_NA])),
+                           _data(d, off, O_USERDATA, int(P[H_NUSERDATA])))
+
+
+_lock = threading.Lock()
+_installed: dict[str, object] = {}
+
+
+def offsets() -> tuple[int, ...]:
+    """This process's struct offsets (probed once)."""
+    if "offsets" not in _installed:
+        _installed["offsets"] = tuple(int(v) for v in probe().as_array())
+    return _installed["offsets"]  # type: ignore[return-value]
+
+
+_VOID = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+_SCALAR = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int)
+
+
+def _trampolines(off: tuple[int, ...]) -> dict[str, object]:
+    """cfuncs with this process's offsets as constants (compiled here, not cached)."""
+    void = types.void(types.intp, types.intp)
+    scalar = types.float64(types.intp, types.intp, types.int32)
+
+    @numba.cfunc(void)
+    def control(m, d):
+        control_callback(m, d, off)
+
+    @numba.cfunc(void)
+    def passive(m, d):
+        passive_callback(m, d, off)
+
+    @numba.cfunc(scalar)
+    def act_gain(m, d, i):
+        return gain_callback(m, d, i, off)
+
+    @numba.cfunc(scalar)
+    def act_bias(m, d, i):
+        return bias_callback(m, d, i, off)
+
+    @numba.cfunc(scalar)
+    def act_dyn(m, d, i):
+        return act_dyn_callback(m, d, i, off)
+
+    return {"control": control, "passive": passive, "act_gain": act_gain,
+            "act_bias": act_bias, "act_dyn": act_dyn}
+
+
+_SETTERS = {
+    "control": (mujoco.set_mjcb_control, mujoco.get_mjcb_control, _VOID),
+    "passive": (mujoco.set_mjcb_passive, mujoco.get_mjcb_passive, _VOID),
+    "act_gain": (mujoco.set_mjcb_act_gain, mujoco.get_mjcb_act_gain, _SCALAR),
+    "act_bias": (mujoco.set_mjcb_act_bias, mujoco.get_mjcb_act_bias, _SCALAR),
+    "act_dyn": (mujoco.set_mjcb_act_dyn, mujoco.get_mjcb_act_dyn, _SCALAR),
+}
+
+
+def install() -> None:
+    """Install the five callbacks (once per process; later calls re-install them if someone
+    replaced them)."""
+    with _lock:
+        if "functions" not in _installed:
+            funcs = _trampolines(offsets())
+            _installed["functions"] = funcs
+            _installed["pointers"] = {name: _SETTERS[name][2](funcs[name].address)
+                                      for name in funcs}
+        pointers = _installed["pointers"]
+        for name, (setter, getter, _) in _SETTERS.items():
+            current = getter()
+            if current is None or ctypes.cast(current, ctypes.c_void_p).value != \
+                    ctypes.cast(pointers[name], ctypes.c_void_p).value:
+                setter(pointers[name])
+
+
+def installed() -> bool:
+    """Whether MuJoCo's callbacks are ftf_mj's right now."""
+    pointers = _installed.get("pointers")
+    if not pointers:
+        return False
+    for name, (_, getter, _) in _SETTERS.items():
+        current = getter()
+        if current is None or ctypes.cast(current, ctypes.c_void_p).value != \
+                ctypes.cast(pointers[name], ctypes.c_void_p).value:
+            return False
+    return True
+
+
+__all__ = ["install", "installed", "offsets", "parameters"]

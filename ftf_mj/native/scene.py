@@ -1,0 +1,270 @@
+"""Compile a scenario into a native ftf_mj scene: the MJCF world plus the law as MuJoCo parts.
+
+``compile_scene`` takes the scene spec of ``ftf_mj.sim.scene`` and adds what the callbacks of
+``ftf_mj.native.callbacks`` need, as MuJoCo's own parts:
+
+* the followers' inputs become ``gaintype="user" biastype="user"`` actuators (force =
+  g phi ctrl + g psi, evaluated at every integrator stage);
+* with the native law, one ``dyntype="user"`` actuator per follower (``actdim`` = the state
+  size, zero gain, no force) whose ``act`` holds the controller state, and for Example A one
+  more (``actdim = 4``) for the leader;
+* ``nuserdata`` for the per-data scratch, the parameter block as the custom numeric
+  ``ftf_mj`` (the first numeric of the model), and the keyframe ``initial`` (qpos, qvel and
+  act at t = 0, controller states included): ``mj_resetDataKeyframe(model, data, 0)`` restarts
+  the whole closed loop.
+
+The block is written after compiling (it holds the compiled model's addresses); its size is
+known before (it depends only on the scenario's sizes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ftf_mj.controllers.nussbaum import NussbaumFunction
+from ftf_mj.errors import ConfigError
+from ftf_mj.faults import FaultInjector, paper_p
+from ftf_mj.native import layout as L
+from ftf_mj.native.layout import MAX_CTRL
+from ftf_mj.sim.scene import SceneIndex, index_scene
+
+MODES = {"external": L.EXTERNAL, "continuous": L.CONTINUOUS, "zoh": L.ZOH}
+
+
+@dataclass(frozen=True)
+class NativeLayout:
+    """Where a compiled scene keeps things (for the Python side: runner, recorder, tests)."""
+
+    domain: int
+    mode: int
+    n: int
+    state_size: int
+    n_signals: int
+    act_adr: np.ndarray  # (N,) first act entry of each follower's law state (-1: no law)
+    leader_act: int  # first act entry of the leader (-1: analytic reference)
+    userdata: dict[str, int]  # section -> start in userdata
+    inputs: np.ndarray  # (N, 2) actuator ids of the followers' inputs
+
+
+def _law_kind(law) -> int:
+    from ftf_mj.controllers.formation import FormationController
+    from ftf_mj.controllers.taskspace import TaskSpaceController
+
+    if isinstance(law, FormationController):
+        return L.AGENTS
+    if isinstance(law, TaskSpaceController):
+        return L.ARMS
+    raise ConfigError(f"the native law runs the paper's controllers only, not "
+                      f"{type(law).__name__}")
+
+
+def _userdata(n: int, nu: int, size: int, nsig: int) -> tuple[dict[str, int], int]:
+    sections = (("status", L.STATUS_WIDTH), ("gain", nu), ("bias", nu), ("coef", nu),
+                ("dstate", n * size), ("signal", n * nsig), ("plant", 2 * n),
+                ("zoh", L.ZOH_WIDTH), ("leader", L.LEADER_SIZE))
+    out, start = {}, 0
+    for name, width in sections:
+        out[name] = start
+        start += width
+    return out, start
+
+
+def _nussbaum_row(fn: NussbaumFunction) -> tuple[float, float, float, float]:
+    if fn.name not in L.NUSSBAUM_CODES:
+        raise ConfigError(f"Nussbaum function {fn.name!r} has no compiled kernel; compiled: "
+                          f"{', '.join(L.NUSSBAUM_CODES)}")
+    return L.NUSSBAUM_CODES[fn.name], fn.scale, fn.kappa_max, fn.offset
+
+
+def _fault_section(scenario, index: SceneIndex) -> np.ndarray:
+    n_inputs = 2 * index.n
+    names = list(index.actuator_names[:n_inputs])
+    injector = FaultInjector(names, index.agent_of_actuator[:n_inputs],
+                             index.dim_of_actuator[:n_inputs], scenario.faults)
+    config = scenario.faults
+    specs = config.faults
+    width = L.SPEC_FIELDS + n_inputs
+    head = [float(config.enabled), L.COEFFICIENT_KINDS[config.coefficient.kind],
+            config.coefficient.offset, len(specs), width]
+    rows = []
+    for spec in specs:
+        row = np.zeros(width)
+        row[L.S_KIND] = L.FAULT_KINDS[spec.kind]
+        row[L.S_START], row[L.S_END] = spec.start, L.finite_or(spec.end, 1e300)
+        row[L.S_GAIN], row[L.S_BIAS], row[L.S_AMPLITUDE] = spec.gain, spec.bias, spec.amplitude
+        row[L.S_FREQUENCY], row[L.S_PHASE] = spec.frequency, spec.phase
+        row[L.S_PERIOD], row[L.S_DUTY] = spec.period, spec.duty
+        for a in injector._select(spec):
+            k = 2 * index.agent_of_actuator[a] + index.dim_of_actuator[a]
+            row[L.SPEC_FIELDS + k] = 1.0
+        rows.append(row)
+    return np.concatenate([np.asarray(head, float)] + rows)
+
+
+def _p(scenario, n: int) -> np.ndarray:
+    p = scenario.faults.coefficient.p
+    return np.asarray(p if p else paper_p(n), float)
+
+
+def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex | None,
+           mode: int, nu: int) -> tuple[np.ndarray, NativeLayout]:
+    """The parameter block (addresses 0 when ``model`` is None: only its size matters)."""
+    arms = scenario.kind == "manipulators"
+    domain = L.ARMS if arms else L.AGENTS
+    n = scenario.n_followers
+    size, nsig = L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain]
+    ud, nuserdata = _userdata(n, nu, size, nsig)
+    b = L.Block()
+    h = b.header
+    h[L.H_MAGIC], h[L.H_VERSION], h[L.H_DOMAIN], h[L.H_N] = L.MAGIC, L.VERSION, domain, n
+    h[L.H_MODE] = mode
+    h[L.H_DT] = scenario.sim.dt
+    h[L.H_PERIOD] = scenario.sim.control_period or scenario.sim.dt
+    h[L.H_RK4] = float(scenario.sim.integrator == "RK4")
+    h[L.H_STATE], h[L.H_NSIGNAL], h[L.H_AGENT_WIDTH] = size, nsig, L.AGENT_WIDTH
+    h[L.H_MAX_CTRL] = MAX_CTRL
+    for key, slot in (("status", L.H_UD_STATUS), ("gain", L.H_UD_GAIN), ("bias", L.H_UD_BIAS),
+                      ("coef", L.H_UD_COEF), ("dstate", L.H_UD_DSTATE),
+                      ("signal", L.H_UD_SIGNAL), ("plant", L.H_UD_PLANT), ("zoh", L.H_UD_ZOH),
+                      ("leader", L.H_UD_LEADER)):
+        h[slot] = ud[key]
+    h[L.H_NUSERDATA] = nuserdata
+    h[L.H_LEADER_ACT] = h[L.H_LEADER_ACTUATOR] = h[L.H_FIRST_LAW_ACTUATOR] = -1
+    act_adr = np.full(n, -1)
+    leader_act = -1
+    rows = np.zeros((n, L.AGENT_WIDTH))
+    if model is not None:
+        h[L.H_NU], h[L.H_NQ], h[L.H_NV], h[L.H_NA] = model.nu, model.nq, model.nv, model.na
+        h[L.H_NSITE], h[L.H_NBODY], h[L.H_NMOCAP] = model.nsite, model.nbody, model.nmocap
+        if mode != L.EXTERNAL:
+            first = model.actuator(_law_name(scenario, 0)).id
+            h[L.H_FIRST_LAW_ACTUATOR] = first
+            act_adr = np.array([model.actuator_actadr[first + i] for i in range(n)])
+        if not arms:
+            leader_id = model.actuator("leader/state").id
+            h[L.H_LEADER_ACTUATOR] = leader_id
+            h[L.H_LEADER_ACT] = leader_act = model.actuator_actadr[leader_id]
+        p = _p(scenario, n)
+        for i in range(n):
+            r = rows[i]
+            r[L.A_QPOS0], r[L.A_QPOS1] = index.qpos_adr[i]
+            r[L.A_DOF0], r[L.A_DOF1] = index.dof_adr[i]
+            r[L.A_ACT] = act_adr[i]
+            r[L.A_CTRL0], r[L.A_CTRL1] = index.actuator_ids[i]
+            r[L.A_PINNING] = graph.pinning[i]
+            r[L.A_P] = p[i]
+            r[L.A_MOCAP] = index.mocap[i] if arms else -1
+            if arms:
+                r[L.A_SITE] = index.tip_site[i]
+                r[L.A_BODY] = model.site_bodyid[index.tip_site[i]]
+                r[L.A_ROOT] = model.body_rootid[int(r[L.A_BODY])]
+                r[L.A_BASE_X], r[L.A_BASE_Z] = index.base[i, 0], index.base[i, 2]
+            else:
+                r[L.A_OFFSET0], r[L.A_OFFSET1] = scenario.plant.offsets[i]
+                r[L.A_THETA0], r[L.A_THETA1] = scenario.plant.theta[i]
+    b.add(L.H_AGENT, rows)
+    b.add(L.H_ADJ, np.asarray(graph.adjacency, float))
+    est = np.zeros(L.EST_WIDTH)
+    law_row = np.zeros(L.LAW_WIDTH)
+    if law is not None:
+        eg = law.estimator.gains
+        est[:] = (*eg.kappa, eg.kappa_eta, eg.kappa_xi, eg.kappa_rho, eg.alpha, eg.beta,
+                  eg.gamma)
+        g = law.gains
+        (h[L.H_NUSSBAUM], h[L.H_NUSSBAUM_SCALE], h[L.H_KAPPA_MAX],
+         h[L.H_NUSSBAUM_OFFSET]) = _nussbaum_row(law.nussbaum)
+        if arms:
+            law_row[:11] = (g.alpha_x, g.alpha_r, g.k_s, g.gamma_theta, g.lambda_a,
+                            g.gamma_eps, g.k_kappa, g.delta0, g.delta_decay, g.singular_tol,
+                            law.g)
+        else:
+            law_row[:8] = (g.k1, g.k2, g.k_kappa, g.gamma_eps, g.gamma_theta, g.delta0,
+                           g.delta_decay, float(g.feedforward))
+    b.add(L.H_EST, est)
+    b.add(L.H_LAW, law_row)
+    b.add(L.H_FAULT, _fault_section(scenario, index) if index is not None
+          else np.zeros(L.FAULT_HEADER + len(scenario.faults.faults)
+                        * (L.SPEC_FIELDS + 2 * n)))
+    plant = np.zeros(L.PLANT_WIDTH)
+    ref = np.zeros(L.REF_WIDTH)
+    if arms:
+        pl = scenario.plant
+        plant[L.P_ON1], plant[L.P_ON2] = float(pl.friction), float(pl.disturbance)
+        plant[L.P_FV:L.P_FV + 4] = np.asarray(pl.friction_viscous, float).ravel()
+        plant[L.P_FC:L.P_FC + 4] = np.asarray(pl.friction_coulomb, float).ravel()
+        plant[L.P_SCALE:L.P_SCALE + 2] = pl.scale
+        c = scenario.reference
+        ref[L.R_CENTER0], ref[L.R_CENTER1] = c.center
+        ref[L.R_RADIUS], ref[L.R_OMEGA] = c.radius, c.omega
+    else:
+        plant[L.P_ON1], plant[L.P_ON2] = float(scenario.plant.drift), float(
+            scenario.plant.disturbance)
+        ref[L.R_AMPLITUDE] = scenario.reference.input_amplitude
+        ref[L.R_MOCAP] = index.mocap[0] if index is not None else 0
+    b.add(L.H_PLANT, plant)
+    b.add(L.H_REF, ref)
+    inputs = index.actuator_ids.copy() if index is not None else np.zeros((n, 2), int)
+    return b.array(), NativeLayout(domain, mode, n, size, nsig, act_adr, int(leader_act), ud,
+                                   inputs)
+
+
+def _law_name(scenario, i: int) -> str:
+    prefix = "arm" if scenario.kind == "manipulators" else "agent"
+    return f"{prefix}{i + 1}/law"
+
+
+def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
+                  ) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
+    """Turn ``spec`` (the scenario's scene) into a native ftf_mj model.
+
+    ``mode``: "external" (ctrl written from outside; faults, plant terms and leader inside),
+    "continuous" or "zoh" (the native ``law``, a FormationController / TaskSpaceController
+    whose gains and Nussbaum function are compiled into the block).
+    """
+    code = MODES[mode]
+    if code != L.EXTERNAL:
+        if law is None:
+            raise ConfigError("the native law needs the paper's controller")
+        if L.STATE_SIZE[_law_kind(law)] != L.STATE_SIZE[
+                L.ARMS if scenario.kind == "manipulators" else L.AGENTS]:
+            raise ConfigError("controller and scenario kind do not match")
+    n = scenario.n_followers
+    arms = scenario.kind == "manipulators"
+    domain = L.ARMS if arms else L.AGENTS
+    inputs = list(spec.actuators)
+    for act in inputs:  # force = g phi ctrl + g psi, from the user gain/bias callbacks
+        act.gaintype = mujoco.mjtGain.mjGAIN_USER
+        act.biastype = mujoco.mjtBias.mjBIAS_USER
+    if code != L.EXTERNAL:
+        prefix = "arm" if arms else "agent"
+        first_joint = "shoulder" if arms else "x"
+        for i in range(n):
+            spec.add_actuator(name=_law_name(scenario, i), target=f"{prefix}{i + 1}/{first_joint}",
+                              trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                              dyntype=mujoco.mjtDyn.mjDYN_USER,
+                              actdim=L.STATE_SIZE[domain], gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                              gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
+    if not arms:
+        spec.add_actuator(name="leader/state", target="agent1/x",
+                          trntype=mujoco.mjtTrn.mjTRN_JOINT, dyntype=mujoco.mjtDyn.mjDYN_USER,
+                          actdim=L.LEADER_SIZE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                          gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
+    nu = len(spec.actuators)
+    block, _ = _block(scenario, graph, law, None, None, code, nu)
+    ud_size = _userdata(n, nu, L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain])[1]
+    spec.nuserdata = ud_size
+    if len(spec.numerics):
+        raise ConfigError("the scene already has custom numerics; ftf_mj's must be the first")
+    spec.add_numeric(name="ftf_mj", data=np.zeros(block.size))
+    spec.add_key(name="initial")
+    model = spec.compile()
+    index = index_scene(model, scenario.kind, n)
+    block, native = _block(scenario, graph, law, model, index, code, nu)
+    model.numeric_data[model.numeric_adr[0]:model.numeric_adr[0] + block.size] = block
+    return model, native, index
+
+
+__all__ = ["NativeLayout", "compile_scene"]
