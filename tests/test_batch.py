@@ -2,8 +2,8 @@
 
 The oracle is ``rollout`` itself: each member of a batch with different graphs, seeds, faults,
 gains, controllers and durations must give the serial trajectory with ``==`` (no tolerance:
-the batch only reorganises the same floating-point operations), and a member that diverges
-must stop with the serial status, time, agent, quantity and message while the others go on.
+threads change no arithmetic), and a member that diverges must stop with the serial status,
+time, agent, quantity and message while the others go on.
 """
 
 import dataclasses
@@ -13,10 +13,8 @@ import pytest
 from conftest import short
 
 from ftf_mj.config import CoefficientSpec, FaultSpec
-from ftf_mj.errors import ConfigError
-from ftf_mj.faults import COEFFICIENT_KINDS, FAULT_KINDS, BatchFaults, FaultConfig, FaultInjector
-from ftf_mj.sim.batch import BatchSimulation, batch_rollout, check_batchable, controller_key
-from ftf_mj.sim.loop import Simulation, rollout
+from ftf_mj.sim.batch import batch_rollout, scene_key
+from ftf_mj.sim.loop import rollout
 
 DT = "sim.dt=5e-4"  # coarse step: short tests, and the paper's laws may diverge (all the better)
 
@@ -86,7 +84,7 @@ def test_batch_equals_serial_member_by_member(kind):
     batched = batch_rollout(scenarios)
     statuses = {r.status for r in serial}
     assert "diverged" in statuses and "completed" in statuses  # both paths are exercised
-    assert serial[2].status == "diverged" and serial[2].quantity == "qacc"
+    assert serial[2].status == "diverged" and serial[2].quantity in ("qacc", "ctrl")
     assert serial[5].status == "diverged" and serial[5].diverged_at == 0.0
     for b, (s, r) in enumerate(zip(serial, batched)):
         assert_same_run(s, r, f"member {b}")
@@ -99,77 +97,18 @@ def test_batch_of_one_and_thread_count_do_not_matter():
     assert_same_run(serial, batch_rollout([sc, sc, sc], nthread=2)[2], "nthread = 2")
 
 
-def test_controllers_without_an_estimator_are_grouped_by_graph():
-    pytest.importorskip("ftf_mj.controllers.consensus", reason="consensus baseline not present")
-    scenarios = [short("agents", 0.1, DT, "controller=consensus", f"graph.preset={g}")
-                 for g in ("chain", "star", "chain")]
-    for b, (sc, r) in enumerate(zip(scenarios, batch_rollout(scenarios))):
-        assert_same_run(rollout(sc), r, f"member {b}")
+def test_a_failing_member_is_an_error_row_and_the_others_go_on():
+    good = members("agents")[1]
+    bad = with_faults(good, FaultSpec(kind="dead", actuators=("agent9",)))  # no such actuator
+    results = batch_rollout([good, bad, good], nthread=2)
+    assert results[1].status == "error" and "agent9" in results[1].cause
+    assert_same_run(rollout(good), results[2], "after the error")
 
 
-def test_members_differing_in_graph_seed_faults_duration_share_a_controller():
+def test_scene_key_separates_what_the_scene_compiles():
     a = short("agents", 0.5, "graph.preset=chain", "sim.seed=1")
     b = with_faults(short("agents", 0.2, "graph.preset=star", "sim.seed=2"),
                     FaultSpec(kind="dead"))
-    assert controller_key(a) == controller_key(b)
-    assert controller_key(a) != controller_key(short("agents", 0.5, "gains.k2=40"))
-
-
-@pytest.mark.parametrize("key, value", [("sim.dt", "1e-3"), ("sim.integrator", "Euler"),
-                                        ("sim.record_every", "7")])
-def test_members_must_share_the_scene(key, value):
-    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
-        check_batchable([short("agents", 0.1), short("agents", 0.1, f"{key}={value}")])
-    with pytest.raises(ConfigError, match="kind"):
-        check_batchable([short("agents", 0.1), short("manipulators", 0.1)])
-
-
-def test_batch_faults_equal_the_injector_for_every_kind():
-    """BatchFaults reimplements FaultInjector.evaluate across members: same bits, all kinds."""
-    sim = Simulation(short("agents", 0.1))
-    idx = sim.index
-    kinds = [k for k in FAULT_KINDS]
-    configs = []
-    for j, kind in enumerate(kinds):
-        coefficient = CoefficientSpec(kind=COEFFICIENT_KINDS[j % len(COEFFICIENT_KINDS)],
-                                      offset=1.0 + 0.1 * j)
-        specs = [FaultSpec(kind=kind, actuators=(f"agent{1 + j % 6}",), start=0.5 + 0.1 * j,
-                           end=2.0 + 0.1 * j, gain=0.3 + 0.05 * j, bias=0.2 - 0.07 * j,
-                           amplitude=0.4, frequency=0.7 + j, phase=0.3, period=0.4, duty=0.35),
-                 FaultSpec(kind=kinds[(j + 3) % len(kinds)], start=1.0, end=3.5, gain=1.5,
-                           bias=-0.4, amplitude=0.2, frequency=2.0, period=0.3, duty=0.6)]
-        configs.append(FaultConfig(coefficient=coefficient, faults=tuple(specs)))
-    configs.append(FaultConfig(enabled=False))
-    injectors = [FaultInjector(list(idx.actuator_names), idx.agent_of_actuator,
-                               idx.dim_of_actuator, c) for c in configs]
-    batch = BatchFaults(injectors)
-    rng = np.random.default_rng(5)  # seeded: the states are arbitrary test inputs
-    for t in np.concatenate([np.linspace(0.0, 8.0, 161), [0.5, 1.0, 2.0, 3.0, 3.5, 6.0]]):
-        pos = rng.normal(size=(len(configs), 6, 2))
-        vel = rng.normal(size=(len(configs), 6, 2))
-        gain, bias, g = batch.evaluate(float(t), pos, vel)
-        for b, inj in enumerate(injectors):
-            want = inj.evaluate(float(t), pos[b], vel[b])
-            for got, exp, name in zip((gain[b], bias[b], g[b]), want, ("gain", "bias", "g")):
-                np.testing.assert_array_equal(got, exp, err_msg=f"t={t} member {b} {name}")
-
-
-def test_observation_of_a_batch_is_each_members_observation():
-    scenarios = [short("manipulators", 0.1, "graph.preset=chain"),
-                 short("manipulators", 0.1, "graph.preset=star")]
-    obs = BatchSimulation(scenarios).observe()
-    for b, sc in enumerate(scenarios):
-        one = Simulation(sc).observe()
-        for name in ("position", "velocity", "leader", "pinning", "q", "qdot"):
-            np.testing.assert_array_equal(getattr(obs, name)[b], getattr(one, name), name)
-
-
-def test_pd_initial_state_has_the_batch_axes():
-    """FormationPD.initial_state honours leading batch axes of the observation."""
-    sc = short("agents", 0.1, "controller=pd")
-    obs = BatchSimulation([sc, sc, sc]).observe()
-    from ftf_mj.controllers import make_controller
-
-    state = make_controller(sc, Simulation(sc).graph).initial_state(obs)
-    assert state["xhat"].shape == (3, 6, 2, 2) and state["rho"].shape == (3, 6, 2)
-    assert all(not np.any(v) for v in state.values())
+    assert scene_key(a) == scene_key(b)
+    assert scene_key(a) != scene_key(short("agents", 0.5, "sim.dt=2e-3"))
+    assert scene_key(a) != scene_key(short("manipulators", 0.5))

@@ -25,6 +25,7 @@ from ftf_mj.controllers.policies import ControllerPolicy, PaperPolicy
 from ftf_mj.envs import (ACTION_BOUND, FormationTrackingEnv, agent_view, dm_environment,
                          make_env, parallel_env)
 from ftf_mj.errors import ConfigError, Divergence
+from ftf_mj.config import override
 from ftf_mj.sim.loop import rollout
 
 # The README's example for RL users (tests/test_envs.py runs it; the README must quote it).
@@ -212,8 +213,9 @@ def test_non_neighbour_information_is_absent():
 def test_paper_policy_through_env_reproduces_rollout(scenario):
     # float64 observations, no clipping, one physics step per env step: the policy must see
     # exactly what rollout's controller sees, so the trajectories agree to round-off (1e-9).
+    # The env samples the policy once per step, so the reference is the sampled numpy law.
     env = make_env(scenario, duration=0.5, observation_dtype="float64", clip_actions=False)
-    result = rollout(env.scenario, simulation=None)
+    result = rollout(override(env.scenario, "sim.law", "numpy"), simulation=None)
     policy = PaperPolicy.for_env(env)
     obs, _ = env.reset(seed=0)
     policy.reset()

@@ -19,18 +19,30 @@ def test_paper_p():
 
 @pytest.mark.parametrize("name", ["agents", "manipulators"])
 def test_actuator_force_is_gain_ctrl_plus_bias(name):
-    """After the injector writes gain/bias, MuJoCo's actuator_force equals gain*ctrl + bias to
-    1e-12 (exact affine arithmetic), including negative and near-zero gains (t = 3.5 and 7.5
-    with the paper's coefficients: p_i < 0 for odd i)."""
+    """With the user gain/bias callbacks, MuJoCo's actuator_force equals g phi ctrl + g psi of
+    the numpy FaultInjector at the same time and state to 1e-12 (the same arithmetic, compiled),
+    including negative and near-zero gains (t = 3.5 and 7.5 with the paper's coefficients:
+    p_i < 0 for odd i)."""
     sim = Simulation(get_scenario(name))
+    idx = sim.index
+    injector = FaultInjector(list(idx.actuator_names), idx.agent_of_actuator,
+                             idx.dim_of_actuator, sim.scenario.faults)
     rng = np.random.default_rng(1)
     seen_negative = seen_small = False
+    ids = np.arange(12)
     for t in (0.5, 3.5, 4.9, 7.5, 12.0):
-        sim.t = t
+        sim.data.time = t
         u = rng.uniform(-50, 50, (6, 2))
-        frame = sim.step(u)
-        ctrl = sim.data.ctrl
-        np.testing.assert_allclose(sim.data.actuator_force, frame.gain * ctrl + frame.bias,
+        sim.set_input(u)
+        mujoco.mj_forward(sim.model, sim.data)
+        frame = sim.frame()
+        ctrl = sim.data.ctrl[ids]
+        q, qd = sim.joint_state()
+        gain, bias, g = injector.evaluate(t, q, qd)
+        np.testing.assert_allclose(frame.gain, gain, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(frame.bias, bias, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(frame.coefficient, g, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(sim.data.actuator_force[ids], gain * ctrl + bias,
                                    rtol=0, atol=1e-12)
         np.testing.assert_array_equal(frame.applied, frame.gain * ctrl + frame.bias)
         seen_negative |= bool((frame.gain < 0).any())
@@ -38,15 +50,19 @@ def test_actuator_force_is_gain_ctrl_plus_bias(name):
     assert seen_negative and seen_small
 
 
-def test_reset_restores_nominal_model():
+def test_reset_restores_the_initial_keyframe():
+    """The fault schedule is data of the model: after running into the faulty phase, reset
+    gives t = 0, the initial state and the healthy t = 0 gains again, bit for bit."""
     sim = Simulation(get_scenario("manipulators"))
-    sim.t = 4.0
-    sim.step(np.ones((6, 2)))
-    assert not np.all(sim.model.actuator_gainprm[:, 0] == 1.0)
+    start = sim.frame()
+    qpos0 = sim.data.qpos.copy()
+    sim.step(np.ones((6, 2)), nstep=int(4.0 / sim.dt))
+    assert not np.array_equal(sim.frame().gain, start.gain)
     sim.reset()
-    np.testing.assert_array_equal(sim.model.actuator_gainprm[:, 0], 1.0)
-    np.testing.assert_array_equal(sim.model.actuator_biasprm[:, 0], 0.0)
     assert sim.t == 0.0
+    np.testing.assert_array_equal(sim.data.qpos, qpos0)
+    np.testing.assert_array_equal(sim.frame().gain, start.gain)
+    np.testing.assert_array_equal(sim.frame().bias, 0.0)
 
 
 def _injector(*specs, coefficient=CoefficientSpec(kind="none")):
@@ -116,8 +132,9 @@ def test_coefficients():
 def test_disabled_faults_keep_coefficient():
     sc = override(get_scenario("manipulators"), "faults.enabled", "false")
     sim = Simulation(sc)
-    sim.t = 4.0
-    frame = sim.step(np.zeros((6, 2)))
+    sim.data.time = 4.0
+    mujoco.mj_forward(sim.model, sim.data)
+    frame = sim.frame()
     np.testing.assert_allclose(frame.gain, np.repeat(paper_p(6), 2) * (math.cos(4.0) + 1.2))
     np.testing.assert_array_equal(frame.bias, 0.0)
 

@@ -126,20 +126,18 @@ def test_ctrl_c_keeps_what_was_recorded(tmp_path):
     assert traj["t"].shape == result.trajectory["t"].shape
 
 
-def test_markers_are_optional_per_step_and_current_after_a_rollout():
-    """The mocap markers are visual only: step(markers=False) leaves them, rollout brings them
-    to the final time."""
+def test_markers_follow_the_leader_inside_the_physics():
+    """The mocap markers are moved by the control callback: after any mj_step they show the
+    leader (agents) / desired points (arms) of the last evaluated time."""
     sim = Simulation(get_scenario("agents"))
     marker = sim.index.mocap[0]
-    before = sim.data.mocap_pos[marker].copy()
-    sim.step(np.zeros((6, 2)), markers=False)
-    np.testing.assert_array_equal(sim.data.mocap_pos[marker], before)
-    sim.update_markers()
+    sim.step(np.zeros((6, 2)), nstep=50)
     np.testing.assert_array_equal(sim.data.mocap_pos[marker][:2], sim.leader_state()[0])
-    sc = short("agents", 0.05)
-    sim = Simulation(sc)
-    rollout(sc, simulation=sim)
-    np.testing.assert_array_equal(sim.data.mocap_pos[marker][:2], sim.leader_state()[0])
+    sim = Simulation(get_scenario("manipulators"))
+    sim.step(np.zeros((6, 2)), nstep=50)
+    x_d = sim.leader_state()[0]
+    np.testing.assert_allclose(sim.data.mocap_pos[sim.index.mocap][:, [0, 2]],
+                               sim.index.base[:, [0, 2]] + x_d, rtol=0, atol=1e-12)
 
 
 def test_step_checks_name_the_follower():

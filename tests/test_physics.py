@@ -81,14 +81,22 @@ def test_measured_task_velocity_is_jacobian_times_qdot():
 
 
 def test_point_mass_acceleration_is_applied_force():
-    """x'' = actuator force + qfrc_applied exactly (unit mass, no other forces)."""
+    """x'' = actuator force + the plant terms (qfrc_passive, from the passive callback) +
+    qfrc_applied exactly (unit mass, no other forces); the plant terms are AgentsPlant's."""
     sim = Simulation(get_scenario("agents"))
     m, d = sim.model, sim.data
     rng = np.random.default_rng(0)
     for _ in range(50):
         d.ctrl[:] = rng.uniform(-10, 10, m.nu)
         d.qfrc_applied[:] = rng.uniform(-3, 3, m.nv)
+        d.qvel[:] = rng.uniform(-2, 2, m.nv)
+        d.time = rng.uniform(0, 10)
         mujoco.mj_forward(m, d)
-        np.testing.assert_allclose(d.qacc, d.qfrc_actuator + d.qfrc_applied, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(d.qacc, d.qfrc_actuator + d.qfrc_passive + d.qfrc_applied,
+                                   rtol=0, atol=1e-12)
+        q, qd = sim.joint_state()
+        np.testing.assert_allclose(d.qfrc_passive[sim.index.dof_adr],
+                                   sim.scenario.plant.force(d.time, q, qd), rtol=1e-12,
+                                   atol=1e-14)
         np.testing.assert_allclose(d.qfrc_actuator[sim.index.dof_adr.ravel()],
                                    d.actuator_force[sim.index.actuator_ids.ravel()], atol=1e-12)

@@ -490,8 +490,7 @@ class FormationTrackingEnv(gym.Env):
         divergence = None
         frame = None
         try:
-            for _ in range(self.frame_skip):
-                frame = sim.step(u)
+            frame = sim.step(u, nstep=self.frame_skip)
         except Divergence as exc:
             divergence = {"cause": exc.cause, "t": exc.t if exc.t is not None else sim.t,
                           "agent": exc.agent, "quantity": exc.quantity}

@@ -1,21 +1,45 @@
 """Run directories: ``config.json``, ``metrics.json``, ``trajectory.npz`` (schema: docs/outputs.md).
 
-Files are written atomically (temporary file + rename) so an interrupted run or campaign never
-leaves a half-written file behind.
+Writing is safe:
+
+* every file is written to a temporary name in its own directory, then renamed onto its name
+  (``os.replace``), so an interrupted run or campaign never leaves a half-written file behind;
+* a symbolic link at the destination is replaced by the file, never written through;
+* new files get the mode ``0o666`` less the umask, as any other program's files;
+* output paths are checked before any work (``check_output_dir``, ``check_output_file``,
+  ``check_run_dir``): a file where a directory is expected, a directory that cannot be
+  written, a path under a file or a directory holding files of something else than a run are
+  ``ConfigError``\\ s naming the path.
+
+Reading is defensive (``load_run``): a run directory is untrusted input, so a truncated or
+corrupt file, or one too large to be a run's, is a ``ConfigError`` naming the file.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import math
 import os
-import tempfile
+import secrets
+import zipfile
+import zlib
 from datetime import datetime
 from pathlib import Path
+from typing import IO, Iterator
 
 import numpy as np
 
 from ftf_mj.config import Scenario, to_dict
+from ftf_mj.errors import ConfigError
+
+RUN_FILES = ("config.json", "metrics.json", "trajectory.npz")
+#: Largest config.json / metrics.json read back (a run's are a few kB).
+MAX_JSON_BYTES = 16 * 2**20
+#: Largest decompressed trajectory.npz read back by default.
+MAX_TRAJECTORY_BYTES = 2 * 2**30
+_TEMP_SUFFIX = ".tmp"
 
 
 def _clean(obj):
@@ -50,26 +74,161 @@ def _restore(obj):
     return obj
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+# -- writing -----------------------------------------------------------------------------------
+
+
+def is_temporary(path: Path) -> bool:
+    """Whether ``path`` is one of this module's temporary files (``.NAME.XXXXXXXX.tmp``)."""
+    return path.name.startswith(".") and path.name.endswith(_TEMP_SUFFIX)
+
+
+def _reserve_temporary(path: Path) -> Path:
+    """Create an empty, new temporary file next to ``path`` (mode 0o666 less the umask)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    while True:
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}{_TEMP_SUFFIX}"
+        try:
+            os.close(os.open(tmp, flags, 0o666))
+            return tmp
+        except FileExistsError:
+            continue
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path in ``path``'s directory for a writer that opens files by name; renamed
+    onto ``path`` when the block ends without an exception, removed otherwise."""
     path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        raise ConfigError(f"{path} is a directory; give a file name")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
+    tmp = _reserve_temporary(path)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        yield tmp
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    finally:
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-        raise
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | Path) -> Iterator[IO[bytes]]:
+    """A binary file object whose content becomes ``path`` when the block ends (see
+    ``atomic_path``)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        yield fh
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    with atomic_file(path) as fh:
+        fh.write(data)
 
 
 def write_json(path: Path, obj) -> None:
     atomic_write_bytes(path, (json.dumps(_clean(obj), indent=2) + "\n").encode())
 
 
-def read_json(path: Path):
-    return _restore(json.loads(Path(path).read_text()))
+def read_json(path: Path, limit: int = MAX_JSON_BYTES):
+    """A JSON file's content (inf restored); ConfigError if unreadable, too large or not JSON."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size > limit:
+            raise ConfigError(f"{path} is {size / 2**20:.1f} MiB, larger than any file this "
+                              f"program writes ({limit / 2**20:.0f} MiB)")
+        return _restore(json.loads(path.read_bytes().decode("utf-8")))
+    except ConfigError:
+        raise
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise ConfigError(f"{path} is not valid JSON ({exc})") from None
+
+
+# -- output paths, checked before anything runs --------------------------------------------------
+
+
+def _exists(path: Path, flag: str) -> bool:
+    try:
+        return path.exists() or path.is_symlink()
+    except OSError as exc:
+        raise ConfigError(f"{flag} {path}: {exc.strerror or exc}") from None
+
+
+def _probe(directory: Path, flag: str, target: Path) -> None:
+    """ConfigError unless a file can be created in ``directory`` (creates and removes one)."""
+    try:
+        tmp = _reserve_temporary(directory / "probe")
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        where = "" if directory == target else f" ({directory})"
+        raise ConfigError(f"{flag} {target}: cannot write into the directory{where}: "
+                          f"{reason}") from None
+    os.unlink(tmp)
+
+
+def check_output_dir(path: str | Path, flag: str = "--out") -> Path:
+    """``path`` as a directory this process can write into (existing, or creatable: its
+    nearest existing ancestor is a writable directory). Creates nothing."""
+    if not str(path).strip():
+        raise ConfigError(f"{flag}: an empty path is not a directory; give one")
+    path = Path(path)
+    if _exists(path, flag):
+        if not path.is_dir():
+            what = "a broken symbolic link" if path.is_symlink() else "a file"
+            raise ConfigError(f"{flag} {path} is {what}, not a directory")
+        _probe(path, flag, path)
+        return path
+    ancestor = path.parent
+    while not _exists(ancestor, flag):
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ConfigError(f"{flag} {path}: {ancestor} is a file, not a directory")
+    _probe(ancestor, flag, path)
+    return path
+
+
+def check_output_file(path: str | Path, flag: str) -> Path:
+    """``path`` as a file this process can create or replace (a symbolic link there would be
+    replaced, not followed). Creates nothing."""
+    if not str(path).strip():
+        raise ConfigError(f"{flag}: an empty path is not a file name; give one")
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{flag} {path} is a directory; give a file name")
+    check_output_dir(path.parent, flag)
+    return path
+
+
+def _is_run_config(path: Path) -> bool:
+    if path.is_symlink() or not path.is_file():
+        return False
+    try:
+        data = read_json(path)
+    except ConfigError:
+        return False
+    return isinstance(data, dict) and {"kind", "sim", "resolved_graph"} <= data.keys()
+
+
+def check_run_dir(path: str | Path, flag: str = "--out") -> Path:
+    """``check_output_dir``, and refuse a directory holding a ``config.json``,
+    ``metrics.json`` or ``trajectory.npz`` that a run did not write (a run directory, whose
+    ``config.json`` is a run's, may be written again)."""
+    path = check_output_dir(path, flag)
+    if not path.is_dir():
+        return path
+    present = [name for name in RUN_FILES if _exists(path / name, flag)]
+    if present and not _is_run_config(path / "config.json"):
+        raise ConfigError(f"{flag} {path} holds a {present[0]} that is not a run's; refusing to "
+                          f"overwrite it (choose another directory)")
+    for name in present:
+        if (path / name).is_symlink() or not (path / name).is_file():
+            raise ConfigError(f"{flag} {path}: {name} is not a regular file; refusing to "
+                              f"replace it (choose another directory)")
+    return path
+
+
+# -- run directories ------------------------------------------------------------------------------
 
 
 def default_run_dir(scenario_name: str, root: str | Path = "runs") -> Path:
@@ -86,24 +245,92 @@ def scenario_config(scenario: Scenario, graph=None, controller: str | None = Non
     return cfg
 
 
+def config_hash(config: dict) -> str:
+    """16 hex digits of SHA-256 over the canonical JSON of a resolved config: two configs
+    that differ anywhere have different hashes (run ids, recording ids)."""
+    text = json.dumps(_clean(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def recording_id(scenario: Scenario, controller: str, graph=None) -> str:
+    """``<scenario>-<controller>-<hash of the resolved config>``: one id per distinct run."""
+    return f"{scenario.name}-{controller}-" \
+           f"{config_hash(scenario_config(scenario, graph, controller))}"
+
+
 def save_run(out_dir: Path, result, metrics: dict) -> Path:
     """Write the three files of a run into ``out_dir``; returns the directory."""
-    out_dir = Path(out_dir)
+    out_dir = check_run_dir(out_dir, "run directory")
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "config.json", scenario_config(result.scenario, result.graph,
                                                          result.controller))
     write_json(out_dir / "metrics.json", metrics)
-    import io
-
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **result.trajectory)
-    atomic_write_bytes(out_dir / "trajectory.npz", buf.getvalue())
+    with atomic_file(out_dir / "trajectory.npz") as fh:
+        np.savez_compressed(fh, **result.trajectory)
     return out_dir
 
 
+def _check_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
+    """ConfigError unless the member is a .npy array of plain dtype whose header declares no
+    more data than the member holds (so reading it allocates what is there, no more)."""
+    from numpy.lib import format as npformat
+
+    if not info.filename.endswith(".npy"):
+        raise ConfigError(f"unexpected member {info.filename!r} (not a .npy array)")
+    with zf.open(info) as fh:
+        version = npformat.read_magic(fh)
+        if version == (1, 0):
+            shape, _, dtype = npformat.read_array_header_1_0(fh)
+        elif version == (2, 0):
+            shape, _, dtype = npformat.read_array_header_2_0(fh)
+        else:
+            raise ConfigError(f"member {info.filename!r}: unsupported .npy version {version}")
+    if dtype.hasobject or dtype.kind not in "fiub":
+        raise ConfigError(f"column {info.filename[:-4]!r} is not a numeric array ({dtype})")
+    if math.prod(shape) * dtype.itemsize > info.file_size:
+        raise ConfigError(f"column {info.filename[:-4]!r} declares shape {shape}, more data "
+                          f"than the archive holds")
+
+
+def load_trajectory(path: Path, max_bytes: float = MAX_TRAJECTORY_BYTES
+                    ) -> dict[str, np.ndarray]:
+    """The columns of a ``trajectory.npz``; ConfigError if it is not an intact npz archive of
+    numeric arrays, or would decompress to more than ``max_bytes``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path} is missing or not a file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            total = sum(info.file_size for info in zf.infolist())
+            if total > max_bytes:
+                raise ConfigError(f"{path} would decompress to {total / 2**30:.2f} GiB, above "
+                                  f"the limit of {max_bytes / 2**30:.2f} GiB")
+            for info in zf.infolist():
+                try:
+                    _check_member(zf, info)
+                except ConfigError as exc:
+                    raise ConfigError(f"{path}: {exc}") from None
+        with np.load(path, allow_pickle=False) as z:
+            columns = {name: z[name] for name in z.files}
+    except ConfigError:
+        raise
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
+            RuntimeError, NotImplementedError, MemoryError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+        raise ConfigError(f"{path} is truncated or corrupt ({reason})") from None
+    for name, value in columns.items():
+        if not isinstance(value, np.ndarray) or value.dtype.kind not in "fiub":
+            raise ConfigError(f"{path}: column {name!r} is not a numeric array")
+    return columns
+
+
 def load_run(run_dir: Path) -> tuple[dict, dict, dict[str, np.ndarray]]:
-    """(config dict, metrics dict, trajectory columns) of a saved run."""
+    """(config dict, metrics dict, trajectory columns) of a saved run; ConfigError naming the
+    file when one is missing, unreadable, corrupt or of the wrong shape."""
     run_dir = Path(run_dir)
-    with np.load(run_dir / "trajectory.npz") as z:
-        traj = {k: z[k] for k in z.files}
-    return read_json(run_dir / "config.json"), read_json(run_dir / "metrics.json"), traj
+    config = read_json(run_dir / "config.json")
+    metrics = read_json(run_dir / "metrics.json")
+    for name, value in (("config.json", config), ("metrics.json", metrics)):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{run_dir / name} does not hold a JSON object")
+    return config, metrics, load_trajectory(run_dir / "trajectory.npz")

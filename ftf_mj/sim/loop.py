@@ -224,14 +224,32 @@ class Simulation:
         m.key_time[0] = 0.0
         m.key_ctrl[0] = 0.0
 
-    def reset(self) -> None:
-        """Back to the keyframe ``initial`` (t = 0), kinematics and callbacks evaluated."""
-        mujoco.mj_resetDataKeyframe(self.model, self.data, 0)
-        mujoco.mj_forward(self.model, self.data)
+    def reset(self, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None) -> None:
+        """Back to the keyframe ``initial`` (t = 0), kinematics and callbacks evaluated;
+        ``qpos``/``qvel`` (N, 2) replace the followers' joint state (an external controller's
+        episode start; the native law's states stay the keyframe's)."""
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        if qpos is not None:
+            d.qpos[self.index.qpos_adr.ravel()] = np.asarray(qpos, float).ravel()
+        if qvel is not None:
+            d.qvel[self.index.dof_adr.ravel()] = np.asarray(qvel, float).ravel()
+        mujoco.mj_forward(m, d)
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) joint positions and velocities at t = 0 (the keyframe's)."""
+        m = self.model
+        return (m.key_qpos[0][self.index.qpos_adr].copy(),
+                m.key_qvel[0][self.index.dof_adr].copy())
 
     @property
     def t(self) -> float:
         return float(self.data.time)
+
+    @property
+    def steps(self) -> int:
+        """Physics steps since t = 0."""
+        return int(round(self.data.time / self.dt))
 
     def leader_state(self) -> np.ndarray:
         """True leader / desired state (m, n) at the current time."""
@@ -441,10 +459,22 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
         sim = simulation
         ctrl = controller if controller is not None else (
             sim.law if sim.law is not None else make_controller(scenario, sim.graph))
+        if sim.law is not ctrl and native_law(scenario, ctrl):  # compile the law into MuJoCo
+            graph = sim.graph
+            sim = None
     else:
         graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
         ctrl = controller if controller is not None else make_controller(scenario, graph)
-        sim = Simulation(scenario, graph, law=ctrl if native_law(scenario, ctrl) else None)
+        sim = None
+    if sim is None:
+        try:
+            sim = Simulation(scenario, graph, law=ctrl if native_law(scenario, ctrl) else None)
+        except Divergence as exc:  # the law's initial state is already out of range
+            result = RunResult(scenario, getattr(ctrl, "name", type(ctrl).__name__), graph, {},
+                               status="diverged", diverged_at=0.0, cause=exc.cause,
+                               agent=exc.agent, quantity=exc.quantity)
+            result.extra["final_state"] = {}
+            return result
     native = sim.law is not None and ctrl is sim.law
     n_steps = scenario.sim.n_steps
     every = scenario.sim.record_every
@@ -503,8 +533,6 @@ def _run_native(sim: Simulation, rec: Recorder, n_steps: int, every: int, callba
         k += nstep
         if bar is not None:
             bar.update(nstep)
-    if n_steps % every == 0:
-        _record(sim, rec, sim.controller_state(), sim.signals(), callback, k)
     return k
 
 
