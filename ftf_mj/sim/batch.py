@@ -21,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 from ftf_mj.config import Scenario
 from ftf_mj.graph import CommGraph
-from ftf_mj.sim.loop import RunResult, Simulation, native_law, rollout
+from ftf_mj.sim.loop import RunResult, rollout
 
 #: Fields that shape the compiled scene (members that share them share one scene layout).
 SCENE_FIELDS = ("kind", "n_followers", "sim.dt", "sim.integrator", "sim.record_every")
@@ -48,18 +48,11 @@ def _one(scenario: Scenario, graph: CommGraph | None) -> RunResult:
     try:
         graph = graph if graph is not None else build_graph(
             scenario.graph, scenario.n_followers, scenario.sim.seed)
-        controller = make_controller(scenario, graph)
-        sim = Simulation(scenario, graph,
-                         law=controller if native_law(scenario, controller) else None)
-        return rollout(scenario, controller, simulation=sim)
+        return rollout(scenario, make_controller(scenario, graph), graph=graph)
     except KeyboardInterrupt:
         raise
     except Exception as exc:  # a member's error is its status, the others go on
-        from ftf_mj.graph import build_graph as _bg
-
-        result = RunResult(scenario, scenario.controller,
-                           graph if graph is not None else _bg(
-                               scenario.graph, scenario.n_followers, scenario.sim.seed), {})
+        result = RunResult(scenario, scenario.controller, graph, {})
         result.status = "error"
         result.cause = f"{type(exc).__name__}: {exc}"
         return result

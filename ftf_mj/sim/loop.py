@@ -445,7 +445,8 @@ def _check_finite(name: str, arrays: State, t: float) -> None:
 
 
 def rollout(scenario: Scenario, controller: Controller | None = None, *, progress: bool = False,
-            simulation: Simulation | None = None, callback=None) -> RunResult:
+            simulation: Simulation | None = None, callback=None,
+            graph: CommGraph | None = None) -> RunResult:
     """Run ``scenario`` for its duration with ``controller`` (default: the scenario's own).
 
     The paper's law with ``sim.law = "native"`` runs compiled inside MuJoCo; any other
@@ -463,7 +464,8 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
             graph = sim.graph
             sim = None
     else:
-        graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
+        if graph is None:
+            graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
         ctrl = controller if controller is not None else make_controller(scenario, graph)
         sim = None
     if sim is None:
