@@ -2,11 +2,22 @@
 
 Importing the package registers the Gymnasium ids (``gymnasium.make(ENV_IDS[0])``); the entry
 points are strings, so nothing heavy (MuJoCo, the envs) is imported until an env is made.
+
+``make_model(scenario)`` gives a MuJoCo model and data with the paper's whole closed loop
+inside (faults, plant terms, leader, estimator and controller as compiled callbacks, the
+controller states in ``act``): any ``mujoco.mj_step`` loop, ``mujoco.rollout`` or MuJoCo's
+viewer then runs it::
+
+    import mujoco, ftf_mj
+    model, data = ftf_mj.make_model("manipulators")
+    for _ in range(30_000):
+        mujoco.mj_step(model, data)          # 30 s of Example B at dt = 1e-3
+    mujoco.mj_resetDataKeyframe(model, data, 0)   # back to t = 0, controller included
 """
 
 __version__ = "0.1.0"
 
-#: Gymnasium ids -> entry points (namespaced and versioned, issue #5).
+#: Gymnasium ids -> entry points (namespaced and versioned).
 ENV_IDS = {
     "ftf_mj/Formation-v0": "ftf_mj.envs.gym_env:FormationEnv",
     "ftf_mj/Manipulators-v0": "ftf_mj.envs.gym_env:ManipulatorsEnv",
@@ -26,3 +37,26 @@ def _register_envs() -> None:
 
 
 _register_envs()
+
+
+def make_model(scenario="manipulators", overrides=()):
+    """(MjModel, MjData) of a scenario (a preset name or a ``Scenario``) with the paper's law
+    compiled inside, at the keyframe ``initial`` (t = 0). ``overrides``: ``key=value`` strings
+    as the CLI's ``--set``. The native callbacks are installed process-wide; they leave every
+    other MuJoCo model alone."""
+    from ftf_mj.config import apply_overrides
+    from ftf_mj.controllers import make_controller
+    from ftf_mj.errors import ConfigError
+    from ftf_mj.graph import build_graph
+    from ftf_mj.scenarios import get_scenario
+    from ftf_mj.sim.loop import Simulation, native_law
+
+    sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    sc = apply_overrides(sc, list(overrides))
+    graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
+    law = make_controller(sc, graph)
+    if not native_law(sc, law):
+        raise ConfigError(f"controller {sc.controller!r} with sim.law = {sc.sim.law!r} has no "
+                          f"compiled kernel; make_model needs the paper's law, sim.law=native")
+    sim = Simulation(sc, graph, law=law)
+    return sim.model, sim.data

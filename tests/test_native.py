@@ -1,0 +1,204 @@
+"""The compiled world against its numpy reference, and the closed loop inside any MuJoCo loop.
+
+Kernel checks (random states, seeded): ctrl and every state derivative of the native law equal
+the numpy law on the same observation to 1e-12 relative (the same formulas, compiled; only the
+order of a few additions differs), for both examples, both sign conventions and every compiled
+Nussbaum function; the fault gain/bias of every kind and the plant terms equal the numpy
+injector / plant. Loop checks: a plain ``mj_step`` loop on ``ftf_mj.make_model`` and
+``mujoco.rollout`` with two threads reproduce ``rollout``'s trajectory exactly; a Gymnasium
+MuJoCo env in the same process is untouched by the global callbacks.
+"""
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+import pytest
+from conftest import short
+
+import ftf_mj
+from ftf_mj.config import CoefficientSpec, FaultConfig, FaultSpec, override
+from ftf_mj.controllers import make_controller
+from ftf_mj.controllers.nussbaum import NUSSBAUM_FUNCTIONS
+from ftf_mj.faults import COEFFICIENT_KINDS, FAULT_KINDS, FaultInjector
+from ftf_mj.native import layout as L
+from ftf_mj.native.layout import NUSSBAUM_CODES
+from ftf_mj.sim.loop import Simulation, rollout
+
+RTOL = 1e-12  # relative: the compiled law is the numpy law's arithmetic up to summation order
+
+
+def native(sc):
+    graph = Simulation(sc).graph
+    return Simulation(sc, graph, law=make_controller(sc, graph))
+
+
+def scramble(sim, rng):
+    """A random state: time, joints, controller and leader states (seeded by the caller)."""
+    m, d = sim.model, sim.data
+    sim.reset()
+    d.time = rng.uniform(0, 12)
+    d.qpos[:] += rng.normal(size=m.nq) * 0.3
+    d.qvel[:] = rng.normal(size=m.nv)
+    size = sim.native.state_size
+    for a in sim.native.act_adr:
+        d.act[a:a + size] += rng.normal(size=size) * 0.3
+    if sim.native.leader_act >= 0:
+        d.act[sim.native.leader_act:sim.native.leader_act + 4] += rng.normal(size=4)
+    mujoco.mj_forward(m, d)
+
+
+def assert_close(got, want, label):
+    scale = np.maximum(np.abs(want), 1e-9)
+    assert np.all(np.abs(got - want) <= RTOL * scale), (label, np.max(np.abs(got - want) / scale))
+
+
+CASES = [("agents", ()), ("agents", ("gains.feedforward=false",)),
+         ("agents", ("gains.delta_decay=0",)), ("manipulators", ()),
+         ("manipulators", ("gains.delta_decay=0",))]
+CASES += [("agents", (f"gains.nussbaum={n}",)) for n in NUSSBAUM_FUNCTIONS]
+CASES += [("manipulators", (f"gains.nussbaum={n}", "gains.nussbaum_scale=0.5"))
+          for n in NUSSBAUM_FUNCTIONS]
+
+
+@pytest.mark.parametrize("name, sets", CASES)
+def test_compiled_law_equals_the_numpy_law(name, sets):
+    """Example A's sign convention (u = N u_bar, kappa' = +k s^T u_bar) and Example B's
+    (kappa' = -k s^T u) are each their own kernel; every Nussbaum function is compiled."""
+    sim = native(short(name, 1.0, "sim.record_every=1", *sets))
+    rng = np.random.default_rng(hash((name, sets)) % 2 ** 32)
+    law = sim.law
+    ud = sim.native.userdata
+    size = sim.native.state_size
+    for _ in range(25):
+        scramble(sim, rng)
+        u, dstate, signals = law(sim.observe(), sim.controller_state())
+        assert sim.data.userdata[ud["status"]] == 0.0
+        assert_close(sim.data.ctrl[sim.index.actuator_ids], u, "ctrl")
+        rows = sim.data.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
+        for key, value in L.unpack_state(rows, sim.native.domain).items():
+            assert_close(value, dstate[key], key)
+        for key, value in sim.signals().items():
+            assert_close(value, signals[key], key)
+
+
+def test_every_nussbaum_function_has_a_kernel():
+    assert set(NUSSBAUM_CODES) == set(NUSSBAUM_FUNCTIONS)
+
+
+def _fault_configs():
+    kinds = list(FAULT_KINDS)
+    coefs = list(COEFFICIENT_KINDS)
+    out = []
+    for j, kind in enumerate(kinds):
+        specs = (FaultSpec(kind=kind, actuators=(f"agent{1 + j % 6}",), start=0.5 + 0.1 * j,
+                           end=2.0 + 0.1 * j, gain=0.3 + 0.05 * j, bias=0.2 - 0.07 * j,
+                           amplitude=0.4, frequency=0.7 + j, phase=0.3, period=0.4, duty=0.35),
+                 FaultSpec(kind=kinds[(j + 3) % len(kinds)], start=1.0, end=3.5, gain=1.5,
+                           bias=-0.4, amplitude=0.2, frequency=2.0, period=0.3, duty=0.6))
+        out.append(FaultConfig(coefficient=CoefficientSpec(kind=coefs[j % len(coefs)],
+                                                           offset=1.0 + 0.1 * j),
+                               faults=specs))
+    out.append(FaultConfig(enabled=False))
+    return out
+
+
+@pytest.mark.parametrize("config", _fault_configs(), ids=lambda c: c.coefficient.kind)
+def test_compiled_faults_equal_the_injector_for_every_kind(config):
+    """gain g phi, bias g psi and g at every time of a grid and the fault switching times."""
+    sc = override(short("agents", 1.0), "faults", config)
+    sim = Simulation(sc)
+    idx = sim.index
+    injector = FaultInjector(list(idx.actuator_names), idx.agent_of_actuator,
+                             idx.dim_of_actuator, config)
+    rng = np.random.default_rng(5)
+    for t in np.concatenate([np.linspace(0.0, 8.0, 81), [0.5, 1.0, 2.0, 3.0, 3.5, 6.0]]):
+        sim.data.time = float(t)
+        sim.data.qpos[:] = rng.normal(size=sim.model.nq)
+        sim.data.qvel[:] = rng.normal(size=sim.model.nv)
+        mujoco.mj_forward(sim.model, sim.data)
+        frame = sim.frame()
+        q, qd = sim.joint_state()
+        gain, bias, g = injector.evaluate(float(t), q, qd)
+        for got, want, label in ((frame.gain, gain, "gain"), (frame.bias, bias, "bias"),
+                                 (frame.coefficient, g, "g")):
+            np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-15, err_msg=f"{t} {label}")
+
+
+@pytest.mark.parametrize("name", ["agents", "manipulators"])
+def test_compiled_plant_terms_equal_the_numpy_plant(name):
+    sim = Simulation(short(name, 1.0))
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        sim.data.time = rng.uniform(0, 30)
+        sim.data.qpos[:] += rng.normal(size=sim.model.nq) * 0.2
+        sim.data.qvel[:] = rng.normal(size=sim.model.nv)
+        mujoco.mj_forward(sim.model, sim.data)
+        q, qd = sim.joint_state()
+        want = sim.scenario.plant.force(sim.t, q, qd)
+        np.testing.assert_allclose(sim.frame().plant_force, want, rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(sim.data.qfrc_passive[sim.index.dof_adr], want, rtol=1e-13,
+                                   atol=1e-14)
+
+
+@pytest.mark.parametrize("name", ["agents", "manipulators"])
+def test_a_plain_mj_step_loop_reproduces_rollout(name):
+    """ftf_mj.make_model + a user's own loop == rollout, bit for bit (same callbacks, same
+    steps; rollout's extra mj_forward before each frame changes no state)."""
+    sc = short(name, 0.3)
+    result = rollout(sc)
+    assert result.status == "completed"
+    model, data = ftf_mj.make_model(sc)
+    every = sc.sim.record_every
+    qpos = []
+    for _ in range(sc.sim.n_steps // every):
+        qpos.append(data.qpos.copy())
+        for _ in range(every):
+            mujoco.mj_step(model, data)
+    q = np.array(qpos)[:, Simulation(sc).index.qpos_adr]
+    np.testing.assert_array_equal(q, result.trajectory["q"] if "q" in result.trajectory
+                                  else result.trajectory["position"])
+
+
+def test_mujoco_rollout_with_two_threads_reproduces_rollout():
+    sc = short("manipulators", 0.3)
+    result = rollout(sc)
+    model, data = ftf_mj.make_model(sc)
+    state0 = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    datas = [mujoco.MjData(model) for _ in range(2)]
+    states, _ = mujoco.rollout.rollout(model, datas, np.stack([state0] * 4), nstep=sc.sim.n_steps)
+    qpos_adr = Simulation(sc).index.qpos_adr
+    every = sc.sim.record_every
+    # states[b, k] is the state after step k + 1; time, then qpos
+    q = states[:, every - 1::every, 1:1 + model.nq][:, :, qpos_adr]
+    for b in range(4):
+        np.testing.assert_array_equal(q[b, :-1], result.trajectory["q"][1:])
+
+
+def test_other_mujoco_models_are_untouched():
+    """The callbacks are global: Gymnasium's Reacher-v5 in the same process runs bit-identically
+    with and without them installed."""
+    gym = pytest.importorskip("gymnasium")
+    pytest.importorskip("gymnasium.envs.mujoco.reacher_v5")
+    from ftf_mj.native import callbacks
+
+    def episode():
+        env = gym.make("Reacher-v5")
+        obs, _ = env.reset(seed=3)
+        out = [obs]
+        rng = np.random.default_rng(0)
+        for _ in range(200):
+            out.append(env.step(rng.uniform(-1, 1, 2))[0])
+        env.close()
+        return np.array(out)
+
+    for name in ("control", "passive", "act_gain", "act_bias", "act_dyn"):
+        getattr(mujoco, f"set_mjcb_{name}")(None)
+    without = episode()
+    callbacks.install()
+    assert callbacks.installed()
+    with_them = episode()
+    np.testing.assert_array_equal(with_them, without)
+    model, data = ftf_mj.make_model(short("agents", 0.1))  # and ftf_mj's still work after
+    mujoco.mj_step(model, data, nstep=10)
+    assert np.all(np.isfinite(data.qpos)) and data.ctrl.any()
