@@ -202,3 +202,22 @@ def test_other_mujoco_models_are_untouched():
     model, data = ftf_mj.make_model(short("agents", 0.1))  # and ftf_mj's still work after
     mujoco.mj_step(model, data, nstep=10)
     assert np.all(np.isfinite(data.qpos)) and data.ctrl.any()
+
+
+@pytest.mark.parametrize("integrator", ["RK4", "Euler"])
+@pytest.mark.parametrize("name", ["agents", "manipulators"])
+def test_zero_order_hold_is_the_sampled_numpy_law(name, integrator):
+    """control = zoh (ctrl held for the period, one Euler update of the controller states per
+    period, inside the callbacks) equals the numpy law sampled by the runner at the same
+    period, to round-off, up to the same divergence time (a 5 ms sampled-data law diverges:
+    the continuous-time law is the one the paper analyses)."""
+    sets = ("sim.dt=1e-3", f"sim.integrator={integrator}", "sim.control_period=0.005",
+            "sim.record_every=5")
+    zoh = rollout(short(name, 0.5, "sim.control=zoh", *sets))
+    sampled = rollout(short(name, 0.5, "sim.law=numpy", *sets))
+    assert zoh.status == sampled.status and zoh.diverged_at == sampled.diverged_at
+    k = min(len(zoh.trajectory["t"]), len(sampled.trajectory["t"]))
+    assert k >= 5
+    for key in ("position", "u", "state/kappa"):
+        np.testing.assert_allclose(zoh.trajectory[key][:k], sampled.trajectory[key][:k],
+                                   rtol=1e-9, atol=1e-9, err_msg=key)
