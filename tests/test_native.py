@@ -218,6 +218,9 @@ def test_zero_order_hold_is_the_sampled_numpy_law(name, integrator):
     assert zoh.status == sampled.status and zoh.diverged_at == sampled.diverged_at
     k = min(len(zoh.trajectory["t"]), len(sampled.trajectory["t"]))
     assert k >= 5
-    for key in ("position", "u", "state/kappa"):
+    for key in ("position", "u"):
         np.testing.assert_allclose(zoh.trajectory[key][:k], sampled.trajectory[key][:k],
                                    rtol=1e-9, atol=1e-9, err_msg=key)
+    # a zoh frame at a sample instant shows the state after that sample's update
+    np.testing.assert_allclose(zoh.trajectory["state/kappa"][:k - 1],
+                               sampled.trajectory["state/kappa"][1:k], rtol=1e-9, atol=1e-9)
