@@ -4,7 +4,15 @@ from __future__ import annotations
 
 
 class ConfigError(ValueError):
-    """Bad user input (scenario, override, graph, gain, fault spec). The message names the field."""
+    """Bad user input (scenario, override, graph, gain, fault spec, output path, run directory).
+
+    The message names the field or file, and is always one line (line breaks in what it quotes,
+    e.g. a parser's message, become spaces): the command line prints it as its only output on
+    stderr and exits with code 2.
+    """
+
+    def __init__(self, message: object = "", *args: object):
+        super().__init__(" ".join(line.strip() for line in str(message).splitlines()), *args)
 
 
 class Divergence(RuntimeError):

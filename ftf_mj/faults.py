@@ -80,11 +80,20 @@ class FaultSpec:
         if self.kind not in FAULT_KINDS:
             raise ConfigError(f"unknown fault kind {self.kind!r}; valid kinds: "
                               f"{', '.join(FAULT_KINDS)}")
-        if isinstance(self.actuators, str):
-            object.__setattr__(self, "actuators", (self.actuators,))
+        actuators = (self.actuators,) if isinstance(self.actuators, str) else self.actuators
+        if (not isinstance(actuators, (tuple, list)) or not actuators
+                or not all(isinstance(a, str) and a for a in actuators)):
+            raise ConfigError(f"FaultSpec.actuators must be a non-empty list of actuator names "
+                              f"(\"all\", \"agent1\", \"arm3/tau1\"), got {self.actuators!r}")
+        object.__setattr__(self, "actuators", tuple(actuators))
+        for name in _NUMBERS:
+            _set_number(self, name)
         for name in ("start", "gain", "bias", "amplitude", "frequency", "phase"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"FaultSpec.{name} must be finite, got {getattr(self, name)!r}")
+        if self.start < 0:
+            raise ConfigError(f"FaultSpec.start must be >= 0 (the fault's onset, s), got "
+                              f"{self.start!r}")
         if math.isnan(self.end) or self.end <= self.start:
             raise ConfigError(f"FaultSpec.end ({self.end}) must be after start ({self.start})")
         if self.kind == "ramp" and not math.isfinite(self.end):
@@ -93,6 +102,22 @@ class FaultSpec:
             raise ConfigError(f"FaultSpec.period must be positive, got {self.period!r}")
         if not 0.0 <= self.duty <= 1.0:
             raise ConfigError(f"FaultSpec.duty must lie in [0, 1], got {self.duty!r}")
+
+
+_NUMBERS = ("start", "end", "gain", "bias", "amplitude", "frequency", "phase", "period", "duty")
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+
+
+def _set_number(obj, name: str) -> None:
+    """Store field ``name`` of a frozen spec as a float; ConfigError unless it is a number."""
+    value = getattr(obj, name)
+    if not _is_real(value):
+        raise ConfigError(f"{type(obj).__name__}.{name} must be a number, got {value!r}")
+    object.__setattr__(obj, name, float(value))
 
 
 @dataclass(frozen=True)
@@ -107,7 +132,11 @@ class CoefficientSpec:
         if self.kind not in COEFFICIENT_KINDS:
             raise ConfigError(f"unknown coefficient kind {self.kind!r}; valid kinds: "
                               f"{', '.join(COEFFICIENT_KINDS)}")
+        if not isinstance(self.p, (tuple, list)) or not all(_is_real(v) for v in self.p):
+            raise ConfigError(f"CoefficientSpec.p must be a list of numbers (one per follower), "
+                              f"got {self.p!r}")
         object.__setattr__(self, "p", tuple(float(v) for v in self.p))
+        _set_number(self, "offset")
         if not all(math.isfinite(v) for v in self.p) or not math.isfinite(self.offset):
             raise ConfigError(f"CoefficientSpec.p and offset must be finite, got {self.p!r}, "
                               f"{self.offset!r}")
@@ -120,6 +149,19 @@ class FaultConfig:
     enabled: bool = True
     coefficient: CoefficientSpec = field(default_factory=CoefficientSpec)
     faults: tuple[FaultSpec, ...] = (FaultSpec(kind="paper"),)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, (bool, np.bool_)):
+            raise ConfigError(f"FaultConfig.enabled must be true or false, got {self.enabled!r}")
+        object.__setattr__(self, "enabled", bool(self.enabled))
+        if not isinstance(self.coefficient, CoefficientSpec):
+            raise ConfigError(f"FaultConfig.coefficient must be a CoefficientSpec, got "
+                              f"{self.coefficient!r}")
+        if not isinstance(self.faults, (tuple, list)) or not all(
+                isinstance(s, FaultSpec) for s in self.faults):
+            raise ConfigError(f"FaultConfig.faults must be a list of FaultSpec (tables of fault "
+                              f"fields), got {self.faults!r}")
+        object.__setattr__(self, "faults", tuple(self.faults))
 
 
 def _paper_phi_psi(t: float, dim: np.ndarray) -> tuple[float, np.ndarray | float]:
