@@ -12,33 +12,88 @@ Examples::
     python -m ftf_mj.run sweep campaign.toml
     python -m ftf_mj.run replay runs/agents/<stamp>
 
-Exit code: 0 when a run completed (converged, not converged or diverged — the status is in
-the table and in metrics.json), 2 for bad input (one line on stderr naming the problem).
+Exit codes, the same for every subcommand:
+
+* 0: the run completed (converged, not converged or diverged: the status is in the table and
+  in metrics.json);
+* 2: bad input, reported as one line on stderr naming the problem (a flag, an override, a
+  campaign file, an output path that cannot be written, a corrupt run directory, a run too
+  large for the memory budget): nothing is simulated and nothing is written;
+* 130: interrupted (Ctrl-C): what was finished is saved (a single run's partial trajectory,
+  a campaign's finished runs), then the command stops.
+
+Output paths (``--out``, ``--rerun``, ``--export-xml``) are checked before any work. Every file
+is written under a temporary name and renamed (``ftf_mj.sim.io``). A run's recorded trajectory
+is estimated before it starts (``trajectory_bytes``) and refused above ``--max-memory``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 from ftf_mj.errors import ConfigError
 
 SUBCOMMANDS = ("compare", "sweep", "replay")
+EXIT_CODES = ("exit codes: 0 run completed (whatever its status), 2 bad input (one line on "
+              "stderr), 130 interrupted (Ctrl-C; what was finished is saved)")
+#: Default memory budget of one run's recorded trajectory (``--max-memory``), GiB.
+MAX_MEMORY_GIB = 2.0
+#: Upper bound of the floats one recorded row holds per follower (the presets record about
+#: 40 for the agents and 51 for the arms), plus the follower-independent ones.
+VALUES_PER_FOLLOWER, VALUES_PER_ROW = 64, 16
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are ConfigErrors (one line, exit code 2), not usage
+    text."""
+
+    def error(self, message: str):
+        raise ConfigError(message)
+
+
+def path_arg(text: str) -> Path:
+    """An argparse type: a path, never the empty string (which would mean the current
+    directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path is not allowed")
+    return Path(text)
+
+
+def memory_arg(text: str) -> float:
+    """An argparse type: a positive, finite number of GiB."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of GiB, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of GiB, got {text!r}")
+    return value
+
+
+def add_memory_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--max-memory", type=memory_arg, default=MAX_MEMORY_GIB, metavar="GB",
+                   help=f"memory budget (GiB) of a run's recorded trajectory, checked before it "
+                        f"starts (default {MAX_MEMORY_GIB:g})")
 
 
 def scenario_parser(prog: str = "python -m ftf_mj.run") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description="Run a scenario of the ftf_mj benchmark.")
+    p = OneLineParser(prog=prog, description="Run a scenario of the ftf_mj benchmark.",
+                      epilog=EXIT_CODES)
     p.add_argument("scenario", nargs="?", help="scenario name (see --list)")
     p.add_argument("--list", action="store_true", help="list scenarios and controllers")
     add_scenario_arguments(p)
-    p.add_argument("--out", type=Path, help="output directory (default runs/<scenario>/<time>)")
-    p.add_argument("--export-xml", type=Path, metavar="PATH",
+    p.add_argument("--out", type=path_arg,
+                   help="output directory (default runs/<scenario>/<time>)")
+    p.add_argument("--export-xml", type=path_arg, metavar="PATH",
                    help="write the compiled scene as one MJCF file and exit")
-    p.add_argument("--rerun", type=Path, metavar="PATH.rrd", help="write a Rerun recording")
+    p.add_argument("--rerun", type=path_arg, metavar="PATH.rrd", help="write a Rerun recording")
     p.add_argument("--rerun-spawn", action="store_true", help="open the Rerun viewer")
     p.add_argument("--plots", action="store_true", help="write the paper's figures as PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar, table only")
+    add_memory_argument(p)
     return p
 
 
@@ -101,31 +156,69 @@ def resolve_scenario(args: argparse.Namespace, name: str | None = None):
     return sc
 
 
+def trajectory_bytes(scenario) -> float:
+    """A conservative estimate of the bytes a run's recorded trajectory takes (float; inf for
+    sizes beyond any machine): rows (steps / record_every) x values per row x 8."""
+    sim = scenario.sim
+    rows = sim.duration / sim.dt / sim.record_every + 2
+    values = VALUES_PER_FOLLOWER * scenario.n_followers + VALUES_PER_ROW
+    return rows * values * 8.0
+
+
+def check_memory(scenario, max_gib: float = MAX_MEMORY_GIB, *, runs: int = 1,
+                 what: str = "the run") -> None:
+    """ConfigError naming the budget and ``--max-memory`` when ``runs`` runs of ``scenario``
+    held at once would record more than ``max_gib`` GiB."""
+    need = trajectory_bytes(scenario) * runs
+    if not need <= max_gib * 2**30:
+        sim = scenario.sim
+        rows = sim.duration / sim.dt / sim.record_every
+        size = f"{need / 2**30:.3g} GiB" if math.isfinite(need) else "more than any memory"
+        raise ConfigError(f"{what} would record about {size} ({rows:.3g} rows: sim.duration / "
+                          f"sim.dt / sim.record_every), above the memory budget of "
+                          f"{max_gib:g} GiB; shorten it, raise sim.record_every or pass "
+                          f"--max-memory GB")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """The output paths the flags name, before any work (ConfigError naming the flag)."""
+    from ftf_mj.sim.io import check_output_file, check_run_dir
+
+    if args.export_xml is not None:
+        check_output_file(args.export_xml, "--export-xml")
+        return
+    if args.out is not None:
+        check_run_dir(args.out, "--out")
+    if args.rerun is not None:
+        check_output_file(args.rerun, "--rerun")
+
+
 def run_scenario(args: argparse.Namespace) -> int:
     from ftf_mj.controllers import make_controller
-    from ftf_mj.sim.io import default_run_dir, save_run
+    from ftf_mj.sim.io import atomic_write_bytes, check_run_dir, default_run_dir, save_run
     from ftf_mj.sim.loop import Simulation, build_spec, rollout
     from ftf_mj.sim.metrics import compute_metrics, format_table
 
+    check_outputs(args)
     sc = resolve_scenario(args)
     if args.export_xml:
-        args.export_xml.parent.mkdir(parents=True, exist_ok=True)
-        args.export_xml.write_text(build_spec(sc).to_xml())
+        atomic_write_bytes(args.export_xml, build_spec(sc).to_xml().encode())
         print(f"wrote {args.export_xml}")
         return 0
+    out = args.out if args.out is not None else check_run_dir(default_run_dir(sc.name))
+    check_memory(sc, args.max_memory)
     sim = Simulation(sc)
     controller = make_controller(sc, sim.graph)
     result = rollout(sc, controller, simulation=sim, progress=not args.quiet)
     metrics = compute_metrics(result)
     if result.status == "interrupted":
         metrics["partial"] = True
-    out = args.out or default_run_dir(sc.name)
     save_run(out, result, metrics)
     print(format_table(metrics))
     if args.rerun or args.rerun_spawn:
-        from ftf_mj.viz.rerun_recorder import record_run
+        from ftf_mj.viz.replay import write_recording
 
-        path = record_run(result, metrics, args.rerun, spawn=args.rerun_spawn)
+        path = write_recording(result, metrics, args.rerun, spawn=args.rerun_spawn)
         if path:
             print(f"rerun recording: {path}")
     if args.plots:
@@ -134,6 +227,10 @@ def run_scenario(args: argparse.Namespace) -> int:
         for path in write_figures(result.scenario, result.trajectory, Path(out) / "figures"):
             print(f"figure: {path}")
     print(f"outputs: {out}")
+    if result.status == "interrupted":
+        print(f"interrupted: {result.cause}; the partial run is saved in {out}",
+              file=sys.stderr)
+        return 130
     return 0
 
 
@@ -172,6 +269,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -25,9 +25,10 @@ import os
 import secrets
 import zipfile
 import zlib
+from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO
 
 import numpy as np
 
