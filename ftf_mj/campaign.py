@@ -1,5 +1,5 @@
 """Campaigns: ``python -m ftf_mj.run sweep CAMPAIGN.toml``, a grid and/or seeded random draws
-over scenario fields, run batched, one results table, a summary and a figure (issue #7).
+over scenario fields, run batched, one results table, a summary and a figure.
 
 A campaign file (TOML; ``campaigns/*.toml`` are examples)::
 
@@ -35,10 +35,16 @@ Run r = (grid point g, sample s) applies ``[set]``, then the grid point, then th
 sample s. Each draw depends on (seed, s, key) only, so every grid point sees the same random
 scenarios (a paired comparison of, e.g., controllers) and adding a key changes no other draw.
 
-Everything is resolved and validated before anything runs: an unknown table, option or
-scenario field, an empty grid, a bad distribution or value, or a backend that is not
-installed is a ``ConfigError`` (exit code 2). A run that fails (diverged, or an error while
-building or stepping it) is a row with its status, never a crashed campaign.
+Keys and values go through the same engine as the command line's ``--set``
+(``ftf_mj.config.override``), so both report the same error for the same bad key or value.
+
+Everything is resolved and validated before anything runs: a campaign file that is not UTF-8
+TOML, an unknown table, option or scenario field, a value of the wrong type, an empty grid, a
+bad distribution, a negative seed, a fault on an actuator the scene does not have, a run whose
+recorded trajectory would exceed the memory budget (``--max-memory``), an output directory
+that cannot be written, or a backend that is not installed is a ``ConfigError`` (exit code 2,
+one line). A run that fails (diverged, or an error while building or stepping it) is a row
+with its status, never a crashed campaign.
 
 Outputs in ``--out`` (default ``runs/campaigns/<name>``), all written atomically:
 
@@ -58,31 +64,53 @@ Backends: ``local`` runs the batches in this process, or on ``workers`` processe
 ``ray`` runs each batch as a Ray task (``ray.init(address=...)``, or the Ray instance already
 initialised in this process). Both give the same rows: a run's numbers do not depend on the
 batch it ran in (``tests/test_batch.py``) nor on the machine's thread count.
+
+Supervision (local backend with ``workers`` > 1): each worker process runs one batch at a time
+and this process watches them. A worker that dies (killed by a signal, out of memory) has its
+batch run again on a fresh worker, at most ``MAX_RETRIES`` times; after that its runs are
+``error`` rows naming the signal (``worker process killed by SIGKILL``), kept in this table
+but not stored, so a restart runs them again. Workers die with this process: on Linux the
+kernel kills them when it exits (``PR_SET_PDEATHSIG``), elsewhere they notice within a second
+that their parent is gone; they ignore Ctrl-C, which this process handles.
+
+One sweep per output directory: a sweep holds an exclusive lock on ``--out/.lock`` (``flock``,
+released by the kernel when the process ends, however it ends) for as long as it runs; a
+second sweep into the same directory refuses at once with exit code 2 and a message naming
+the process holding it, rather than waiting. (Where ``fcntl`` is missing, nothing is locked.)
+
+Ctrl-C stops a sweep cleanly: the workers are stopped, every finished run is already stored
+and the table and summary of what is done are written; the exit code is 130. Running the same
+command again resumes: the stored runs are skipped and the final table is byte for byte the
+one an uninterrupted sweep writes.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import contextlib
 import copy
 import csv
 import dataclasses
-import hashlib
 import importlib.util
 import io
 import itertools
 import json
 import math
-import re
+import os
+import signal
 import sys
+import threading
 import time
-import typing
 import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ftf_mj.config import override, parse_path, set_fields
 from ftf_mj.errors import ConfigError
+from ftf_mj.run import EXIT_CODES, MAX_MEMORY_GIB, OneLineParser, add_memory_argument, path_arg
 
 CAMPAIGN_OPTIONS = {"name", "scenario", "description", "seed", "samples", "batch", "workers",
                     "backend", "address", "group_by", "out"}
@@ -96,115 +124,12 @@ COLUMNS = ("scenario", "controller", "status", "diverged_at", "diverged_agent",
            "max_abs_input", "graph_edges")
 STATUSES = ("converged", "not_converged", "diverged", "error", "interrupted")
 COMPLETED = ("converged", "not_converged")  # runs whose errors and settling times mean something
-
-
-# -- setting fields by dotted path -------------------------------------------------------------
-
-_SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
-
-
-def parse_path(key: str) -> list[str | int]:
-    """``"faults.faults[1].start"`` -> ["faults", "faults", 1, "start"]."""
-    out: list[str | int] = []
-    for part in key.split("."):
-        m = _SEGMENT.match(part)
-        if not m:
-            raise ConfigError(f"campaign key {key!r}: cannot read {part!r} (use dotted field "
-                              f"names and [i] indices, e.g. faults.faults[0].start)")
-        out.append(m.group(1))
-        out.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
-    return out
-
-
-def _convert(value: Any, hint: Any, current: Any, key: str) -> Any:
-    """A TOML value for a field annotated ``hint`` whose current value is ``current``."""
-    from ftf_mj.config import from_dict
-
-    if dataclasses.is_dataclass(current) and isinstance(value, dict):
-        return set_fields(current, value, key + ".")
-    origin = typing.get_origin(hint)
-    if origin is tuple and isinstance(value, (list, tuple)):
-        args = typing.get_args(hint)
-        elem = args[0] if args else None
-        if elem is not None and dataclasses.is_dataclass(elem):
-            specs = []
-            for i, item in enumerate(value):
-                if not isinstance(item, dict):
-                    raise ConfigError(f"campaign key {key}[{i}]: expected a table of "
-                                      f"{elem.__name__} fields, got {item!r}")
-                specs.append(from_dict(elem, item))
-            return tuple(specs)
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        if len(args) == 1:
-            hint = args[0]
-    if hint is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)  # TOML 5 and 5.0 are the same run (and the same hash)
-    return _tuplify(value)
-
-
-def _tuplify(value: Any) -> Any:
-    if isinstance(value, list):
-        return tuple(_tuplify(v) for v in value)
-    return value
-
-
-def set_fields(obj: Any, values: dict, prefix: str = "") -> Any:
-    """``obj`` with the fields named in ``values`` set together (one validation), nested
-    tables updating nested fields; dotted or indexed names are set one by one."""
-    plain = {k: v for k, v in values.items() if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k)}
-    if dataclasses.is_dataclass(obj) and plain:
-        fields = {f.name for f in dataclasses.fields(obj)}
-        unknown = sorted(set(plain) - fields)
-        if unknown:
-            raise ConfigError(f"unknown field {unknown[0]!r} in campaign key "
-                              f"{prefix}{unknown[0]}; valid fields of {type(obj).__name__}: "
-                              f"{', '.join(sorted(fields))}")
-        hints = typing.get_type_hints(type(obj))
-        new = {k: _convert(v, hints[k], getattr(obj, k), f"{prefix}{k}")
-               for k, v in plain.items()}
-        try:
-            obj = dataclasses.replace(obj, **new)
-        except TypeError as exc:
-            raise ConfigError(f"campaign key {prefix.rstrip('.')}: {exc}") from None
-    for name, value in values.items():
-        if name not in plain:
-            obj = set_path(obj, parse_path(name), value, f"{prefix}{name}")
-    return obj
-
-
-def set_path(obj: Any, path: list[str | int], value: Any, key: str) -> Any:
-    """Return a copy of the frozen dataclass tree ``obj`` with ``path`` set to ``value``."""
-    head, rest = path[0], path[1:]
-    if isinstance(head, int):
-        if not isinstance(obj, tuple):
-            raise ConfigError(f"campaign key {key}: [{head}] indexes a {type(obj).__name__}, "
-                              f"not a list")
-        if not 0 <= head < len(obj):
-            raise ConfigError(f"campaign key {key}: index [{head}] is out of range (the list "
-                              f"has {len(obj)} entries; set the whole list in [set] first)")
-        if not rest:
-            raise ConfigError(f"campaign key {key}: set a field of entry [{head}], or the "
-                              f"whole list")
-        items = list(obj)
-        items[head] = set_path(items[head], rest, value, key)
-        return tuple(items)
-    if not dataclasses.is_dataclass(obj):
-        raise ConfigError(f"campaign key {key}: {type(obj).__name__} has no field {head!r}")
-    fields = {f.name for f in dataclasses.fields(obj)}
-    if head not in fields:
-        raise ConfigError(f"unknown field {head!r} in campaign key {key!r}; valid fields of "
-                          f"{type(obj).__name__}: {', '.join(sorted(fields))}")
-    current = getattr(obj, head)
-    if rest:
-        new = set_path(current, rest, value, key)
-    else:
-        hint = typing.get_type_hints(type(obj))[head]
-        new = _convert(value, hint, current, key)
-    try:
-        return dataclasses.replace(obj, **{head: new})
-    except TypeError as exc:
-        raise ConfigError(f"campaign key {key}: {exc}") from None
+#: Times a batch whose worker process died is run again before its runs become error rows.
+MAX_RETRIES = 2
+LOCK_NAME = ".lock"
+#: Files a campaign writes at the top of its output directory.
+OUTPUT_FILES = ("campaign.json", "results.csv", "results.parquet", "summary.json",
+                "summary.txt", "summary.png")
 
 
 # -- random draws ------------------------------------------------------------------------------
@@ -292,30 +217,47 @@ class Plan:
 
 
 def load_campaign(path_or_dict: str | Path | dict) -> dict:
-    """The campaign as a dict: a parsed TOML file, or a dict of the same shape (copied)."""
+    """The campaign as a dict: a parsed TOML file, or a dict of the same shape (copied); its
+    tables checked to be tables."""
     if isinstance(path_or_dict, dict):
-        return copy.deepcopy(path_or_dict)
-    path = Path(path_or_dict)
-    if not path.is_file():
-        raise ConfigError(f"campaign file {str(path)!r} does not exist")
+        spec = copy.deepcopy(path_or_dict)
+    else:
+        spec = _read_toml(Path(path_or_dict))
+    for table in TABLES:
+        if table in spec and not isinstance(spec[table], dict):
+            raise ConfigError(f"[{table}] must be a table, got {spec[table]!r}")
+    if not isinstance(path_or_dict, dict):
+        spec.setdefault("campaign", {}).setdefault("name", Path(path_or_dict).stem)
+    return spec
+
+
+def _read_toml(path: Path) -> dict:
     try:
         import tomllib
     except ModuleNotFoundError:  # pragma: no cover - Python 3.10
         import tomli as tomllib
+    if not path.is_file():
+        raise ConfigError(f"campaign file {str(path)!r} does not exist")
     try:
-        with path.open("rb") as fh:
-            spec = tomllib.load(fh)
+        data = path.read_bytes()
+        if len(data) > 2**20:
+            raise ConfigError(f"campaign file {str(path)!r} is {len(data) / 2**20:.1f} MiB; a "
+                              f"campaign is a few lines of TOML")
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"campaign file {str(path)!r} is not UTF-8 text (byte {exc.start}: "
+                          f"{exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"campaign file {str(path)!r}: {exc}") from None
-    spec.setdefault("campaign", {}).setdefault("name", path.stem)
-    return spec
+    except OSError as exc:
+        raise ConfigError(f"campaign file {str(path)!r}: {exc.strerror or exc}") from None
 
 
 def config_hash(config: dict) -> str:
-    from ftf_mj.sim.io import _clean
+    """The run id: a hash of the resolved config (``ftf_mj.sim.io.config_hash``)."""
+    from ftf_mj.sim.io import config_hash as digest
 
-    text = json.dumps(_clean(config), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return digest(config)
 
 
 def _options(spec: dict, overrides: dict) -> dict:
@@ -325,12 +267,23 @@ def _options(spec: dict, overrides: dict) -> dict:
             "samples": camp.get("samples", 1), "batch": camp.get("batch", 16),
             "workers": camp.get("workers", 1), "backend": camp.get("backend", "local"),
             "address": camp.get("address"), "group_by": camp.get("group_by", ["controller"]),
-            "out": camp.get("out")}
+            "out": camp.get("out"), "max_memory": MAX_MEMORY_GIB}
     opts.update({k: v for k, v in overrides.items() if v is not None})
     for name in ("seed", "samples", "batch", "workers"):
         v = opts[name]
         if not isinstance(v, int) or isinstance(v, bool):
             raise ConfigError(f"campaign.{name} must be an integer, got {v!r}")
+    if opts["seed"] < 0:
+        raise ConfigError(f"campaign.seed must be a non-negative integer, got {opts['seed']}")
+    if not isinstance(opts["name"], str) or not opts["name"].strip():
+        raise ConfigError(f"campaign.name must be a non-empty string, got {opts['name']!r}")
+    if opts["out"] is not None and (not isinstance(opts["out"], (str, Path))
+                                    or not str(opts["out"]).strip()):
+        raise ConfigError(f"campaign.out must be a non-empty path, got {opts['out']!r}")
+    max_memory = opts["max_memory"]
+    if not (isinstance(max_memory, (int, float)) and not isinstance(max_memory, bool)
+            and math.isfinite(max_memory) and max_memory > 0):
+        raise ConfigError(f"max_memory must be a positive number of GiB, got {max_memory!r}")
     if opts["samples"] < 1:
         raise ConfigError(f"campaign.samples must be >= 1, got {opts['samples']}: the campaign "
                           f"would run nothing")
@@ -366,12 +319,33 @@ def _import_controllers() -> None:
             pass
 
 
+def actuators(kind: str, n: int) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """(names, follower, input) of the actuators of a scene of ``n`` followers, in ctrl order,
+    named as the scene names them (``agent<i>/fx``, ``agent<i>/fy``; ``arm<i>/tau1``,
+    ``arm<i>/tau2``), without building it."""
+    prefix, inputs = ("arm", ("tau1", "tau2")) if kind == "manipulators" else ("agent",
+                                                                                  ("fx", "fy"))
+    names = [f"{prefix}{i}/{a}" for i in range(1, n + 1) for a in inputs]
+    k = np.arange(len(names))
+    return names, k // 2, k % 2
+
+
+def check_faults(scenario) -> None:
+    """ConfigError where the scenario's faults name an actuator its scene does not have, or
+    give a control coefficient per follower of the wrong length (as building it would)."""
+    from ftf_mj.faults import FaultInjector
+
+    names, follower, dim = actuators(scenario.kind, scenario.n_followers)
+    FaultInjector(names, follower, dim, scenario.faults)
+
+
 def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
     """Parse, expand and validate a campaign; nothing runs. ``overrides``: campaign options
     (backend, batch, workers, address, out) from the command line."""
     from ftf_mj.config import to_dict
     from ftf_mj.controllers import controller_names
     from ftf_mj.graph import build_graph
+    from ftf_mj.run import check_memory
     from ftf_mj.scenarios import get_scenario
 
     _import_controllers()
@@ -380,16 +354,16 @@ def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
     if unknown:
         raise ConfigError(f"unknown table(s) in the campaign: {', '.join(sorted(unknown))}; "
                           f"valid: {', '.join(sorted(TABLES))}")
-    for table in TABLES:
-        if table in spec and not isinstance(spec[table], dict):
-            raise ConfigError(f"[{table}] must be a table")
     bad = set(spec.get("campaign", {})) - CAMPAIGN_OPTIONS
     if bad:
         raise ConfigError(f"unknown campaign option(s) {', '.join(sorted(bad))}; valid: "
                           f"{', '.join(sorted(CAMPAIGN_OPTIONS))}")
     opts = _options(spec, overrides)
     base = get_scenario(opts["scenario"])
-    base = set_fields(base, spec.get("set", {}), "set.")
+    try:
+        base = set_fields(base, spec.get("set", {}))
+    except ConfigError as exc:
+        raise ConfigError(f"[set] {exc}") from None
     grid = spec.get("grid")
     if grid is not None and not grid:
         raise ConfigError("[grid] is empty: give each swept field a list of values, or remove "
@@ -419,11 +393,15 @@ def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
             try:
                 sc = base
                 for key, value in params.items():
-                    sc = set_path(sc, parse_path(key), value, key)
+                    sc = override(sc, key, value, text=False)
                 if sc.controller not in controller_names(sc.kind):
                     raise ConfigError(f"unknown controller {sc.controller!r} for {sc.kind}; "
                                       f"available: {', '.join(controller_names(sc.kind))}")
                 graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
+                check_faults(sc)
+                check_memory(sc, opts["max_memory"], runs=min(opts["batch"], len(grid_points)
+                                                               * opts["samples"]),
+                             what="a batch of these runs")
             except ConfigError as exc:
                 raise ConfigError(f"run {index} (grid point {g}, sample {s}): {exc}") from None
             config = to_dict(sc)
@@ -460,10 +438,12 @@ def _summary_row(result, metrics: dict) -> dict:
             "max_abs_input": max(inputs) if inputs else None}
 
 
-def _error_record(config: dict, exc: BaseException) -> dict:
+def _error_record(config: dict, exc: BaseException | str) -> dict:
+    """An ``error`` row for ``config``: ``exc`` an exception, or the cause as text."""
     row = {name: None for name in COLUMNS}
+    cause = exc if isinstance(exc, str) else f"{type(exc).__name__}: {exc}"
     row.update({"scenario": config.get("name"), "controller": config.get("controller"),
-                "status": "error", "cause": f"{type(exc).__name__}: {exc}"})
+                "status": "error", "cause": cause})
     return {"row": row, "metrics": None, "wall_time": 0.0}
 
 
@@ -549,30 +529,34 @@ def read_json_like(obj):
 
 
 def _save(out: Path, plan: Plan, run: Run, record: dict) -> dict:
-    from ftf_mj.sim.io import _clean, write_json
+    from ftf_mj.sim.io import write_json
 
-    stored = {"run_id": run.run_id, "campaign": plan.name, "params": run.params,
-              "config": run.config, **record}
+    stored = _clean_record(plan, run, record)
     write_json(_run_path(out, run.run_id), stored)
-    return read_json_like(_clean(stored))  # as a restarted campaign reads it back
+    return read_json_like(stored)  # as a restarted campaign reads it back
 
 
-def _execute(plan: Plan, chunks: list[list[Run]], out: Path, log) -> dict[str, dict]:
-    """Run the chunks on the chosen backend; save each run as its chunk finishes."""
+def _execute(plan: Plan, chunks: list[list[Run]], out: Path, log,
+             results: dict[str, dict] | None = None) -> dict[str, dict]:
+    """Run the chunks on the chosen backend; store each run as its chunk finishes, into
+    ``out/runs`` and into ``results`` (returned; on KeyboardInterrupt it holds what is done)."""
     opts = plan.options
-    results: dict[str, dict] = {}
+    results = {} if results is None else results
     total = sum(len(c) for c in chunks)
     finished = 0
     start = time.perf_counter()
 
-    def collect(chunk: list[Run], records: list[dict]) -> bool:
+    def collect(chunk: list[Run], records: list[dict], store: bool = True) -> bool:
         nonlocal finished
         interrupted = False
         for run, record in zip(chunk, records):
             if record["row"]["status"] == "interrupted":
                 interrupted = True
                 continue  # not done: a restart runs it again
-            results[run.run_id] = _save(out, plan, run, record)
+            if store:
+                results[run.run_id] = _save(out, plan, run, record)
+            else:  # in this table only: a restart runs it again
+                results[run.run_id] = read_json_like(_clean_record(plan, run, record))
         finished += len(chunk)
         counts: dict[str, int] = {}
         for record in records:
@@ -604,20 +588,223 @@ def _execute(plan: Plan, chunks: list[list[Run]], out: Path, log) -> dict[str, d
             if started:
                 ray.shutdown()
     elif opts["workers"] > 1 and len(chunks) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=opts["workers"], mp_context=ctx) as pool:
-            futures = {pool.submit(run_chunk, p, batch): chunk
-                       for p, chunk in zip(payloads, chunks)}
-            for fut in as_completed(futures):
-                collect(futures[fut], fut.result())
+        _supervise(chunks, payloads, batch, opts["workers"], collect, log)
     else:
         for payload, chunk in zip(payloads, chunks):
             if collect(chunk, run_chunk(payload, batch)):
                 raise KeyboardInterrupt
     return results
+
+
+def _clean_record(plan: Plan, run: Run, record: dict) -> dict:
+    from ftf_mj.sim.io import _clean
+
+    return _clean({"run_id": run.run_id, "campaign": plan.name, "params": run.params,
+                   "config": run.config, **record})
+
+
+# -- worker processes ------------------------------------------------------------------------
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this worker process end when its parent ``parent`` does: the kernel's parent death
+    signal on Linux, and everywhere a thread that polls the parent's pid."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _worker(conn, parent: int) -> None:
+    """A worker process: run the (configs, batch) it receives, send back ("ok", records) or
+    ("error", cause), until it receives None or its parent ends. Ctrl-C is the parent's."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(parent)
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        try:
+            reply = ("ok", run_chunk(*task))
+        except Exception as exc:  # noqa: BLE001 - reported as the batch's error rows
+            reply = ("error", f"{type(exc).__name__} in the worker process: {exc}")
+        conn.send(reply)
+
+
+class _Process:
+    """One worker process, its pipe, and the index of the chunk it is running (or None)."""
+
+    def __init__(self, ctx):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker, args=(child, os.getpid()), daemon=True,
+                                name="ftf_mj-campaign-worker")
+        self.proc.start()
+        child.close()
+        self.task: int | None = None
+
+    def give(self, task: int, payload: tuple) -> bool:
+        """Send a task; False when the process is gone."""
+        try:
+            self.conn.send(payload)
+        except (OSError, EOFError):
+            return False
+        self.task = task
+        return True
+
+    def reply(self):
+        """The worker's reply, or None when it died without one."""
+        try:
+            if self.conn.poll():
+                return self.conn.recv()
+        except (EOFError, OSError):
+            pass
+        return None
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Ask the worker to exit; kill it if it is still running after ``timeout``."""
+        with contextlib.suppress(OSError, EOFError, ValueError):
+            self.conn.send(None)
+        self.proc.join(timeout if self.task is None else 0)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+def _death(exitcode: int | None) -> str:
+    """"killed by SIGKILL" for a process that ended with exit code ``exitcode``."""
+    if exitcode is not None and exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exited with code {exitcode} without replying"
+
+
+def _supervise(chunks: list[list[Run]], payloads: list[list[dict]], batch: int, workers: int,
+               collect, log) -> None:
+    """Run the chunks on ``workers`` processes, one chunk each at a time (see the module
+    docstring, Supervision): a chunk whose worker dies runs again on a fresh one, at most
+    ``MAX_RETRIES`` times, then its runs are error rows naming the signal."""
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    ctx = multiprocessing.get_context("spawn")
+    todo = collections.deque(range(len(chunks)))
+    deaths = [0] * len(chunks)
+    pool: list[_Process] = []
+    try:
+        pool = [_Process(ctx) for _ in range(min(workers, len(chunks)))]
+        while todo or any(w.task is not None for w in pool):
+            for k, w in enumerate(pool):
+                while w.task is None and todo:
+                    i = todo.popleft()
+                    if not w.give(i, (payloads[i], batch)):  # died idle: not the chunk's fault
+                        todo.appendleft(i)
+                        w.stop()
+                        w = pool[k] = _Process(ctx)
+            busy = [w for w in pool if w.task is not None]
+            wait([w.conn for w in busy] + [w.proc.sentinel for w in busy])
+            for k, w in enumerate(pool):
+                i = w.task
+                if i is None or not (w.conn.poll() or not w.proc.is_alive()):
+                    continue
+                reply = w.reply()
+                if reply is not None:
+                    w.task = None
+                    status, value = reply
+                    collect(chunks[i], value if status == "ok" else
+                            [_error_record(cfg, value) for cfg in payloads[i]])
+                    continue
+                w.proc.join()
+                cause = f"worker process {_death(w.proc.exitcode)}"
+                w.task = None
+                w.stop()
+                pool[k] = _Process(ctx)
+                deaths[i] += 1
+                if deaths[i] <= MAX_RETRIES:
+                    log(f"{cause} while running {len(chunks[i])} run(s); running them again "
+                        f"({deaths[i]}/{MAX_RETRIES})")
+                    todo.appendleft(i)
+                else:
+                    collect(chunks[i], [_error_record(cfg, f"{cause} ({deaths[i]} attempts)")
+                                        for cfg in payloads[i]], store=False)
+    finally:
+        for w in pool:
+            w.stop()
+
+
+# -- one sweep per output directory ---------------------------------------------------------------
+
+
+def check_out_dir(out: Path, flag: str = "--out") -> Path:
+    """``out`` as a campaign's output directory: writable (``check_output_dir``), and not a
+    directory holding a campaign's output files without its ``campaign.json`` (files of
+    something else, which the sweep would overwrite)."""
+    from ftf_mj.sim.io import check_output_dir
+
+    out = check_output_dir(out, flag)
+    if out.is_dir() and not (out / "campaign.json").is_file():
+        foreign = [name for name in OUTPUT_FILES if (out / name).exists()]
+        if foreign:
+            raise ConfigError(f"{flag} {out} holds a {foreign[0]} but no campaign.json: not a "
+                              f"campaign's directory; refusing to overwrite it (choose another "
+                              f"directory)")
+    return out
+
+
+@contextlib.contextmanager
+def exclusive(out: Path):
+    """Hold the sweep lock of ``out`` (see the module docstring); ConfigError naming the
+    process that holds it when another sweep does."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: no locking
+        yield
+        return
+    path = out / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o666)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the lock file {path}: {exc.strerror or exc}") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            raise ConfigError(f"another sweep (pid {holder}) is writing into {out}; wait for it "
+                              f"to finish, or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _remove_leftovers(out: Path) -> None:
+    """Remove the temporary files a killed sweep may have left (only under the lock)."""
+    from ftf_mj.sim.io import is_temporary
+
+    for folder in (out, out / "runs"):
+        if folder.is_dir():
+            for path in folder.iterdir():
+                if is_temporary(path) and path.is_file():
+                    with contextlib.suppress(OSError):
+                        path.unlink()
 
 
 # -- the table, the summary, the figure ----------------------------------------------------------
@@ -810,13 +997,14 @@ class CampaignResult:
 def run_campaign(path_or_dict: str | Path | dict, *, backend: str | None = None,
                  out: str | Path | None = None, address: str | None = None,
                  workers: int | None = None, batch: int | None = None,
-                 log=None) -> CampaignResult:
+                 max_memory: float | None = None, log=None) -> CampaignResult:
     """Plan, run (skipping runs already in ``out/runs``) and summarise a campaign.
 
-    ``backend``/``address``/``workers``/``batch`` override the file's ``[campaign]`` options;
-    ``log`` (default: print to stderr) receives one line per finished batch. Raises
-    ConfigError before anything runs if the campaign is invalid; KeyboardInterrupt after
-    saving the finished runs.
+    ``backend``/``address``/``workers``/``batch``/``max_memory`` override the file's
+    ``[campaign]`` options; ``log`` (default: print to stderr) receives one line per finished
+    batch. Raises ConfigError before anything runs if the campaign, or its output directory,
+    is invalid, or another sweep is writing into that directory; KeyboardInterrupt after
+    saving the finished runs and the table of what is done.
     """
     from ftf_mj.sim.io import write_json
 
@@ -824,78 +1012,115 @@ def run_campaign(path_or_dict: str | Path | dict, *, backend: str | None = None,
         def log(msg):
             print(msg, file=sys.stderr, flush=True)
 
+    if out is not None:
+        check_out_dir(Path(out))
     plan = plan_campaign(path_or_dict, backend=backend, address=address, workers=workers,
-                         batch=batch)
+                         batch=batch, max_memory=max_memory)
     opts = plan.options
-    out_dir = Path(out if out is not None else opts["out"] or Path("runs/campaigns") / plan.name)
+    out_dir = check_out_dir(Path(out if out is not None else opts["out"]
+                                 or Path("runs/campaigns") / plan.name))
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "campaign.json", {"campaign": plan.spec, "options": opts,
-                                           "runs": [r.run_id for r in plan.runs]})
-    start = time.perf_counter()
-    stored = _load_done(out_dir, plan.runs)
-    todo, seen = [], set(stored)
-    for run in plan.runs:
-        if run.run_id not in seen:
-            todo.append(run)
-            seen.add(run.run_id)
-    skipped = len({r.run_id for r in plan.runs}) - len(todo)
-    if skipped:
-        log(f"{skipped} run(s) already done in {out_dir}, {len(todo)} to go")
-    stored.update(_execute(plan, _chunks(todo, opts["batch"]), out_dir, log))
+    with exclusive(out_dir):
+        _remove_leftovers(out_dir)
+        write_json(out_dir / "campaign.json", {"campaign": plan.spec, "options": opts,
+                                               "runs": [r.run_id for r in plan.runs]})
+        start = time.perf_counter()
+        stored = _load_done(out_dir, plan.runs)
+        todo, seen = [], set(stored)
+        for run in plan.runs:
+            if run.run_id not in seen:
+                todo.append(run)
+                seen.add(run.run_id)
+        skipped = len({r.run_id for r in plan.runs}) - len(todo)
+        if skipped:
+            log(f"{skipped} run(s) already done in {out_dir}, {len(todo)} to go")
+        try:
+            _execute(plan, _chunks(todo, opts["batch"]), out_dir, log, stored)
+        except KeyboardInterrupt:
+            _write_outputs(plan, out_dir, stored, len(todo), skipped,
+                           time.perf_counter() - start, log, figure=False)
+            raise
+        return _write_outputs(plan, out_dir, stored, len(todo), skipped,
+                              time.perf_counter() - start, log)
+
+
+def _write_outputs(plan: Plan, out_dir: Path, stored: dict[str, dict], ran: int, skipped: int,
+                   wall: float, log, figure: bool = True) -> CampaignResult:
+    """The table, the summary and (``figure``) the summary figure of the runs in ``stored``."""
+    from ftf_mj.sim.io import atomic_write_bytes, write_json
+
+    opts = plan.options
     columns, rows = build_table(plan, stored)
     files = write_table(out_dir, columns, rows)
     group_by = [g for g in opts["group_by"] if g in columns] or ["controller"]
     summary = summarize(rows, group_by)
-    wall = time.perf_counter() - start
     title = (f"campaign {plan.name}: {len(rows)} runs of {opts['scenario']} "
-             f"({len(todo)} run now, {skipped} reused; {wall:.1f} s, backend "
+             f"({ran} run now, {skipped} reused; {wall:.1f} s, backend "
              f"{opts['backend']})")
     text = format_summary(summary, group_by, title)
     write_json(out_dir / "summary.json", {"title": title, "group_by": group_by,
                                           "groups": summary})
-    from ftf_mj.sim.io import atomic_write_bytes
-
     atomic_write_bytes(out_dir / "summary.txt", (text + "\n").encode())
     files += [out_dir / "summary.json", out_dir / "summary.txt"]
-    try:
-        fig = write_figure(out_dir, rows, group_by, f"{plan.name} ({opts['scenario']})")
-    except Exception as exc:  # noqa: BLE001 - the table and summary are written; say so
-        log(f"warning: no summary figure ({type(exc).__name__}: {exc})")
-        fig = None
+    fig = None
+    if figure:
+        try:
+            fig = write_figure(out_dir, rows, group_by, f"{plan.name} ({opts['scenario']})")
+        except Exception as exc:  # noqa: BLE001 - the table and summary are written; say so
+            log(f"warning: no summary figure ({type(exc).__name__}: {exc})")
     if fig is not None:
         files.append(fig)
-    return CampaignResult(plan.name, out_dir, columns, rows, summary, text, files, len(todo),
+    return CampaignResult(plan.name, out_dir, columns, rows, summary, text, files, ran,
                           skipped, wall)
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m ftf_mj.run sweep",
-                                description="Run a campaign (grid / random draws over scenario "
-                                            "fields) and summarise it.")
-    p.add_argument("campaign", type=Path, help="campaign file (TOML), e.g. campaigns/"
-                                               "agents_sweep.toml")
+    p = OneLineParser(prog="python -m ftf_mj.run sweep",
+                      description="Run a campaign (grid / random draws over scenario fields) "
+                                  "and summarise it. One sweep at a time per output directory; "
+                                  "Ctrl-C stops it with the finished runs saved (run the same "
+                                  "command again to resume).", epilog=EXIT_CODES)
+    p.add_argument("campaign", type=path_arg, help="campaign file (TOML), e.g. campaigns/"
+                                                   "agents_sweep.toml")
     p.add_argument("--backend", choices=BACKENDS, help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address (backend ray; default: start a "
                                      "local Ray)")
-    p.add_argument("--workers", type=int, help="local backend: processes (default 1)")
-    p.add_argument("--batch", type=int, help="runs per batched simulation (1 = serial)")
-    p.add_argument("--out", type=Path, help="output directory (default runs/campaigns/<name>)")
+    p.add_argument("--workers", type=positive_int, help="local backend: processes (default 1)")
+    p.add_argument("--batch", type=positive_int,
+                   help="runs per batched simulation (1 = serial)")
+    p.add_argument("--out", type=path_arg,
+                   help="output directory (default runs/campaigns/<name>)")
     p.add_argument("--dry-run", action="store_true", help="list the planned runs and exit")
+    add_memory_argument(p)
+    p.set_defaults(max_memory=None)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
     try:
+        args = parser().parse_args(argv)
         if args.dry_run:
             plan = plan_campaign(args.campaign, backend=args.backend, address=args.address,
-                                 workers=args.workers, batch=args.batch)
+                                 workers=args.workers, batch=args.batch,
+                                 max_memory=args.max_memory)
             for run in plan.runs:
                 print(run.index, run.run_id, json.dumps(run.params, default=str))
             print(f"{len(plan.runs)} runs", file=sys.stderr)
             return 0
         result = run_campaign(args.campaign, backend=args.backend, out=args.out,
-                              address=args.address, workers=args.workers, batch=args.batch)
+                              address=args.address, workers=args.workers, batch=args.batch,
+                              max_memory=args.max_memory)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -909,4 +1134,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 __all__ = ["COLUMNS", "CampaignResult", "Plan", "Run", "main", "parse_path", "plan_campaign",
-           "run_campaign", "run_chunk", "set_path", "summarize"]
+           "run_campaign", "run_chunk", "set_fields", "summarize"]

@@ -118,9 +118,9 @@ def test_failed_and_diverged_runs_are_rows_not_crashes(tmp_path):
 @pytest.mark.parametrize("spec, match", [
     (tiny(campaign__speed=2), "unknown campaign option"),
     (dict(tiny(), extra={"a": 1}), "unknown table"),
-    (tiny(set__gains__nonsense=1.0), "unknown field 'nonsense'"),
-    (tiny(grid__gains__k3=[1.0, 2.0]), "unknown field 'k3'"),
-    (tiny(random__estimator__bogus={"uniform": [0.0, 1.0]}), "unknown field 'bogus'"),
+    (tiny(set__gains__nonsense=1.0), "has no field 'nonsense'"),
+    (tiny(grid__gains__k3=[1.0, 2.0]), "has no field 'k3'"),
+    (tiny(random__estimator__bogus={"uniform": [0.0, 1.0]}), "has no field 'bogus'"),
     (tiny(grid__controller=[]), "empty"),
     (dict(tiny(), grid={}), "empty"),
     (tiny(campaign__samples=0), "samples"),
