@@ -26,7 +26,12 @@ compiled at ``install``.
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import json
+import os
+import sys
 import threading
+from pathlib import Path
 
 import mujoco
 import numba
@@ -121,10 +126,33 @@ _lock = threading.Lock()
 _installed: dict[str, object] = {}
 
 
+def _offsets_cache() -> Path:
+    """A file per MuJoCo build (version, library path, size and mtime) for the probed offsets."""
+    lib = Path(mujoco.__file__).parent
+    libs = sorted(lib.glob("libmujoco*"))
+    stamp = [mujoco.__version__] + [f"{p.name}:{p.stat().st_size}:{p.stat().st_mtime_ns}"
+                                    for p in libs]
+    key = hashlib.sha256(json.dumps(stamp).encode()).hexdigest()[:16]
+    return Path(__file__).parent / "__pycache__" / f"mjstruct-{key}.json"
+
+
 def offsets() -> tuple[int, ...]:
-    """This process's struct offsets (probed once)."""
+    """This process's struct offsets: probed once per MuJoCo build, then read from a small
+    cache file next to numba's (re-probed if the file is missing or unreadable)."""
     if "offsets" not in _installed:
-        _installed["offsets"] = tuple(int(v) for v in probe().as_array())
+        path = _offsets_cache()
+        try:
+            values = tuple(int(v) for v in json.loads(path.read_text()))
+        except (OSError, ValueError, TypeError):
+            values = tuple(int(v) for v in probe().as_array())
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(json.dumps(list(values)))
+                os.replace(tmp, path)
+            except OSError:  # a read-only install: probe every time
+                pass
+        _installed["offsets"] = values
     return _installed["offsets"]  # type: ignore[return-value]
 
 
@@ -170,12 +198,77 @@ _SETTERS = {
 }
 
 
+_GENERATED = '''"""ftf_mj's MuJoCo callbacks for one MuJoCo build (generated; safe to delete)."""
+import numba
+from numba import types
+
+from ftf_mj.native.callbacks import (act_dyn_callback, bias_callback, control_callback,
+                                     gain_callback, passive_callback)
+
+OFF = {offsets!r}
+VOID = types.void(types.intp, types.intp)
+SCALAR = types.float64(types.intp, types.intp, types.int32)
+
+
+@numba.cfunc(VOID, cache=True)
+def control(m, d):
+    control_callback(m, d, OFF)
+
+
+@numba.cfunc(VOID, cache=True)
+def passive(m, d):
+    passive_callback(m, d, OFF)
+
+
+@numba.cfunc(SCALAR, cache=True)
+def act_gain(m, d, i):
+    return gain_callback(m, d, i, OFF)
+
+
+@numba.cfunc(SCALAR, cache=True)
+def act_bias(m, d, i):
+    return bias_callback(m, d, i, OFF)
+
+
+@numba.cfunc(SCALAR, cache=True)
+def act_dyn(m, d, i):
+    return act_dyn_callback(m, d, i, OFF)
+'''
+
+
+def _cached_trampolines(off: tuple[int, ...]) -> dict[str, object] | None:
+    """The trampolines from a generated module with the offsets as literals, so that numba
+    can cache them on disk (the file name carries a hash of the offsets); None if the cache
+    directory is not writable."""
+    import importlib.util
+
+    key = hashlib.sha256(repr(off).encode()).hexdigest()[:16]
+    root = Path(os.environ.get("FTF_MJ_CACHE_DIR", Path.home() / ".cache" / "ftf_mj"))
+    path = root / f"callbacks_{key}.py"
+    try:
+        source = _GENERATED.format(offsets=off)
+        if not path.exists() or path.read_text() != source:
+            root.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(source)
+            os.replace(tmp, path)
+        name = f"ftf_mj_callbacks_{key}"
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module  # numba's cache finds the module by name
+        spec.loader.exec_module(module)
+    except Exception:  # an unwritable or damaged cache: compile in this process instead
+        return None
+    return {name: getattr(module, name) for name in _SETTERS}
+
+
 def install() -> None:
     """Install the five callbacks (once per process; later calls re-install them if someone
     replaced them)."""
     with _lock:
         if "functions" not in _installed:
-            funcs = _trampolines(offsets())
+            off = offsets()
+            funcs = _cached_trampolines(off) or _trampolines(off)
             _installed["functions"] = funcs
             _installed["pointers"] = {name: _SETTERS[name][2](funcs[name].address)
                                       for name in funcs}

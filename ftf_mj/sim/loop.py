@@ -195,6 +195,8 @@ class Simulation:
         self._inputs = self.native.inputs.ravel()  # ctrl index of u.ravel()
         self._input_ids = np.sort(self._inputs)  # actuator ids 0..2N-1 in ctrl order
         self._warnings = [d.warning[code] for code in _BAD_WARNINGS]
+        # (N, S) gather index of the law's states in act
+        self._act_index = self.native.act_adr[:, None] + np.arange(self.native.state_size)
         self._set_keyframe()
         self.reset()
 
@@ -268,9 +270,7 @@ class Simulation:
 
     def controller_state(self) -> State:
         """The native law's state (from ``act``), as the numpy law's dict."""
-        blocks = np.stack([self.data.act[a:a + self.native.state_size]
-                           for a in self.native.act_adr])
-        return L.unpack_state(blocks, self.native.domain)
+        return L.unpack_state(self.data.act[self._act_index], self.native.domain)
 
     def signals(self) -> State:
         """The native law's diagnostic signals of the last control evaluation."""
