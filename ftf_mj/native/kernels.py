@@ -38,7 +38,7 @@ from ftf_mj.native.layout import (
     H_AGENT, H_AGENT_WIDTH, H_DOMAIN, H_FIRST_LAW_ACTUATOR, H_LEADER_ACT, H_LEADER_ACTUATOR, H_EST, H_FAULT, H_KAPPA_MAX, H_LAW, H_MAX_CTRL, H_MODE,
     H_N, H_NSIGNAL, H_NUSSBAUM, H_NUSSBAUM_OFFSET, H_NUSSBAUM_SCALE, H_PERIOD, H_PLANT, H_REF,
     H_RK4, H_STATE, H_UD_COEF, H_UD_DSTATE, H_UD_GAIN, H_UD_BIAS, H_UD_LEADER, H_UD_PLANT,
-    H_UD_SIGNAL, H_UD_STATUS, H_UD_ZOH, H_DT, L_DELTA0, L_DELTA_DECAY, L_FEEDFORWARD,
+    H_UD_SCRATCH, H_UD_SIGNAL, H_UD_STATUS, H_UD_ZOH, H_DT, L_DELTA0, L_DELTA_DECAY, L_FEEDFORWARD,
     L_GAMMA_EPS, L_GAMMA_THETA, L_K1, L_K2, L_K_KAPPA, P_FC, P_FV, P_ON1, P_ON2, P_SCALE,
     Q_CTRL, Q_J_HAT, Q_KAPPA, Q_MEASUREMENT, Q_STATE, R_AMPLITUDE, R_CENTER0, R_CENTER1, R_MOCAP,
     R_OMEGA, R_RADIUS, S_AMPLITUDE, S_BIAS, S_DUTY, S_END, S_FREQUENCY, S_GAIN, S_KIND, S_PERIOD,
@@ -97,18 +97,18 @@ def diverge(ud, status, t, agent, quantity, value):
 
 
 @jit
-def paper_profile(t, dim):
-    """The paper's piecewise (phi, psi), Eqs. (gfunction)/(ggfunction)."""
+def paper_profile(t, dim, sin_t, cos_t, sin_01t):
+    """The paper's piecewise (phi, psi), Eqs. (gfunction)/(ggfunction) (sines of t given)."""
     if t < 3.0:
         return 1.0, 0.0
     if t < 6.0:
-        return 0.2 * math.sin(t) + 0.4, 2.0 if dim == 0 else 2.0 * math.cos(t)
-    return 0.3 * math.cos(t) + 0.6, math.sin(0.1 * t) if dim == 0 else 3.0
+        return 0.2 * sin_t + 0.4, 2.0 if dim == 0 else 2.0 * cos_t
+    return 0.3 * cos_t + 0.6, sin_01t if dim == 0 else 3.0
 
 
 @jit
-def coefficient(P, i, t, p0, p1, v0, v1):
-    """g_i(x_i, t) of follower i (``ftf_mj.faults.coefficient``)."""
+def coefficient(P, i, cos_t, p0, p1, v0, v1):
+    """g_i(x_i, t) of follower i (``ftf_mj.faults.coefficient``; cos t given)."""
     f = int(P[H_FAULT])
     kind = P[f + F_COEF_KIND]
     p = P[int(P[H_AGENT]) + i * int(P[H_AGENT_WIDTH]) + A_P]
@@ -117,7 +117,7 @@ def coefficient(P, i, t, p0, p1, v0, v1):
     if kind == 1:
         return p
     if kind == 4:  # paper_arms
-        return p * (math.cos(t) + P[f + F_COEF_OFFSET])
+        return p * (cos_t + P[f + F_COEF_OFFSET])
     r2 = (p0 * p0 + p1 * p1) + (v0 * v0 + v1 * v1)  # |x_{i,1}|^2 + |x_{i,2}|^2
     if kind == 2:  # paper_agents
         return p * math.cos(r2)
@@ -125,7 +125,7 @@ def coefficient(P, i, t, p0, p1, v0, v1):
 
 
 @jit
-def profile(P, k, t):
+def profile(P, k, t, sin_t, cos_t, sin_01t):
     """(phi, psi) of follower input k (agent-major, 2 i + d): the specs composed in order."""
     f = int(P[H_FAULT])
     phi, psi = 1.0, 0.0
@@ -144,7 +144,7 @@ def profile(P, k, t):
         elif not (start <= t < end):
             continue
         if kind == 1:  # paper
-            a, b = paper_profile(t, k % 2)
+            a, b = paper_profile(t, k % 2, sin_t, cos_t, sin_01t)
             phi *= a
             psi += b
         elif kind == 2 or kind == 3:  # constant, step
@@ -181,13 +181,14 @@ def fault_gains(P, t, qpos, qvel, ud):
     n = int(P[H_N])
     agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
     gain, bias, coef = int(P[H_UD_GAIN]), int(P[H_UD_BIAS]), int(P[H_UD_COEF])
+    sin_t, cos_t, sin_01t = math.sin(t), math.cos(t), math.sin(0.1 * t)  # once per stage
     for i in range(n):
         row = agent0 + i * width
         p0, p1 = qpos[int(P[row + A_QPOS0])], qpos[int(P[row + A_QPOS1])]
         v0, v1 = qvel[int(P[row + A_DOF0])], qvel[int(P[row + A_DOF1])]
-        g = coefficient(P, i, t, p0, p1, v0, v1)
+        g = coefficient(P, i, cos_t, p0, p1, v0, v1)
         for d in range(2):
-            phi, psi = profile(P, 2 * i + d, t)
+            phi, psi = profile(P, 2 * i + d, t, sin_t, cos_t, sin_01t)
             act = int(P[row + A_CTRL0 + d])
             ud[gain + act] = g * phi
             ud[bias + act] = g * psi
@@ -276,7 +277,6 @@ def estimator(P, act, lead, dstate):
     kappa1, kappa2 = P[est + E_KAPPA1], P[est + E_KAPPA2]
     kappa_eta, kappa_xi, kappa_rho = P[est + E_KAPPA_ETA], P[est + E_KAPPA_XI], P[est + E_KAPPA_RHO]
     alpha, beta, gamma = P[est + E_ALPHA], P[est + E_BETA], P[est + E_GAMMA]
-    e = np.empty(4)  # blocks: xhat_1, xhat_2, eta, xi
     for i in range(n):
         row = agent0 + i * width
         base = int(P[row + A_ACT])
@@ -287,15 +287,16 @@ def estimator(P, act, lead, dstate):
             own2 = act[base + X_ETA + d]  # eta_i
             own3 = act[base + X_XI + d]  # xi_i
             rho = act[base + X_RHO + d]
-            e[0] = 0.0
-            e[1] = 0.0
-            e[2] = 0.0
-            e[3] = 0.0
+            # consensus errors of the blocks xhat_1, xhat_2, eta, and the (Fa)/(Fb) error
+            e0 = 0.0
+            e1 = 0.0
+            e2 = 0.0
+            e3 = 0.0
             if pinning > 0.0:  # leader terms a_i0 (target - own), only where pinned
-                e[0] = pinning * (lead[0, d] - own0)
-                e[1] = pinning * (lead[1, d] - own1)
-                e[2] = pinning * (rho - own2)
-                e[3] = lead[1, d] - own3  # weight 1 in (Fa), (Fb)
+                e0 = pinning * (lead[0, d] - own0)
+                e1 = pinning * (lead[1, d] - own1)
+                e2 = pinning * (rho - own2)
+                e3 = lead[1, d] - own3  # weight 1 in (Fa), (Fb)
             # + sum_j a_ij (own_j - own_i)
             s0 = 0.0
             s1 = 0.0
@@ -309,18 +310,18 @@ def estimator(P, act, lead, dstate):
                     s1 += a * act[bj + X_XHAT + 2 + d]
                     s2 += a * act[bj + X_ETA + d]
                     deg += a
-            e[0] += s0 - deg * own0
-            e[1] += s1 - deg * own1
-            e[2] += s2 - deg * own2
+            e0 += s0 - deg * own0
+            e1 += s1 - deg * own1
+            e2 += s2 - deg * own2
             # (E0), (Ea): xhat_{i,1}' = xhat_{i,2} + kappa_1 sig^gamma(e_1),
             #             xhat_{i,2}' = eta_i + kappa_2 sig^beta(e_2)
-            dstate[i, X_XHAT + d] = own1 + kappa1 * sig(e[0], gamma)
-            dstate[i, X_XHAT + 2 + d] = own2 + kappa2 * sig(e[1], beta)
+            dstate[i, X_XHAT + d] = own1 + kappa1 * sig(e0, gamma)
+            dstate[i, X_XHAT + 2 + d] = own2 + kappa2 * sig(e1, beta)
             # (Eb): eta_i' = kappa_eta [sig^alpha(e^eta) + sgn(e^eta)]
-            dstate[i, X_ETA + d] = kappa_eta * (sig(e[2], alpha) + sign(e[2]))
+            dstate[i, X_ETA + d] = kappa_eta * (sig(e2, alpha) + sign(e2))
             # (Fb), (Fa): rho' = kappa_rho a_i0 sgn(.), xi' = rho + kappa_xi a_i0 sig^(1/2)(.)
-            dstate[i, X_RHO + d] = kappa_rho * pinning * sign(e[3])
-            dstate[i, X_XI + d] = rho + kappa_xi * pinning * (sign(e[3]) * math.sqrt(abs(e[3])))
+            dstate[i, X_RHO + d] = kappa_rho * pinning * sign(e3)
+            dstate[i, X_XI + d] = rho + kappa_xi * pinning * (sign(e3) * math.sqrt(abs(e3)))
 
 
 # -- the laws ------------------------------------------------------------------------------------
@@ -341,9 +342,6 @@ def formation_law(P, t, position, velocity, act, dstate, u, signals, ud):
         delta_sq = delta0 ** 2
     else:
         delta_sq = (delta0 * math.exp(-decay * t)) ** 2
-    z1 = np.empty(2)
-    z2 = np.empty(2)
-    ubar = np.empty(2)
     for i in range(n):
         row = agent0 + i * width
         base = int(P[row + A_ACT])
@@ -360,25 +358,23 @@ def formation_law(P, t, position, velocity, act, dstate, u, signals, ud):
         drift1 = f01 * th0 + f11 * th1
         dkappa = 0.0
         for d in range(2):
-            z1[d] = position[i, d] - act[base + X_XHAT + d] - P[row + A_OFFSET0 + d]  # (S1)
-            z2[d] = (velocity[i, d] - act[base + X_XHAT + 2 + d]) + k1 * z1[d]  # (S2)
+            z1 = position[i, d] - act[base + X_XHAT + d] - P[row + A_OFFSET0 + d]  # (S1)
+            z2 = (velocity[i, d] - act[base + X_XHAT + 2 + d]) + k1 * z1  # (S2)
             dz2_star = -k1 * (velocity[i, d] - dstate[i, X_XHAT + d])  # (S4)
-            z_delta = z2[d] / math.sqrt(z2[d] ** 2 + delta_sq)  # (S13)
+            z_delta = z2 / math.sqrt(z2 ** 2 + delta_sq)  # (S13)
             drift = drift0 if d == 0 else drift1
-            ub = k2 * z2[d] + z1[d] - dz2_star + drift + z_delta * act[base + 11 + d]  # (S12)
+            ub = k2 * z2 + z1 - dz2_star + drift + z_delta * act[base + 11 + d]  # (S12)
             if feedforward:
                 ub = ub - dstate[i, X_XHAT + 2 + d]
-            ubar[d] = ub
             u[i, d] = nu * ub  # (S11)
-            dstate[i, 11 + d] = gamma_eps * z_delta * z2[d]  # (S13)
-            dkappa += z2[d] * ub
+            dstate[i, 11 + d] = gamma_eps * z_delta * z2  # (S13)
+            dkappa += z2 * ub
+            signals[i, 1 + d], signals[i, 3 + d], signals[i, 5 + d] = z1, z2, ub
+        z2_0, z2_1 = signals[i, 3], signals[i, 4]
         dstate[i, 10] = k_kappa * dkappa  # (S14)
-        dstate[i, 13] = gamma_theta * (f00 * z2[0] + f01 * z2[1])  # (S14)
-        dstate[i, 14] = gamma_theta * (f10 * z2[0] + f11 * z2[1])
+        dstate[i, 13] = gamma_theta * (f00 * z2_0 + f01 * z2_1)  # (S14)
+        dstate[i, 14] = gamma_theta * (f10 * z2_0 + f11 * z2_1)
         signals[i, 0] = nu
-        signals[i, 1], signals[i, 2] = z1[0], z1[1]
-        signals[i, 3], signals[i, 4] = z2[0], z2[1]
-        signals[i, 5], signals[i, 6] = ubar[0], ubar[1]
 
 
 @jit
@@ -528,13 +524,17 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
     agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
     size = int(P[H_STATE])
     status = int(P[H_UD_STATUS])
-    position = np.empty((n, 2))
-    velocity = np.empty((n, 2))
-    q = np.empty((n, 2))
-    qd = np.empty((n, 2))
-    u = np.zeros((n, 2))
-    dstate = np.zeros((n, size))
-    signals = np.zeros((n, int(P[H_NSIGNAL])))
+    nsig = int(P[H_NSIGNAL])
+    scratch = int(P[H_UD_SCRATCH])  # working arrays in userdata: nothing is allocated
+    position = ud[scratch:scratch + 2 * n].reshape((n, 2))
+    velocity = ud[scratch + 2 * n:scratch + 4 * n].reshape((n, 2))
+    q = ud[scratch + 4 * n:scratch + 6 * n].reshape((n, 2))
+    qd = ud[scratch + 6 * n:scratch + 8 * n].reshape((n, 2))
+    u = ud[scratch + 8 * n:scratch + 10 * n].reshape((n, 2))
+    dst = int(P[H_UD_DSTATE])
+    dstate = ud[dst:dst + n * size].reshape((n, size))  # written in place
+    sig0 = int(P[H_UD_SIGNAL])
+    signals = ud[sig0:sig0 + n * nsig].reshape((n, nsig))
     measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, qd)
     for i in range(n):
         if not (math.isfinite(position[i, 0]) and math.isfinite(position[i, 1])
@@ -558,17 +558,10 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
                 diverge(ud, status, t, i, Q_CTRL, u[i, d])
     if ud[status + U_CODE] != 0.0:
         return False
-    dst = int(P[H_UD_DSTATE])
-    sig0 = int(P[H_UD_SIGNAL])
-    nsig = int(P[H_NSIGNAL])
     for i in range(n):
         row = agent0 + i * width
         ctrl[int(P[row + A_CTRL0])] = u[i, 0]
         ctrl[int(P[row + A_CTRL1])] = u[i, 1]
-        for k in range(size):
-            ud[dst + i * size + k] = dstate[i, k]
-        for k in range(nsig):
-            ud[sig0 + i * nsig + k] = signals[i, k]
     return True
 
 
@@ -607,7 +600,9 @@ def markers(P, lead, mocap_pos):
 @jit
 def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud):
     """The control callback's work at one integrator stage: faults, leader, law (by mode)."""
-    lead = np.empty((3, 2))
+    n = int(P[H_N])
+    scratch = int(P[H_UD_SCRATCH]) + 10 * n
+    lead = ud[scratch:scratch + 6].reshape((3, 2))
     fault_gains(P, t, qpos, qvel, ud)
     leader(P, t, act, lead)
     if P[H_DOMAIN] == AGENTS:  # the leader's derivative (v, o_0) for its act block

@@ -38,7 +38,7 @@ H_UD_STATUS, H_UD_GAIN, H_UD_BIAS, H_UD_COEF, H_UD_DSTATE, H_UD_SIGNAL = range(1
 H_UD_PLANT, H_UD_ZOH, H_UD_LEADER, H_NUSERDATA, H_NSIGNAL = range(22, 27)
 H_LEADER_ACT, H_LEADER_ACTUATOR, H_FIRST_LAW_ACTUATOR, H_DT = range(27, 31)
 H_NUSSBAUM, H_NUSSBAUM_SCALE, H_KAPPA_MAX, H_NUSSBAUM_OFFSET, H_MAX_CTRL = range(31, 36)
-H_NU, H_NQ, H_NV, H_NA, H_NSITE, H_NBODY, H_NMOCAP = range(36, 43)
+H_NU, H_NQ, H_NV, H_NA, H_NSITE, H_NBODY, H_NMOCAP, H_UD_SCRATCH = range(36, 44)
 HEADER = 48
 
 # -- one row per follower ------------------------------------------------------------------------

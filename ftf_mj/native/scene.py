@@ -64,7 +64,8 @@ def _law_kind(law) -> int:
 def _userdata(n: int, nu: int, size: int, nsig: int) -> tuple[dict[str, int], int]:
     sections = (("status", L.STATUS_WIDTH), ("gain", nu), ("bias", nu), ("coef", nu),
                 ("dstate", n * size), ("signal", n * nsig), ("plant", 2 * n),
-                ("zoh", L.ZOH_WIDTH), ("leader", L.LEADER_SIZE))
+                ("zoh", L.ZOH_WIDTH), ("leader", L.LEADER_SIZE),
+                ("scratch", 10 * n + 6))  # the kernels' working arrays (no allocation)
     out, start = {}, 0
     for name, width in sections:
         out[name] = start
@@ -129,7 +130,7 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
     for key, slot in (("status", L.H_UD_STATUS), ("gain", L.H_UD_GAIN), ("bias", L.H_UD_BIAS),
                       ("coef", L.H_UD_COEF), ("dstate", L.H_UD_DSTATE),
                       ("signal", L.H_UD_SIGNAL), ("plant", L.H_UD_PLANT), ("zoh", L.H_UD_ZOH),
-                      ("leader", L.H_UD_LEADER)):
+                      ("leader", L.H_UD_LEADER), ("scratch", L.H_UD_SCRATCH)):
         h[slot] = ud[key]
     h[L.H_NUSERDATA] = nuserdata
     h[L.H_LEADER_ACT] = h[L.H_LEADER_ACTUATOR] = h[L.H_FIRST_LAW_ACTUATOR] = -1
