@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from ftf_mj.controllers.nussbaum import NussbaumFunction
+from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector, paper_p
 from ftf_mj.native import layout as L
@@ -113,8 +114,8 @@ def _p(scenario, n: int) -> np.ndarray:
 def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex | None,
            mode: int, nu: int) -> tuple[np.ndarray, NativeLayout]:
     """The parameter block (addresses 0 when ``model`` is None: only its size matters)."""
-    arms = scenario.kind == "manipulators"
-    domain = L.ARMS if arms else L.AGENTS
+    domain = domain_of(scenario).native_code
+    arms = domain == L.ARMS
     n = scenario.n_followers
     size, nsig = L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain]
     ud, nuserdata = _userdata(n, nu, size, nsig)
@@ -213,8 +214,7 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
 
 
 def _law_name(scenario, i: int) -> str:
-    prefix = "arm" if scenario.kind == "manipulators" else "agent"
-    return f"{prefix}{i + 1}/law"
+    return domain_of(scenario).element(i, "law")
 
 
 def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
@@ -229,21 +229,19 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
     if code != L.EXTERNAL:
         if law is None:
             raise ConfigError("the native law needs the paper's controller")
-        if L.STATE_SIZE[_law_kind(law)] != L.STATE_SIZE[
-                L.ARMS if scenario.kind == "manipulators" else L.AGENTS]:
+        if _law_kind(law) != domain_of(scenario).native_code:
             raise ConfigError("controller and scenario kind do not match")
     n = scenario.n_followers
-    arms = scenario.kind == "manipulators"
-    domain = L.ARMS if arms else L.AGENTS
+    team = domain_of(scenario)
+    domain = team.native_code
+    arms = domain == L.ARMS
     inputs = list(spec.actuators)
     for act in inputs:  # force = g phi ctrl + g psi, from the user gain/bias callbacks
         act.gaintype = mujoco.mjtGain.mjGAIN_USER
         act.biastype = mujoco.mjtBias.mjBIAS_USER
     if code != L.EXTERNAL:
-        prefix = "arm" if arms else "agent"
-        first_joint = "shoulder" if arms else "x"
         for i in range(n):
-            spec.add_actuator(name=_law_name(scenario, i), target=f"{prefix}{i + 1}/{first_joint}",
+            spec.add_actuator(name=_law_name(scenario, i), target=team.element(i, team.joints[0]),
                               trntype=mujoco.mjtTrn.mjTRN_JOINT,
                               dyntype=mujoco.mjtDyn.mjDYN_USER,
                               actdim=L.STATE_SIZE[domain], gaintype=mujoco.mjtGain.mjGAIN_FIXED,
@@ -262,7 +260,7 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
     spec.add_numeric(name="ftf_mj", data=np.zeros(block.size))
     spec.add_key(name="initial")
     model = spec.compile()
-    index = index_scene(model, scenario.kind, n)
+    index = index_scene(model, team, n)
     block, native = _block(scenario, graph, law, model, index, code, nu)
     model.numeric_data[model.numeric_adr[0]:model.numeric_adr[0] + block.size] = block
     return model, native, index

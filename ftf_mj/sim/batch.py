@@ -20,12 +20,13 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 from ftf_mj.config import Scenario
+from ftf_mj.domains import domain_of
 from ftf_mj.graph import CommGraph
 from ftf_mj.sim.loop import RunResult, rollout
 
-#: Fields that shape the compiled scene (members that share them share one scene layout).
+#: Fields that shape the compiled scene (members that share them share one scene layout),
+#: plus the domain's own (``Domain.scene_fields``).
 SCENE_FIELDS = ("kind", "n_followers", "sim.dt", "sim.integrator", "sim.record_every")
-SCENE_FIELDS_ARMS = ("arms", "plant.scale", "reference")
 
 
 def _get(scenario: Scenario, dotted: str):
@@ -37,7 +38,7 @@ def _get(scenario: Scenario, dotted: str):
 
 def scene_key(scenario: Scenario) -> tuple:
     """The fields that shape the compiled scene, as (name, value) pairs."""
-    fields = SCENE_FIELDS + (SCENE_FIELDS_ARMS if scenario.kind == "manipulators" else ())
+    fields = SCENE_FIELDS + domain_of(scenario).scene_fields
     return tuple((f, _get(scenario, f)) for f in fields)
 
 

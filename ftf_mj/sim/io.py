@@ -24,7 +24,6 @@ import math
 import os
 import secrets
 import zipfile
-import zlib
 from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
@@ -315,8 +314,7 @@ def load_trajectory(path: Path, max_bytes: float = MAX_TRAJECTORY_BYTES
             columns = {name: z[name] for name in z.files}
     except ConfigError:
         raise
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
-            RuntimeError, NotImplementedError, MemoryError) as exc:
+    except Exception as exc:  # noqa: BLE001 - untrusted bytes: any parser failure is bad input
         reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
         raise ConfigError(f"{path} is truncated or corrupt ({reason})") from None
     for name, value in columns.items():

@@ -37,6 +37,7 @@ import numpy as np
 
 from ftf_mj.config import Scenario
 from ftf_mj.controllers.base import Controller, Observation, State
+from ftf_mj.domains import domain_of
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.native import callbacks
@@ -44,7 +45,6 @@ from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
 from ftf_mj.native.scene import NativeLayout, compile_scene
 from ftf_mj.reference import make_reference
-from ftf_mj.sim.scene import agents_spec, manipulators_spec
 _BAD_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQACC): "qacc",
     int(mujoco.mjtWarning.mjWARN_BADQVEL): "qvel",
@@ -59,13 +59,8 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
 
 
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
-    sim = scenario.sim
-    if scenario.kind == "manipulators":
-        ref = scenario.reference
-        return manipulators_spec(scenario.arms, dt=sim.dt, integrator=sim.integrator,
-                                 scale=scenario.plant.scale, circle_center=ref.center,
-                                 circle_radius=ref.radius)
-    return agents_spec(scenario.n_followers, dt=sim.dt, integrator=sim.integrator)
+    """The scenario's plain scene (its domain's builder), before the native parts."""
+    return domain_of(scenario).build_spec(scenario)
 
 
 # -- the checks of one step (shared with the batch runner, ftf_mj/sim/batch.py) ----------------
@@ -179,7 +174,8 @@ class Simulation:
         self.data = mujoco.MjData(self.model)
         self.n = n = scenario.n_followers
         self.dt = scenario.sim.dt
-        self.is_arms = scenario.kind == "manipulators"
+        self.domain = domain_of(scenario)
+        self.is_arms = self.domain.joint_observation  # the output is the tip, not the joints
         self.reference = make_reference(scenario.reference)
         self._pinning = self.graph.pinning.copy()
         self._pinned_rows = np.flatnonzero(self._pinning > 0)

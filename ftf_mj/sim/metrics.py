@@ -21,10 +21,11 @@ import math
 
 import numpy as np
 
+from ftf_mj.domains import DOMAINS, domain_of
 from ftf_mj.sim.loop import RunResult
 
-WINDOW = {"agents": 5.0, "manipulators": 10.0}
-TRACKING_TOL = {"agents": 0.05, "manipulators": 0.02}
+WINDOW = {name: d.metric_window for name, d in DOMAINS.items()}
+TRACKING_TOL = {name: d.tracking_tol for name, d in DOMAINS.items()}
 ESTIMATION_TOL = 1e-3
 
 
@@ -54,9 +55,8 @@ def tracking_errors(result: RunResult) -> tuple[np.ndarray, np.ndarray]:
     """(K, N) position error norms and velocity error norms against the leader / x_d."""
     tr = result.trajectory
     lead = tr["leader"]
-    pos = tr["position"] - lead[:, None, 0, :]
-    if result.scenario.kind == "agents":
-        pos = pos - np.asarray(result.scenario.plant.offsets)[None]
+    pos = domain_of(result.scenario).position_error(result.scenario, tr["position"],
+                                                     lead[:, 0, :])
     vel = tr["velocity"] - lead[:, None, 1, :]
     return np.linalg.norm(pos, axis=-1), np.linalg.norm(vel, axis=-1)
 
@@ -136,7 +136,7 @@ def compute_metrics(result: RunResult) -> dict:
 def format_table(metrics: dict) -> str:
     """A readable per-agent table plus the status line."""
     kind = metrics["kind"]
-    unit = "" if kind == "agents" else " m"
+    unit = DOMAINS[kind].error_unit
     lines = [f"{metrics['scenario']} / controller {metrics['controller']}: "
              f"{metrics['simulated_time']:.2f} s simulated, dt = {metrics['dt']:g} s "
              f"({metrics['integrator']}), {metrics['wall_time']:.1f} s wall"]

@@ -139,7 +139,7 @@ def arm_geometry(scenario, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def arm_bases(scenario) -> np.ndarray:
-    from ftf_mj.sim.scene import ARM_SPACING
+    from ftf_mj.domains.manipulators import ARM_SPACING
 
     n = scenario.n_followers
     return np.stack([ARM_SPACING * np.arange(n), np.zeros(n), np.zeros(n)], -1)
@@ -154,7 +154,7 @@ def task_to_world(scenario, x: np.ndarray, base: np.ndarray) -> np.ndarray:
 
 def node_positions(scenario, traj: dict) -> np.ndarray:
     """(K, N + 1, 3) world positions of the graph's nodes: leader (node 0), then followers."""
-    from ftf_mj.sim.scene import ARM_SPACING
+    from ftf_mj.domains.manipulators import ARM_SPACING
 
     lead = traj["leader"][:, 0]
     if scenario.kind == "manipulators":
@@ -234,8 +234,8 @@ class RerunRecorder:
         self.is_arms = scenario.kind == "manipulators"
         self.scene_rate = float(scene_rate)
         self.trail_seconds = float(trail_seconds)
-        self.recording_id = recording_id or (
-            f"{scenario.name}-{self.controller}-seed{scenario.sim.seed}")
+        from ftf_mj.sim.io import recording_id as resolved_id  # a hash of the resolved config
+        self.recording_id = recording_id or resolved_id(scenario, self.controller, self.graph)
         self.rec = rr.RecordingStream(application_id, recording_id=self.recording_id,
                                       send_properties=False)
         if hasattr(self.rec, "set_log_time_enabled"):
@@ -297,7 +297,7 @@ class RerunRecorder:
                                                graph_type="directed"), static=True)
 
     def _log_circles(self) -> None:
-        from ftf_mj.sim.scene import ARM_SPACING
+        from ftf_mj.domains.manipulators import ARM_SPACING
 
         ref = self.scenario.reference
         a = np.linspace(0.0, 2 * math.pi, 73)
@@ -570,7 +570,7 @@ class RerunRecorder:
             collapse_panels=True)
 
     def _eye(self) -> rrb.EyeControls3D:
-        from ftf_mj.sim.scene import ARM_SPACING
+        from ftf_mj.domains.manipulators import ARM_SPACING
 
         if self.is_arms:
             cx = ARM_SPACING * (self.n - 2) / 2

@@ -1,0 +1,48 @@
+"""The point-mass team of Example A (Section V-A): six agents in a hexagon around the leader."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ftf_mj.domains.base import Domain
+from ftf_mj.native import layout
+from ftf_mj.sim.scene import parent_spec, point_mass_spec
+
+
+def build_spec(scenario) -> mujoco.MjSpec:
+    """Point masses in the world x-y plane (body at the origin: world position = qpos); the
+    leader is the mocap body ``leader`` (never in qpos); camera ``follow`` rides along."""
+    sim = scenario.sim
+    spec = parent_spec("agents", sim.dt, sim.integrator)
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0, -0.2],
+                            size=[120, 120, 0.1], material="grid", contype=0, conaffinity=0)
+    for i in range(1, scenario.n_followers + 1):
+        frame = spec.worldbody.add_frame(name=f"agent{i}_origin", pos=[0, 0, 0])
+        spec.attach(point_mass_spec(), frame=frame, prefix=f"agent{i}/")
+    leader = spec.worldbody.add_body(name="leader", mocap=True)
+    leader.add_geom(name="leader_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.15, 0, 0],
+                    rgba=[0.85, 0.15, 0.15, 1], contype=0, conaffinity=0)
+    # rides with the leader: the hexagon (radius 1) fills the view
+    leader.add_camera(name="follow", pos=[0, -3.0, 5.0], xyaxes=[1, 0, 0, 0, 0.86, 0.51], fovy=50)
+    # the first ~30 s of Example A's leader path, (0, -2) -> about (45, -10)
+    spec.worldbody.add_camera(name="overview", pos=[22, -38, 30], xyaxes=[1, 0, 0, 0, 0.6, 0.8],
+                              fovy=55)
+    return spec
+
+
+def locate(model: mujoco.MjModel, n: int):
+    """No tips, bases at the origin, one marker: the leader."""
+    return (np.zeros(0, dtype=int), np.zeros((n, 3)),
+            np.array([model.body("leader").mocapid[0]]))
+
+
+def offsets(scenario) -> np.ndarray:
+    return np.asarray(scenario.plant.offsets, dtype=float)
+
+
+AGENTS = Domain(
+    name="agents", prefix="agent", joints=("x", "y"), inputs=("fx", "fy"),
+    input_labels=("x", "y"), input_unit="N", error_unit="", native_code=layout.AGENTS,
+    metric_window=5.0, tracking_tol=0.05, joint_observation=False, scene_fields=(),
+    build_spec=build_spec, locate=locate, offsets=offsets)

@@ -1,0 +1,77 @@
+"""The arm team of Example B (Section V-B): six Table I two-link arms tracking a circle."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from ftf_mj.domains.base import Domain
+from ftf_mj.native import layout
+from ftf_mj.sim.scene import arm_spec, parent_spec
+
+ARM_SPACING = 5.0  # m between the bases along world x
+
+
+def base_position(i: int) -> np.ndarray:
+    """World position of arm i's base (0-based)."""
+    return np.array([ARM_SPACING * i, 0.0, 0.0])
+
+
+def build_spec(scenario) -> mujoco.MjSpec:
+    """Arm i has its base at world (ARM_SPACING (i - 1), 0, 0) and moves in the world x-z
+    plane (task x = world x, task y = world z, up). Each arm's desired point x_d(t) is a mocap
+    marker ``target{i}`` in that arm's frame; the circle is drawn with visual-only sites."""
+    sim, scale = scenario.sim, scenario.plant.scale
+    center_xy, radius = scenario.reference.center, scenario.reference.radius
+    spec = parent_spec("manipulators", sim.dt, sim.integrator)
+    n = len(scenario.arms)
+    center = ARM_SPACING * (n - 1) / 2
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            pos=[center, 0, -4.5], size=[center + 8, 6, 0.1], material="grid",
+                            contype=0, conaffinity=0)
+    # a backdrop in the arms' plane of motion (world x-z), 1 m squares
+    spec.worldbody.add_geom(name="backdrop", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            pos=[center, 3.0, 0.0], size=[center + 8, 5, 0.1], material="grid",
+                            euler=[math.pi / 2, 0, 0], contype=0, conaffinity=0)
+    for i, params in enumerate(scenario.arms, start=1):
+        base = base_position(i - 1)
+        frame = spec.worldbody.add_frame(name=f"arm{i}_base", pos=base)
+        spec.attach(arm_spec(params), frame=frame, prefix=f"arm{i}/")
+        target = spec.worldbody.add_body(name=f"target{i}", mocap=True, pos=base)
+        target.add_geom(name=f"target{i}_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                        size=[0.1, 0, 0], rgba=[0.1, 0.75, 0.25, 0.8], contype=0,
+                        conaffinity=0)
+        for k in range(36):  # the circle x_d, visual only, in this arm's frame (task -> world)
+            a = 2 * math.pi * k / 36
+            p = [(center_xy[0] + radius * math.sin(a)) / scale[0], 0.0,
+                 (center_xy[1] + radius * math.cos(a)) / scale[1]]
+            spec.worldbody.add_site(name=f"circle{i}_{k}", pos=base + p, size=[0.025, 0, 0],
+                                    rgba=[0.1, 0.6, 0.2, 0.5], group=2)
+    # sees x in [-4.5, width + 4.5] at 4:3 (horizontal field of view about 58 degrees)
+    width = ARM_SPACING * (n - 1) + 9.0
+    distance = 0.5 * width / math.tan(math.radians(29.0)) + 1.0
+    spec.worldbody.add_camera(name="overview", pos=[center, -distance, 0.5],
+                              xyaxes=[1, 0, 0, 0, 0, 1], fovy=45)
+    return spec
+
+
+def locate(model: mujoco.MjModel, n: int):
+    """Tip sites, base positions and the desired-point markers of the N arms."""
+    tip = np.array([model.site(f"arm{i}/tip").id for i in range(1, n + 1)])
+    base = np.array([base_position(i) for i in range(n)])
+    mocap = np.array([model.body(f"target{i}").mocapid[0] for i in range(1, n + 1)])
+    return tip, base, mocap
+
+
+def offsets(scenario) -> np.ndarray:
+    return np.zeros((len(scenario.arms), 2))
+
+
+MANIPULATORS = Domain(
+    name="manipulators", prefix="arm", joints=("shoulder", "elbow"), inputs=("tau1", "tau2"),
+    input_labels=("τ1", "τ2"), input_unit="N m", error_unit=" m", native_code=layout.ARMS,
+    metric_window=10.0, tracking_tol=0.02, joint_observation=True,
+    scene_fields=("arms", "plant.scale", "reference"), build_spec=build_spec, locate=locate,
+    offsets=offsets)
