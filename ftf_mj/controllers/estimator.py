@@ -30,12 +30,38 @@ Symbols (paper -> code):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ftf_mj.config import EstimatorGains
 from ftf_mj.controllers.base import State
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import CommGraph
+from ftf_mj.native.common import jit
+from ftf_mj.native.common import sig as sig_scalar
+from ftf_mj.native.common import sign as sign_scalar
+from ftf_mj.native.layout import (
+    A_ACT,
+    A_PINNING,
+    E_ALPHA,
+    E_BETA,
+    E_GAMMA,
+    E_KAPPA1,
+    E_KAPPA2,
+    E_KAPPA_ETA,
+    E_KAPPA_RHO,
+    E_KAPPA_XI,
+    H_ADJ,
+    H_AGENT,
+    H_AGENT_WIDTH,
+    H_EST,
+    H_N,
+    X_ETA,
+    X_RHO,
+    X_XHAT,
+    X_XI,
+)
 
 STATE_KEYS = ("xhat", "eta", "xi", "rho")
 
@@ -217,3 +243,62 @@ class LeaderEstimator:
 
 
 __all__ = ["STATE_KEYS", "LeaderEstimator", "order_major", "sgn", "sig"]
+
+
+# -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
+
+@jit
+def estimator_kernel(P, act, lead, dstate):
+    """d/dt (xhat, eta, xi, rho) of every follower into dstate (N, S) (the same offsets)."""
+    n = int(P[H_N])
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    adj = int(P[H_ADJ])
+    est = int(P[H_EST])
+    kappa1, kappa2 = P[est + E_KAPPA1], P[est + E_KAPPA2]
+    kappa_eta, kappa_xi, kappa_rho = P[est + E_KAPPA_ETA], P[est + E_KAPPA_XI], P[est + E_KAPPA_RHO]
+    alpha, beta, gamma = P[est + E_ALPHA], P[est + E_BETA], P[est + E_GAMMA]
+    for i in range(n):
+        row = agent0 + i * width
+        base = int(P[row + A_ACT])
+        pinning = P[row + A_PINNING]
+        for d in range(2):
+            own0 = act[base + X_XHAT + d]  # xhat_{i,1}
+            own1 = act[base + X_XHAT + 2 + d]  # xhat_{i,2}
+            own2 = act[base + X_ETA + d]  # eta_i
+            own3 = act[base + X_XI + d]  # xi_i
+            rho = act[base + X_RHO + d]
+            # consensus errors of the blocks xhat_1, xhat_2, eta, and the (Fa)/(Fb) error
+            e0 = 0.0
+            e1 = 0.0
+            e2 = 0.0
+            e3 = 0.0
+            if pinning > 0.0:  # leader terms a_i0 (target - own), only where pinned
+                e0 = pinning * (lead[0, d] - own0)
+                e1 = pinning * (lead[1, d] - own1)
+                e2 = pinning * (rho - own2)
+                e3 = lead[1, d] - own3  # weight 1 in (Fa), (Fb)
+            # + sum_j a_ij (own_j - own_i)
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            deg = 0.0
+            for j in range(n):
+                a = P[adj + i * n + j]
+                if a != 0.0:
+                    bj = int(P[agent0 + j * width + A_ACT])
+                    s0 += a * act[bj + X_XHAT + d]
+                    s1 += a * act[bj + X_XHAT + 2 + d]
+                    s2 += a * act[bj + X_ETA + d]
+                    deg += a
+            e0 += s0 - deg * own0
+            e1 += s1 - deg * own1
+            e2 += s2 - deg * own2
+            # (E0), (Ea): xhat_{i,1}' = xhat_{i,2} + kappa_1 sig^gamma(e_1),
+            #             xhat_{i,2}' = eta_i + kappa_2 sig^beta(e_2)
+            dstate[i, X_XHAT + d] = own1 + kappa1 * sig_scalar(e0, gamma)
+            dstate[i, X_XHAT + 2 + d] = own2 + kappa2 * sig_scalar(e1, beta)
+            # (Eb): eta_i' = kappa_eta [sig^alpha(e^eta) + sgn(e^eta)]
+            dstate[i, X_ETA + d] = kappa_eta * (sig_scalar(e2, alpha) + sign_scalar(e2))
+            # (Fb), (Fa): rho' = kappa_rho a_i0 sgn(.), xi' = rho + kappa_xi a_i0 sig^(1/2)(.)
+            dstate[i, X_RHO + d] = kappa_rho * pinning * sign_scalar(e3)
+            dstate[i, X_XI + d] = rho + kappa_xi * pinning * (sign_scalar(e3) * math.sqrt(abs(e3)))

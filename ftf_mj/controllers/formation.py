@@ -35,6 +35,7 @@ Symbols (paper -> code):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -42,9 +43,33 @@ import numpy as np
 from ftf_mj.config import EstimatorGains, FormationGains
 from ftf_mj.controllers.base import Observation, State
 from ftf_mj.controllers.estimator import LeaderEstimator, order_major
-from ftf_mj.controllers.nussbaum import get_nussbaum
+from ftf_mj.controllers.nussbaum import get_nussbaum, nussbaum_kernel
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
+from ftf_mj.native.common import diverge, jit
+from ftf_mj.native.layout import (
+    A_ACT,
+    A_OFFSET0,
+    H_AGENT,
+    H_AGENT_WIDTH,
+    H_KAPPA_MAX,
+    H_LAW,
+    H_N,
+    H_NUSSBAUM,
+    H_NUSSBAUM_OFFSET,
+    H_NUSSBAUM_SCALE,
+    H_UD_STATUS,
+    L_DELTA0,
+    L_DELTA_DECAY,
+    L_FEEDFORWARD,
+    L_GAMMA_EPS,
+    L_GAMMA_THETA,
+    L_K1,
+    L_K2,
+    L_K_KAPPA,
+    Q_KAPPA,
+    X_XHAT,
+)
 
 Regressor = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -143,3 +168,55 @@ class FormationController:
 
 
 __all__ = ["FormationController"]
+
+
+# -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
+
+@jit
+def formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud):
+    """Eq. (Controller), m = 2, for every follower: u (N, 2), d/dt of kappa, eps_hat, theta_hat."""
+    n = int(P[H_N])
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    law = int(P[H_LAW])
+    k1, k2, k_kappa = P[law + L_K1], P[law + L_K2], P[law + L_K_KAPPA]
+    gamma_eps, gamma_theta = P[law + L_GAMMA_EPS], P[law + L_GAMMA_THETA]
+    delta0, decay = P[law + L_DELTA0], P[law + L_DELTA_DECAY]
+    feedforward = P[law + L_FEEDFORWARD] != 0.0
+    status = int(P[H_UD_STATUS])
+    if decay == 0.0:
+        delta_sq = delta0 ** 2
+    else:
+        delta_sq = (delta0 * math.exp(-decay * t)) ** 2
+    for i in range(n):
+        row = agent0 + i * width
+        base = int(P[row + A_ACT])
+        kappa = act[base + 10]
+        if not abs(kappa) <= P[H_KAPPA_MAX]:
+            diverge(ud, status, t, i, Q_KAPPA, kappa)
+        nu = nussbaum_kernel(P[H_NUSSBAUM], P[H_NUSSBAUM_SCALE], P[H_NUSSBAUM_OFFSET], kappa)  # (S11)
+        y0, y1 = position[i, 0], position[i, 1]
+        v0, v1 = velocity[i, 0], velocity[i, 1]
+        th0, th1 = act[base + 13], act[base + 14]
+        # f = [[-sin y1, v2], [v1, -y2]] (rows: parameters); drift = f^T theta_hat
+        f00, f01, f10, f11 = -math.sin(y0), v1, v0, -y1
+        drift0 = f00 * th0 + f10 * th1
+        drift1 = f01 * th0 + f11 * th1
+        dkappa = 0.0
+        for d in range(2):
+            z1 = position[i, d] - act[base + X_XHAT + d] - P[row + A_OFFSET0 + d]  # (S1)
+            z2 = (velocity[i, d] - act[base + X_XHAT + 2 + d]) + k1 * z1  # (S2)
+            dz2_star = -k1 * (velocity[i, d] - dstate[i, X_XHAT + d])  # (S4)
+            z_delta = z2 / math.sqrt(z2 ** 2 + delta_sq)  # (S13)
+            drift = drift0 if d == 0 else drift1
+            ub = k2 * z2 + z1 - dz2_star + drift + z_delta * act[base + 11 + d]  # (S12)
+            if feedforward:
+                ub = ub - dstate[i, X_XHAT + 2 + d]
+            u[i, d] = nu * ub  # (S11)
+            dstate[i, 11 + d] = gamma_eps * z_delta * z2  # (S13)
+            dkappa += z2 * ub
+            signals[i, 1 + d], signals[i, 3 + d], signals[i, 5 + d] = z1, z2, ub
+        z2_0, z2_1 = signals[i, 3], signals[i, 4]
+        dstate[i, 10] = k_kappa * dkappa  # (S14)
+        dstate[i, 13] = gamma_theta * (f00 * z2_0 + f01 * z2_1)  # (S14)
+        dstate[i, 14] = gamma_theta * (f10 * z2_0 + f11 * z2_1)
+        signals[i, 0] = nu

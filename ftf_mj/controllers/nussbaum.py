@@ -30,12 +30,14 @@ scale (``FormationGains.nussbaum_scale``), offset (constant added to N).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ftf_mj.errors import ConfigError, Divergence
+from ftf_mj.native.common import jit
 
 
 @dataclass(frozen=True)
@@ -143,3 +145,17 @@ def get_nussbaum(name: str, scale: float = 1.0) -> NussbaumFunction:
 
 
 __all__ = ["NussbaumFunction", "NUSSBAUM_FUNCTIONS", "get_nussbaum"]
+
+
+# -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
+
+@jit
+def nussbaum_kernel(code, scale, offset, kappa):
+    """N(kappa) of the registered families (``ftf_mj.controllers.nussbaum``)."""
+    if code == 1:  # paper: exp(k^2) cos(pi k / 2)
+        core = math.exp(kappa * kappa) * math.cos(0.5 * math.pi * kappa)
+    elif code == 2:  # kappa2_cos
+        core = kappa * kappa * math.cos(kappa)
+    else:  # sqrt_cos
+        core = kappa * math.cos(math.sqrt(abs(kappa)))
+    return scale * core + offset

@@ -48,6 +48,7 @@ Symbols (paper -> code), arrays with leading axes (..., N):
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable
 
@@ -57,9 +58,36 @@ from ftf_mj import dynamics
 from ftf_mj.config import EstimatorGains, TaskSpaceGains
 from ftf_mj.controllers.base import Observation, State
 from ftf_mj.controllers.estimator import LeaderEstimator
-from ftf_mj.controllers.nussbaum import get_nussbaum
+from ftf_mj.controllers.nussbaum import get_nussbaum, nussbaum_kernel
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
+from ftf_mj.native.common import diverge, jit
+from ftf_mj.native.layout import (
+    A_ACT,
+    H_AGENT,
+    H_AGENT_WIDTH,
+    H_KAPPA_MAX,
+    H_LAW,
+    H_N,
+    H_NUSSBAUM,
+    H_NUSSBAUM_OFFSET,
+    H_NUSSBAUM_SCALE,
+    H_UD_STATUS,
+    Q_J_HAT,
+    Q_KAPPA,
+    T_ALPHA_R,
+    T_ALPHA_X,
+    T_DELTA0,
+    T_DELTA_DECAY,
+    T_GAMMA_EPS,
+    T_GAMMA_THETA,
+    T_GRAVITY,
+    T_K_KAPPA,
+    T_K_S,
+    T_LAMBDA_A,
+    T_SINGULAR_TOL,
+    X_XHAT,
+)
 
 N_THETA = 5  # dynamic parameters of the two-link arm (Section V-B)
 N_A = 4  # kinematic parameters (l1 v1, l2 v1, l1 v2, l2 v2)
@@ -271,3 +299,106 @@ class TaskSpaceController:
 
 
 __all__ = ["TaskSpaceController", "check_gains"]
+
+
+# -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
+
+@jit
+def taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud):
+    """Eqs. (SlidingError)-(AdaptiveLawZ2) for every arm: tau (N, 2) and the state derivatives."""
+    n = int(P[H_N])
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    law = int(P[H_LAW])
+    ax, ar, k_s = P[law + T_ALPHA_X], P[law + T_ALPHA_R], P[law + T_K_S]
+    gamma_theta, lambda_a = P[law + T_GAMMA_THETA], P[law + T_LAMBDA_A]
+    gamma_eps, k_kappa = P[law + T_GAMMA_EPS], P[law + T_K_KAPPA]
+    delta = P[law + T_DELTA0] * math.exp(-P[law + T_DELTA_DECAY] * t)
+    tol, grav = P[law + T_SINGULAR_TOL], P[law + T_GRAVITY]
+    status = int(P[H_UD_STATUS])
+    for i in range(n):
+        base = int(P[agent0 + i * width + A_ACT])
+        x0, x1 = position[i, 0], position[i, 1]
+        xd0, xd1 = velocity[i, 0], velocity[i, 1]
+        chi0, chi1 = act[base + X_XHAT], act[base + X_XHAT + 1]
+        vt0, vt1 = act[base + X_XHAT + 2], act[base + X_XHAT + 3]
+        int0, int1 = act[base + 10], act[base + 11]
+        kappa = act[base + 12]
+        e_x0, e_x1 = x0 - chi0, x1 - chi1  # (SlidingError)
+        s_x0 = (xd0 - vt0) + ax * e_x0
+        s_x1 = (xd1 - vt1) + ax * e_x1
+        q1, q2 = q[i, 0], q[i, 1]
+        qd1, qd2 = qd[i, 0], qd[i, 1]
+        s1, s2, s12 = math.sin(q1), math.sin(q2), math.sin(q1 + q2)
+        c1, c2, c12 = math.cos(q1), math.cos(q2), math.cos(q1 + q2)
+        a1, a2, a3, a4 = act[base + 20], act[base + 21], act[base + 22], act[base + 23]
+        # J_hat = J(q; a_hat), Eq. (Kinematicscartesian) with a -> a_hat
+        j12 = -a2 * s12
+        j22 = a4 * c12
+        j11 = j12 - a1 * s1
+        j21 = j22 + a3 * c1
+        det = j11 * j22 - j12 * j21
+        if not abs(det) >= tol:
+            diverge(ud, status, t, i, Q_J_HAT, det)
+        inv_det = 1.0 / det  # J_hat^+ = J_hat^{-1} = adj(J_hat) / det J_hat (2 x 2)
+        w1 = vt0 - ax * e_x0 - ar * int0
+        w2 = vt1 - ax * e_x1 - ar * int1
+        r1 = (j22 * w1 - j12 * w2) * inv_det  # q'_r, (SS2)
+        r2 = (j11 * w2 - j21 * w1) * inv_det
+        sv1, sv2 = qd1 - r1, qd2 - r2  # s = q' - q'_r
+        js1 = j11 * sv1 + j12 * sv2  # J_hat s
+        js2 = j21 * sv1 + j22 * sv2
+        # a_hat' = Lambda Z^T (s_x + alpha_r int s_x - J_hat s), (AdaptiveLawZ2)
+        w12 = qd1 + qd2
+        pred1 = lambda_a * ((s_x0 + ar * int0) - js1)
+        pred2 = lambda_a * ((s_x1 + ar * int1) - js2)
+        ad1, ad2 = -s1 * qd1 * pred1, -s12 * w12 * pred1
+        ad3, ad4 = c1 * qd1 * pred2, c12 * w12 * pred2
+        # d/dt J_hat = (dJ_hat/dq) q' + (dJ_hat/da_hat) a_hat'
+        jd12 = -ad2 * s12 - a2 * c12 * w12
+        jd22 = ad4 * c12 - a4 * s12 * w12
+        jd11 = jd12 - ad1 * s1 - a1 * c1 * qd1
+        jd21 = jd22 + ad3 * c1 - a3 * s1 * qd1
+        # q''_r = J_hat^{-1} (vartheta' - alpha_x e_x' - alpha_r s_x - (d/dt J_hat) q'_r), (SS3)
+        h1 = (dstate[i, X_XHAT + 2] - ax * (xd0 - dstate[i, X_XHAT]) - ar * s_x0) \
+            - (jd11 * r1 + jd12 * r2)
+        h2 = (dstate[i, X_XHAT + 3] - ax * (xd1 - dstate[i, X_XHAT + 1]) - ar * s_x1) \
+            - (jd21 * r1 + jd22 * r2)
+        acc1 = (j22 * h1 - j12 * h2) * inv_det
+        acc2 = (j11 * h2 - j21 * h1) * inv_det
+        # regressor Y(q, q', q'_r, q''_r) (Property 3), row by row
+        y12 = acc1 + acc2
+        y13 = c2 * (acc1 + y12) - s2 * (qd2 * r1 + w12 * r2)
+        y23 = c2 * acc1 + s2 * qd1 * r1
+        y14 = grav * c1
+        y15 = grav * c12
+        th1, th2, th3 = act[base + 15], act[base + 16], act[base + 17]
+        th4, th5 = act[base + 18], act[base + 19]
+        yth1 = th1 * acc1 + th2 * y12 + th3 * y13 + th4 * y14 + th5 * y15
+        yth2 = th2 * y12 + th3 * y23 + th5 * y15
+        sd1 = sv1 / math.sqrt(sv1 * sv1 + delta * delta)  # (B777)
+        sd2 = sv2 / math.sqrt(sv2 * sv2 + delta * delta)
+        ks_js1, ks_js2 = k_s * js1, k_s * js2
+        # (B77): u = Y theta_hat - J_hat^T K_s J_hat s - diag(s_delta) eps_hat
+        u1 = (yth1 - (j11 * ks_js1 + j21 * ks_js2)) - sd1 * act[base + 13]
+        u2 = (yth2 - (j12 * ks_js1 + j22 * ks_js2)) - sd2 * act[base + 14]
+        if not abs(kappa) <= P[H_KAPPA_MAX]:
+            diverge(ud, status, t, i, Q_KAPPA, kappa)
+        nu = nussbaum_kernel(P[H_NUSSBAUM], P[H_NUSSBAUM_SCALE], P[H_NUSSBAUM_OFFSET], kappa)
+        u[i, 0] = nu * u1  # (B7)
+        u[i, 1] = nu * u2
+        dstate[i, 10] = s_x0  # d/dt int s_x
+        dstate[i, 11] = s_x1
+        dstate[i, 12] = -k_kappa * (sv1 * u1 + sv2 * u2)  # (B77)
+        dstate[i, 13] = gamma_eps * sd1 * sv1  # (B777)
+        dstate[i, 14] = gamma_eps * sd2 * sv2
+        # (AdaptiveLawY): theta_hat' = -Gamma_theta Y^T s
+        dstate[i, 15] = -gamma_theta * (acc1 * sv1)
+        dstate[i, 16] = -gamma_theta * (y12 * (sv1 + sv2))
+        dstate[i, 17] = -gamma_theta * (y13 * sv1 + y23 * sv2)
+        dstate[i, 18] = -gamma_theta * (y14 * sv1)
+        dstate[i, 19] = -gamma_theta * (y15 * (sv1 + sv2))
+        dstate[i, 20], dstate[i, 21], dstate[i, 22], dstate[i, 23] = ad1, ad2, ad3, ad4
+        signals[i, 0] = nu
+        signals[i, 1], signals[i, 2] = e_x0, e_x1
+        signals[i, 3], signals[i, 4] = sv1, sv2
+        signals[i, 5] = det
