@@ -17,7 +17,7 @@ and the ratios closed/raw and batched/raw against the targets of issue #7 (close
 raw, batched <= 1.5x raw per member). It never asserts on time (STYLE.md). A run that diverges
 before the end is flagged: its per-step cost covers only the steps it ran (and the setup).
 
-    python benchmarks/bench_physics.py                          # both scenes, paper + pd, B = 16, 64
+    python benchmarks/bench_physics.py                   # both scenes, paper + pd, B = 16, 64
     python benchmarks/bench_physics.py --scene agents --controllers pd --batch 64 --duration 0.2
     python benchmarks/bench_physics.py --json bench_physics.json --profile
 """

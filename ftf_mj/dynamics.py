@@ -1,4 +1,6 @@
-"""Analytic two-link planar arm: M, C, G, friction, regressors Y and Z, Section V-B and Eqs. (M1), (cartesian)-(cartesianadaptive).
+"""Analytic two-link planar arm: M, C, G, friction, regressors Y and Z.
+
+Section V-B and Eqs. (M1), (cartesian)-(cartesianadaptive) of the paper.
 
 Every function is vectorised: angles ``q`` have shape (..., 2) with any leading axes (arms ``N``,
 batches ``B``), parameters broadcast against them ((..., 5) for theta, (..., 2) for lengths and
@@ -154,7 +156,9 @@ def gravity(q: np.ndarray, theta: np.ndarray, g: float = GRAVITY) -> np.ndarray:
 
 def friction(qd: np.ndarray, fv: np.ndarray | None = None, fc: np.ndarray | None = None
              ) -> np.ndarray:
-    """(..., 2) F(q̇) = F_v tanh(q̇) + F_c sgn(q̇); defaults F_v = I, F_c = [[1, 1], [1, 1]] (Sec. V-B).
+    """(..., 2) F(q̇) = F_v tanh(q̇) + F_c sgn(q̇).
+
+    Defaults F_v = I, F_c = [[1, 1], [1, 1]] (Section V-B).
 
     F_c couples the Coulomb friction of both joints, as printed (ERRATA keeps it). sgn(0) = 0.
     """
@@ -289,7 +293,8 @@ def inverse_kinematics(x: np.ndarray, l: np.ndarray, v: np.ndarray, elbow: float
     l1, l2 = l[..., 0], l[..., 1]
     c2 = (px ** 2 + py ** 2 - l1 ** 2 - l2 ** 2) / (2.0 * l1 * l2)
     if np.any(np.abs(c2) > 1.0):
-        raise ValueError("inverse_kinematics: target outside the workspace |l1 - l2| <= r <= l1 + l2")
+        raise ValueError("inverse_kinematics: target outside the workspace "
+                         "|l1 - l2| <= r <= l1 + l2")
     q2 = elbow * np.arccos(c2)
     q1 = np.arctan2(py, px) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
     return np.stack([q1, q2], -1)

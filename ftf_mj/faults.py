@@ -1,4 +1,6 @@
-"""Actuator faults u_a = phi(t) u + psi(t) times an unknown control coefficient g(x, t), Eqs. (Fault),
+"""Actuator faults u_a = phi(t) u + psi(t) times an unknown control coefficient g(x, t).
+
+Eqs. (Fault),
 (FaultManipulator) and Section V, applied inside MuJoCo through the actuators' gain and bias.
 
 Before every physics step the ``FaultInjector`` writes, for each actuator k of follower i,

@@ -104,7 +104,8 @@ def test_jacobian_is_derivative_of_forward_kinematics(rng):
     l = np.array([2.0, 1.7])
     v = np.array([0.9, 1.1])
     h = 1e-5
-    fd = np.stack([(dyn.forward_kinematics(q + h * e, l, v) - dyn.forward_kinematics(q - h * e, l, v))
+    fk = dyn.forward_kinematics
+    fd = np.stack([(fk(q + h * e, l, v) - fk(q - h * e, l, v))
                    / (2 * h) for e in np.eye(2)], -1)
     # truncation h^2/6 |S'''| <= h^2/6 * (l1 + l2) v ~ 1e-10; rounding eps |S| / h ~ 1e-10
     np.testing.assert_allclose(fd, dyn.jacobian(q, l, v), atol=1e-8)

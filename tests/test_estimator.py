@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ftf_mj.config import EstimatorGains, GraphConfig
-from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator, sig, sgn
+from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator, sgn, sig
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
 

@@ -110,7 +110,8 @@ def test_fault_kinds(spec, t, gain, bias):
 
 def test_faults_compose_and_target_actuators():
     inj = _injector(FaultSpec(kind="constant", gain=0.5, actuators=("agent2",)),
-                    FaultSpec(kind="sign_reversal", start=1.0, actuators=("agent2/fy", "agent3/fx")))
+                    FaultSpec(kind="sign_reversal", start=1.0,
+                              actuators=("agent2/fy", "agent3/fx")))
     g, _, _ = inj.evaluate(2.0, ZERO, ZERO)
     np.testing.assert_allclose(g, [1, 1, 0.5, -0.5, -1, 1])
     assert inj.is_faulty(2.0).tolist() == [False, False, True, True, True, False]

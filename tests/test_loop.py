@@ -2,14 +2,13 @@
 
 import numpy as np
 import pytest
+from conftest import short
 
 from ftf_mj.config import SimConfig, apply_overrides
 from ftf_mj.errors import ConfigError
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.loop import Simulation, rollout
 from ftf_mj.sim.metrics import compute_metrics
-
-from conftest import short
 
 
 @pytest.mark.parametrize("name, controller", [("agents", "paper"), ("manipulators", "paper"),

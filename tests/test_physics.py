@@ -9,8 +9,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from ftf_mj.dynamics import (TABLE_I, coriolis, forward_kinematics, gravity, link_lengths,
-                             mass_matrix, theta_physical)
+from ftf_mj.dynamics import (
+    TABLE_I,
+    coriolis,
+    forward_kinematics,
+    gravity,
+    link_lengths,
+    mass_matrix,
+    theta_physical,
+)
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.loop import Simulation
 

@@ -39,7 +39,8 @@ def test_circle_derivatives_are_exact():
     c = Circle(CircleConfig())
     t, h = 2.3, 1e-5
     full = c.full(t)
-    np.testing.assert_allclose(full[0], [1.2 + 0.5 * math.sin(0.6 * t), 1.0 + 0.5 * math.cos(0.6 * t)])
+    np.testing.assert_allclose(full[0], [1.2 + 0.5 * math.sin(0.6 * t),
+                                         1.0 + 0.5 * math.cos(0.6 * t)])
     np.testing.assert_allclose(full[1], (c.full(t + h)[0] - c.full(t - h)[0]) / (2 * h), atol=1e-9)
     np.testing.assert_allclose(full[2], (c.full(t + h)[1] - c.full(t - h)[1]) / (2 * h), atol=1e-9)
 

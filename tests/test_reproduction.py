@@ -8,11 +8,10 @@ RMS task-space error over the last 10 s < 0.02 m (circle of radius 0.5 m).
 
 import numpy as np
 import pytest
+from conftest import short
 
 from ftf_mj.sim.loop import rollout
-from ftf_mj.sim.metrics import compute_metrics, estimation_errors, tracking_errors
-
-from conftest import short
+from ftf_mj.sim.metrics import compute_metrics, tracking_errors
 
 
 def _check_estimator(metrics, limit=2.0):

@@ -26,7 +26,8 @@ def test_every_element_named(name):
     m = build_model(get_scenario(name))
     for objtype, count in ((mujoco.mjtObj.mjOBJ_BODY, m.nbody), (mujoco.mjtObj.mjOBJ_JOINT, m.njnt),
                            (mujoco.mjtObj.mjOBJ_GEOM, m.ngeom),
-                           (mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu), (mujoco.mjtObj.mjOBJ_SITE, m.nsite),
+                           (mujoco.mjtObj.mjOBJ_ACTUATOR, m.nu),
+                           (mujoco.mjtObj.mjOBJ_SITE, m.nsite),
                            (mujoco.mjtObj.mjOBJ_CAMERA, m.ncam)):
         for k in range(1 if objtype == mujoco.mjtObj.mjOBJ_BODY else 0, count):
             assert mujoco.mj_id2name(m, objtype, k), (objtype, k)

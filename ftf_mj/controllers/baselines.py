@@ -29,7 +29,8 @@ class PDGains:
 
 
 class FormationPD:
-    """Point masses: u_i = x_hat_{i,2}' + k_p (x_hat_{i,1} + Delta_i - y_i) + k_d (x_hat_{i,2} - x_{i,2})
+    """Point masses:
+    u_i = x_hat_{i,2}' + k_p (x_hat_{i,1} + Delta_i - y_i) + k_d (x_hat_{i,2} - x_{i,2})
     (nominal unit coefficient, no fault compensation)."""
 
     name = "pd"

@@ -193,7 +193,8 @@ def formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud):
         kappa = act[base + 10]
         if not abs(kappa) <= P[H_KAPPA_MAX]:
             diverge(ud, status, t, i, Q_KAPPA, kappa)
-        nu = nussbaum_kernel(P[H_NUSSBAUM], P[H_NUSSBAUM_SCALE], P[H_NUSSBAUM_OFFSET], kappa)  # (S11)
+        # (S11)
+        nu = nussbaum_kernel(P[H_NUSSBAUM], P[H_NUSSBAUM_SCALE], P[H_NUSSBAUM_OFFSET], kappa)
         y0, y1 = position[i, 0], position[i, 1]
         v0, v1 = velocity[i, 0], velocity[i, 1]
         th0, th1 = act[base + 13], act[base + 14]

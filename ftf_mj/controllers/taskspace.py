@@ -1,4 +1,6 @@
-"""Fault-tolerant task-space coordination of manipulators, Eqs. (SlidingError)-(KDAdaptiveLaw), Section IV.
+"""Fault-tolerant task-space coordination of manipulators, Eqs. (SlidingError)-(KDAdaptiveLaw).
+
+Section IV of the paper.
 
 Each arm i runs the distributed estimator (EEstimator) (``LeaderEstimator`` with order 2, dim 2:
 chi_i estimates x_d, vartheta_i estimates x_d', eta_i estimates x_d'') and the adaptive law below,
@@ -13,7 +15,7 @@ coefficient b_i(t) = g_i(t) phi_i(t) of unknown sign (handled by the Nussbaum ga
     u = Y(q, q', q'_r, q''_r) θ̂ - Ĵ^T K_s Ĵ s - diag(s_delta) ε̂,  kappa' = -k_kappa s^T u   (B77)
     ε̂' = Gamma_eps diag(s_delta) s,  s_delta_j = s_j / sqrt(s_j^2 + delta(t)^2)       (B777)
     θ̂' = -Gamma_theta Y^T s                                                           (AdaptiveLawY)
-    â' = Lambda Z^T(q, q') (s_x + alpha_r ∫ s_x - Ĵ s)                                (AdaptiveLawZ2)
+    â' = Lambda Z^T(q, q') (s_x + alpha_r ∫ s_x - Ĵ s)                             (AdaptiveLawZ2)
 
 Ĵ = J(q; â) is the Jacobian with the kinematic parameters a replaced by their estimate
 (``dynamics.jacobian_from_params``). For the planar two-link arm Ĵ is 2 x 2, so

@@ -1,4 +1,4 @@
-"""The data a native ftf_mj scene carries: the parameter block in the model, the scratch in the data.
+"""The data a native ftf_mj scene carries: parameters in the model, scratch in the data.
 
 Everything the compiled callbacks need is data of the ``MjModel``, in its first custom numeric
 field ``ftf_mj`` (the *parameter block*): the domain, the scene's addresses, the graph, the
@@ -81,10 +81,10 @@ R_CENTER0, R_CENTER1, R_RADIUS, R_OMEGA = 0, 1, 2, 3  # arms: the circle
 R_MOCAP = 4  # agents: the leader marker's mocap id
 REF_WIDTH = 6
 
-# -- Nussbaum functions ------------------------------------------------------------------------------
+# -- Nussbaum functions ---------------------------------------------------------------------
 NUSSBAUM_CODES = {"paper": 1, "kappa2_cos": 2, "sqrt_cos": 3}
 
-# -- userdata ---------------------------------------------------------------------------------------
+# -- userdata ------------------------------------------------------------------------------
 U_CODE, U_TIME, U_AGENT, U_QUANTITY, U_VALUE = range(5)
 STATUS_WIDTH = 5
 STATUS_OK, STATUS_DIVERGED = 0, 1

@@ -1,4 +1,4 @@
-"""Where MuJoCo keeps what the native callbacks read: byte offsets of ``mjModel`` / ``mjData`` fields.
+"""Where MuJoCo keeps what the native callbacks read: offsets of ``mjModel``/``mjData`` fields.
 
 A native callback receives raw ``mjModel*`` / ``mjData*`` pointers. The offsets of the fields it
 reads (array pointers such as ``mjData.qpos``, sizes such as ``mjModel.nnumeric``, the scalar

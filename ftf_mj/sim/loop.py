@@ -43,8 +43,9 @@ from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.native import callbacks
 from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
-from ftf_mj.native.scene import NativeLayout, compile_scene
+from ftf_mj.native.scene import compile_scene
 from ftf_mj.reference import make_reference
+
 _BAD_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQACC): "qacc",
     int(mujoco.mjtWarning.mjWARN_BADQVEL): "qvel",

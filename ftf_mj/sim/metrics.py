@@ -110,7 +110,8 @@ def compute_metrics(result: RunResult) -> dict:
         agent["kappa_range"] = _range(tr.get("state/kappa", np.zeros((0, n)))[:, i]) \
             if "state/kappa" in tr else None
         agent["max_abs_nussbaum"] = _f(np.abs(nus[:, i]).max()) if nus is not None else None
-        for key, name in (("state/eps_hat", "eps_hat_range"), ("state/theta_hat", "theta_hat_range"),
+        for key, name in (("state/eps_hat", "eps_hat_range"),
+                          ("state/theta_hat", "theta_hat_range"),
                           ("state/a_hat", "a_hat_range")):
             agent[name] = _range(tr[key][:, i]) if key in tr else None
         per_agent.append(agent)

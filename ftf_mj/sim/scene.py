@@ -8,15 +8,11 @@ prefix (``arm1/`` ... ``arm6/``, ``agent1/`` ... ``agent6/``) by its domain's sc
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from importlib import resources
-from typing import Sequence
 
 import mujoco
 import numpy as np
-
-from ftf_mj.errors import ConfigError
 
 _INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -60,7 +56,7 @@ def parent_spec(model_name: str, dt: float, integrator: str) -> mujoco.MjSpec:
 
 
 def arm_spec(params) -> mujoco.MjSpec:
-    """A fresh two-link arm spec with one Table I row (attributes m1, m2, I1, I2, l1, l2, lc1, lc2)."""
+    """A fresh two-link arm spec with one Table I row (m1, m2, I1, I2, l1, l2, lc1, lc2)."""
     spec = mujoco.MjSpec.from_file(asset_path("arm.xml"))
     link1, link2 = spec.body("link1"), spec.body("link2")
     link1.mass, link1.ipos, link1.inertia = params.m1, [params.lc1, 0, 0], [params.I1] * 3
@@ -82,7 +78,8 @@ class SceneIndex:
 
     Attributes: ``qpos_adr``/``dof_adr`` (N, 2), ``actuator_ids`` (N, 2) in (agent, input)
     order, ``actuator_names`` (2N,) of the followers' inputs in ctrl order (they are the
-    model's first 2N actuators), ``agent_of_actuator``/``dim_of_actuator`` (2N,), ``tip_site`` (N,) (arms), ``base`` (N, 3) world base positions (arms),
+    model's first 2N actuators), ``agent_of_actuator``/``dim_of_actuator`` (2N,),
+    ``tip_site`` (N,) (arms), ``base`` (N, 3) world base positions (arms),
     ``mocap`` (N_markers,) mocap ids of the leader / targets.
     """
 
