@@ -1,4 +1,4 @@
-"""Per-step cost of the physics, the closed loop and the batched loop (issue #7).
+"""Per-step cost of the physics, the closed loop and the batched loop.
 
 For each scene (the ``agents`` and ``manipulators`` presets, with their integrator and dt) and
 each controller this prints, in microseconds per simulated step of one scenario:
@@ -13,8 +13,8 @@ batched            ``batch_rollout`` of B members (each its own random spanning 
                    wall time / (B x steps), setup included
 =================  ==========================================================================
 
-and the ratios closed/raw and batched/raw against the targets of issue #7 (closed loop <= 3x
-raw, batched <= 1.5x raw per member). It never asserts on time (STYLE.md). A run that diverges
+and the ratios closed/raw and batched/raw against the targets (closed loop <= 3x
+raw, batched <= 1.5x raw per member). It never asserts on time. A run that diverges
 before the end is flagged: its per-step cost covers only the steps it ran (and the setup).
 
     python benchmarks/bench_physics.py                   # both scenes, paper + pd, B = 16, 64

@@ -1,4 +1,4 @@
-"""Cost of a Rerun recording relative to the run it records (issue #6: total <= 1.5x the run).
+"""Cost of a Rerun recording relative to the run it records (target: total <= 1.5x the run).
 
 Recording happens after the run, from the Trajectory's columns, so the overhead is
 ``import rerun`` (once per process) + ``record_run`` (build columns, send, write the .rrd).
@@ -7,7 +7,7 @@ seconds, then records it, and prints::
 
     run (s)  import (s)  record (s)  total/run  (total = run + import + record)
 
-It never asserts on time (``benchmarks/`` prints ratios; STYLE.md). A run that diverges early
+It never asserts on time (``benchmarks/`` prints ratios). A run that diverges early
 is reported as such: its ratio compares the recording with a very short run.
 
     python benchmarks/bench_rerun.py                       # agents + manipulators, 5 s each
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         results = [bench(name, args.duration, list(args.set), Path(tmp)) for name in names]
     print(table(results))
     print("total = run + import rerun (first recording in a process only) + record_run; "
-          "issue #6 asks total/run <= 1.5")
+          "target: total/run <= 1.5")
     if args.json:
         payload = {"machine": {"platform": platform.platform(), "python": sys.version.split()[0],
                                "cpus": os.cpu_count()}, "results": results}

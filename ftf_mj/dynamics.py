@@ -6,10 +6,9 @@ Every function is vectorised: angles ``q`` have shape (..., 2) with any leading 
 batches ``B``), parameters broadcast against them ((..., 5) for theta, (..., 2) for lengths and
 scale factors, (..., 4) for the kinematic parameter vector). Nothing loops over arms.
 
-Joint convention (the paper's, and MuJoCo's with hinge axis (0, -1, 0), see
-``shared/notes/platform.md`` section 2): q1 is the shoulder angle from the horizontal x-axis, q2
-the elbow angle relative to link 1, gravity acts along -y of the arm plane, so G contains
-cos q1 and cos(q1 + q2).
+Joint convention (the paper's, and MuJoCo's with hinge axis (0, -1, 0), checked against MuJoCo in
+tests/test_physics.py): q1 is the shoulder angle from the horizontal x-axis, q2 the elbow angle
+relative to link 1, gravity acts along -y of the arm plane, so G contains cos q1 and cos(q1 + q2).
 
 Symbols (paper name -> code):
 
@@ -30,7 +29,7 @@ Z_i (2, 4)                     ``kinematic_regressor``  J q̇ = Z a (Property 4)
 Ĵ_i, d/dt Ĵ_i                  ``jacobian_from_params``, ``jacobian_dot_from_params``
 =============================  =================  ============================================
 
-Two slips of the printed example are handled here (``shared/paper/ERRATA.md``):
+Two slips of the printed example are handled here (docs/deviations.md):
 
 * theta_4 and theta_5. The paper prints theta_4 = (m1 + m2) l1 and theta_5 = m2 l2, which is what
   the gravity vector would be with point masses at the link *ends*; its theta_1..theta_3 use
@@ -105,7 +104,8 @@ def theta_physical(params: ArmParams | Sequence[ArmParams]) -> np.ndarray:
 def theta_printed(params: ArmParams | Sequence[ArmParams]) -> np.ndarray:
     """(..., 5) theta as printed in Section V-B: theta_4 = (m1 + m2) l1, theta_5 = m2 l2.
 
-    Inconsistent with theta_1..theta_3 (ERRATA); kept to document the slip and for comparison.
+    Inconsistent with theta_1..theta_3 (docs/deviations.md); kept to document the slip and for
+    comparison.
     """
     p = _fields(params)
     th = theta_physical(params)
@@ -160,7 +160,8 @@ def friction(qd: np.ndarray, fv: np.ndarray | None = None, fc: np.ndarray | None
 
     Defaults F_v = I, F_c = [[1, 1], [1, 1]] (Section V-B).
 
-    F_c couples the Coulomb friction of both joints, as printed (ERRATA keeps it). sgn(0) = 0.
+    F_c couples the Coulomb friction of both joints, as printed (kept; docs/deviations.md).
+    sgn(0) = 0.
     """
     fv = np.eye(2) if fv is None else np.asarray(fv, dtype=float)
     fc = np.ones((2, 2)) if fc is None else np.asarray(fc, dtype=float)
@@ -221,7 +222,9 @@ def forward_kinematics(q: np.ndarray, l: np.ndarray, v: np.ndarray) -> np.ndarra
 
 
 def kinematic_params(l: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(..., 4) a = (l1 v1, l2 v1, l1 v2, l2 v2), the order consistent with Z (ERRATA)."""
+    """(..., 4) a = (l1 v1, l2 v1, l1 v2, l2 v2), the order consistent with Z.
+
+    The printed order is not (docs/deviations.md)."""
     l = np.asarray(l, dtype=float)
     v = np.asarray(v, dtype=float)
     l1, l2, v1, v2 = l[..., 0], l[..., 1], v[..., 0], v[..., 1]

@@ -1,17 +1,19 @@
-"""Plant terms the paper adds outside the actuators, applied as ``qfrc_applied`` each step.
+"""Plant terms the paper adds outside the actuators (the numpy reference of the passive callback).
 
 Example A (Eq. (SFollower), (disturbanc)): x_{i,2}' gets f_i(x_i)' theta_i + d_i(x_i, t) with
     f_i = [[-sin x^1_{i,1}, x^2_{i,2}], [x^1_{i,2}, -x^2_{i,1}]]   (r x n = 2 x 2)
-    theta_i = (0.3 i, 0.5 i)   (ERRATA: the paper prints theta_{i,1} twice)
+    theta_i = (0.3 i, 0.5 i)   (the paper prints theta_{i,1} twice; docs/deviations.md)
     d_i = [0.1 sin(x^1_{i,1} + x^2_{i,1}) - 0.3 cos 0.3t,
            0.2 cos(x^1_{i,2} x^2_{i,2}) + 0.5 sin 0.5t]
 Example B (Section V-B): -F_i(q, q') + d_i(t) with F = F_v tanh(q') + F_c sgn(q'),
-    F_v = I, F_c = [[1, 1], [1, 1]] (kept as printed, ERRATA), and
+    F_v = I, F_c = [[1, 1], [1, 1]] (kept as printed, docs/deviations.md), and
     d_i(t) = [0.2 sin(pi t/(10 i)) + 0.4 sin(pi t/(20 i)),
               0.4 cos(pi t/(10 i)) + 0.8 cos(pi t/(20 i))].
 
-``qfrc_applied`` persists in MuJoCo, so the loop overwrites it every step (platform notes §2).
-The terms are held over the step (zero-order hold), like ctrl.
+Inside MuJoCo the compiled twin (``ftf_mj.native.kernels.plant_force``) adds these terms to
+``qfrc_passive`` from ``mjcb_passive`` at every integrator stage, so RK4 sees them exactly;
+``qfrc_applied`` stays free for the user (e.g. the viewer's mouse perturbations use
+``xfrc_applied``).
 """
 
 from __future__ import annotations

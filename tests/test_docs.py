@@ -1,4 +1,4 @@
-"""Documentation that restates a default is checked against the code (STYLE.md)."""
+"""Documentation that restates a default is checked against the code."""
 
 import re
 from pathlib import Path

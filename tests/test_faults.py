@@ -77,7 +77,7 @@ ZERO = np.zeros((3, 2))
 def test_paper_profile_values():
     inj = _injector(FaultSpec(kind="paper"))
     g, b, _ = inj.evaluate(1.0, ZERO, ZERO)
-    assert np.all(g == 1) and np.all(b == 0)  # healthy before 3 s (ERRATA)
+    assert np.all(g == 1) and np.all(b == 0)  # healthy before 3 s (not given by the paper)
     t = 4.0
     g, b, _ = inj.evaluate(t, ZERO, ZERO)
     np.testing.assert_allclose(g, 0.2 * math.sin(t) + 0.4)

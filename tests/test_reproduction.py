@@ -1,7 +1,7 @@
 """End-to-end reproductions of Section V through the MuJoCo loop.
 
-The default suite runs them at reduced duration; ``-m slow`` runs the full 30 s of the issues'
-acceptance criteria. Tolerances are the issues': estimation error < 1e-3 within 2 s (finite-time
+The default suite runs them at reduced duration; ``-m slow`` runs the full 30 s. Tolerances:
+estimation error < 1e-3 within 2 s (finite-time
 estimator, Theorems 1 and 3), RMS formation error over the last 5 s < 0.05 (hexagon of radius 1),
 RMS task-space error over the last 10 s < 0.02 m (circle of radius 0.5 m).
 """

@@ -1,4 +1,4 @@
-"""Rerun recording, figures and replay (issue #6), on short runs of both scenario kinds.
+"""Rerun recording, figures and replay, on short runs of both scenario kinds.
 
 The recording is read back with ``rerun.chunk.RrdReader`` (pyarrow only): entity paths, one
 sample per Trajectory row for every time series, values equal to the metrics' own error

@@ -1,4 +1,4 @@
-"""The controller protocol: what a control law sees, what it returns (STYLE.md "explicit state").
+"""The controller protocol: what a control law sees, what it returns (all its state explicit).
 
 A controller is a pure function of (observation, state). It keeps nothing on ``self`` between
 calls; the simulation loop owns the state and integrates it with explicit Euler:

@@ -13,9 +13,9 @@ serves both. For every follower i (rows of the arrays) and k = 1..m-1:
     e_{i,k}  = sum_j a_ij (xhat_{j,k} - xhat_{i,k}) + a_i0 (x_{0,k} - xhat_{i,k})
     e^eta_i  = sum_j a_ij (eta_j - eta_i) + a_i0 (rho_i - eta_i)
 
-The exponent is gamma for k < m and beta for k = m, as (E0)/(Ea) print (ERRATA: the proof's
-estimated error uses gamma for every k). Leader terms are masked with ``pinning > 0``, so an
-unpinned agent's derivative never depends on its (zero) leader row.
+The exponent is gamma for k < m and beta for k = m, as (E0)/(Ea) print (the proof's estimated error
+uses gamma for every k, a slip; docs/deviations.md). Leader terms are masked with ``pinning > 0``,
+so an unpinned agent's derivative never depends on its (zero) leader row.
 
 Symbols (paper -> code):
 

@@ -14,12 +14,12 @@ the Nussbaum gain kappa_i is decoupled per agent. For follower i:
     kappa'     = k_kappa z~_2^T u_bar,   theta_hat' = Gamma_theta f z~_2                (S14)
     delta(t)   = delta0 exp(-delta_decay t)     (delta_decay = 0: the paper's constant delta)
 
-Sign convention (ERRATA: Example A's mirror image of Example B): the closed loop reads
-z~_2' = ... + (G N(kappa) + 1) u_bar - u_bar, so u_bar's terms act with a minus sign once the
-Nussbaum gain has settled where G N << -1. The paper leaves the local reference's acceleration
-xhat_{i,2}' out of u_bar (it is lumped into the bounded D_i as -x_{0,2}'); ``feedforward=True``
-subtracts it from u_bar, so that it enters the effective input with a plus sign and cancels
-the -xhat_{i,2}' of z~_2'.
+Sign convention (Example A's is the mirror image of Example B's, docs/deviations.md): the closed
+loop reads z~_2' = ... + (G N(kappa) + 1) u_bar - u_bar, so u_bar's terms act with a minus sign
+once the Nussbaum gain has settled where G N << -1. The paper leaves the local reference's
+acceleration xhat_{i,2}' out of u_bar (it is lumped into the bounded D_i as -x_{0,2}');
+``feedforward=True`` subtracts it from u_bar, so that it enters the effective input with a plus
+sign and cancels the -xhat_{i,2}' of z~_2'.
 
 Symbols (paper -> code):
 

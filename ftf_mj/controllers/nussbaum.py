@@ -8,8 +8,8 @@ A Nussbaum function is smooth with
 ``N(kappa) = scale * core(kappa) + offset``:
 
     paper       core = exp(kappa^2) cos(pi kappa / 2),  offset 1   the paper's (S11)/(B7)
-    kappa2_cos  core = kappa^2 cos(kappa)                          polynomial lobes (ERRATA,
-                                                                   Example B)
+    kappa2_cos  core = kappa^2 cos(kappa)                          polynomial lobes (Example B,
+                                                                   docs/deviations.md)
     sqrt_cos    core = kappa cos(sqrt|kappa|)                      linear growth
 
 kappa^2 cos(kappa) and kappa cos(sqrt(kappa)) are the two classic examples of the adaptive

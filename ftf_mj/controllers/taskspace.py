@@ -22,10 +22,10 @@ coefficient b_i(t) = g_i(t) phi_i(t) of unknown sign (handled by the Nussbaum ga
 Ĵ^+ = Ĵ^T (Ĵ Ĵ^T)^{-1} = Ĵ^{-1} and (d/dt Ĵ^+) Ĵ q'_r = -Ĵ^{-1} (d/dt Ĵ) q'_r; d/dt Ĵ is analytic
 in (q, q', â, â') and uses â' of the same instant (computed first). The sign convention is
 Example B's (u = +Yθ̂ - ..., kappa' = -k_kappa s^T u), the mirror image of Example A's
-(``shared/paper/ERRATA.md``); each is self-consistent, they must not be mixed.
+(docs/deviations.md); each is self-consistent, they must not be mixed.
 
 Note that s_x + alpha_r ∫ s_x - Ĵ s = x' - Ĵ q' = -Z ã, so (AdaptiveLawZ2) is a gradient law on
-the task-velocity prediction error; it needs the measured task velocity x' (ERRATA).
+the task-velocity prediction error; it needs the measured task velocity x' (docs/deviations.md).
 
 Information pattern: the controller sees the measured task-space position/velocity and joint
 state of its own arm, the leader state only where pinned (``Observation.leader``), and its
@@ -142,7 +142,8 @@ class TaskSpaceController:
         g: gravity used in the regressor Y (m/s^2).
         eps_hat0: initial ε̂(0), scalar or (N, 2); default 0.
         estimate_from_tip: start chi_i(0) at the arm's measured task position x_i(0) and
-            vartheta_i(0) at x_i'(0) (ERRATA: chi(0) = 0 blows up at once); False starts both at 0.
+            vartheta_i(0) at x_i'(0) (chi(0) = 0 blows up at once, docs/deviations.md); False
+            starts both at 0.
         check: validate the theorem's gain conditions (``check_gains``); ``"warn"`` only warns,
             False skips the check.
         nussbaum: override the Nussbaum function N(kappa) (a callable); default

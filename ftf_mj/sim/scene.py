@@ -34,7 +34,7 @@ def parent_spec(model_name: str, dt: float, integrator: str) -> mujoco.MjSpec:
     spec.option.timestep = dt
     spec.option.integrator = _INTEGRATORS[integrator]
     spec.option.gravity = [0.0, 0.0, -9.81]
-    # A diverging law must be seen, not reset away (platform notes §5).
+    # A diverging law must be seen, not reset away (MuJoCo auto-resets NaN states).
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     spec.visual.global_.offwidth = 640
     spec.visual.global_.offheight = 480

@@ -1,4 +1,4 @@
-"""The paper's Section V figures as PNGs, from a Trajectory (matplotlib, Agg; issue #6).
+"""The paper's Section V figures as PNGs, from a Trajectory (matplotlib, Agg).
 
 ``write_figures(scenario, trajectory, out_dir)`` writes one PNG per figure of the paper
 (Fig. 1 is missing from the paper; ours draws the graph actually used):

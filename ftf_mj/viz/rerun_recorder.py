@@ -1,8 +1,8 @@
-"""Rerun recording of a run: 3D scene, communication graph, faults and every time series (issue #6).
+"""Rerun recording of a run: 3D scene, communication graph, faults and every time series.
 
 The only module that imports ``rerun``. Recording happens *after* a run, from the Trajectory's
 numpy columns, with one columnar ``send_columns`` call per entity (a per-step ``log`` costs
-100-400 us, ``shared/notes/platform.md`` section 6), so it adds little to the run's cost
+100-400 us), so it adds little to the run's cost
 (``benchmarks/bench_rerun.py``).
 
 Entity tree (timeline ``sim``: simulated time, a duration)
