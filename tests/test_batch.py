@@ -84,7 +84,7 @@ def test_batch_equals_serial_member_by_member(kind):
     batched = batch_rollout(scenarios)
     statuses = {r.status for r in serial}
     assert "diverged" in statuses and "completed" in statuses  # both paths are exercised
-    assert serial[2].status == "diverged" and serial[2].quantity in ("qacc", "ctrl")
+    assert serial[2].status == "diverged" and serial[2].quantity in ("qacc", "ctrl", "qvel")
     assert serial[5].status == "diverged" and serial[5].diverged_at == 0.0
     for b, (s, r) in enumerate(zip(serial, batched)):
         assert_same_run(s, r, f"member {b}")

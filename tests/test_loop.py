@@ -5,7 +5,7 @@ import pytest
 from conftest import short
 
 from ftf_mj.config import SimConfig, apply_overrides
-from ftf_mj.errors import ConfigError
+from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.loop import Simulation, rollout
 from ftf_mj.sim.metrics import compute_metrics
@@ -153,3 +153,16 @@ def test_step_checks_name_the_follower():
     qvel[sim.index.dof_adr[2, 0]] = np.nan
     exc = state_divergence(qpos, qvel, sim.index.qpos_adr, sim.index.dof_adr, 0.1)
     assert exc.agent == 3 and exc.quantity == "qvel"
+
+
+def test_leaving_the_physical_range_is_a_divergence():
+    """A finite but absurd state (|q'| beyond MAX_SPEED) ends the run as diverged, naming the
+    follower and the quantity, instead of counting as merely not converged."""
+    from ftf_mj.sim.loop import MAX_SPEED
+
+    sim = Simulation(get_scenario("agents"))
+    sim.data.qvel[sim.index.dof_adr[3, 1]] = 2 * MAX_SPEED
+    with pytest.raises(Divergence) as info:
+        sim.check()
+    assert info.value.agent == 4 and info.value.quantity == "qvel"
+    assert "physical range" in info.value.cause

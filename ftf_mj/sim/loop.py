@@ -46,6 +46,11 @@ from ftf_mj.native.layout import MAX_CTRL
 from ftf_mj.native.scene import compile_scene
 from ftf_mj.reference import make_reference
 
+#: Physical ranges: a run whose state leaves them has diverged (reported with the cause), even
+#: if the numbers are still finite. Far beyond anything the examples reach when they work
+#: (|q'| < 50 rad/s, |x| < 100 m over 30 s), far below where floating point gives out.
+MAX_SPEED = 1e4  # rad/s (arms) or m/s (point masses)
+MAX_POSITION = 1e6  # rad or m
 _BAD_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQACC): "qacc",
     int(mujoco.mjtWarning.mjWARN_BADQVEL): "qvel",
@@ -335,6 +340,17 @@ class Simulation:
         if not (all_finite(d.qpos) and all_finite(d.qvel) and all_finite(d.act)):
             raise state_divergence(d.qpos, d.qvel, self.index.qpos_adr, self.index.dof_adr,
                                    self.t)
+        self._check_range(d.qvel[self.index.dof_adr], MAX_SPEED, "qvel", "speed")
+        self._check_range(d.qpos[self.index.qpos_adr], MAX_POSITION, "qpos", "position")
+
+    def _check_range(self, x: np.ndarray, bound: float, quantity: str, what: str) -> None:
+        """Divergence when some |x| (N, 2) exceeds its physical bound."""
+        peak = np.abs(x)
+        if peak.max() > bound:
+            i = int(np.argmax(peak.max(axis=1)))
+            raise Divergence(f"{what} {peak[i].max():.3g} left its physical range "
+                             f"(|{quantity}| <= {bound:g})", t=self.t, agent=i + 1,
+                             quantity=quantity)
 
     def _status_divergence(self) -> Divergence:
         s = self.data.userdata[self._ud["status"]:self._ud["status"] + L.STATUS_WIDTH]
