@@ -1,10 +1,14 @@
 """The controller protocol: what a control law sees, what it returns (all its state explicit).
 
 A controller is a pure function of (observation, state). It keeps nothing on ``self`` between
-calls; the simulation loop owns the state and integrates it with explicit Euler:
+calls. The paper's laws also have compiled twins that run inside MuJoCo, their state in
+``act``, integrated with the plant by MuJoCo's integrator (``ftf_mj.native``); any controller
+run from Python (the numpy laws with ``sim.law = "numpy"``, the baselines, a user's own) is
+sampled by the runner once per control period T, which owns the state and integrates it with
+explicit Euler over the period:
 
-    u, dstate, signals = controller(obs, state)
-    state[k] = state[k] + dt * dstate[k]        for every key k
+    u, dstate, signals = controller(obs, state)   # ctrl = u held for T
+    state[k] = state[k] + T * dstate[k]           for every key k
 
 Array shapes carry a leading agent axis ``N`` (followers 1..N of the paper are rows 0..N-1) and
 may carry any number of leading batch axes in front of it (``(..., N, n)``), so the same law
