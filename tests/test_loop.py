@@ -47,15 +47,12 @@ def test_nan_control_stops_the_run_with_time_agent_quantity():
 
 
 def test_pd_on_negative_coefficients_is_reported_not_raised():
-    """The PD baseline assumes a positive direction; with p_1 < 0 it must fail, plainly."""
+    """The PD baseline assumes a positive direction; with p_i < 0 for odd i it must fail,
+    plainly: diverged, on an arm whose coefficient is negative, with the cause."""
     result = rollout(short("manipulators", 1.0, "controller=pd"))
     metrics = compute_metrics(result)
-    assert metrics["status"] in ("diverged", "not_converged")
-    if result.status == "diverged":
-        assert result.agent in (1, 3, 5)  # the arms whose coefficient p_i is negative
-    else:  # the wrong-signed arms are far off, the right-signed ones are not
-        err = [a["rms_tracking_error"] for a in metrics["per_agent"]]
-        assert min(err[0], err[2], err[4]) > 10 * max(err[1], err[3], err[5])
+    assert metrics["status"] == "diverged" and metrics["cause"]
+    assert result.agent in (1, 3, 5)  # the arms whose coefficient p_i is negative
 
 
 def test_observation_masks_the_leader_for_unpinned_followers():
