@@ -17,11 +17,31 @@ viewer then runs it::
 
 __version__ = "0.1.0"
 
-#: Gymnasium ids -> entry points (namespaced and versioned).
-ENV_IDS = {
-    "ftf_mj/Formation-v0": "ftf_mj.envs.gym_env:FormationEnv",
-    "ftf_mj/Manipulators-v0": "ftf_mj.envs.gym_env:ManipulatorsEnv",
+#: Gymnasium ids -> (entry point, registered kwargs, max_episode_steps). The v1 tasks run at
+#: dt = 1e-3 s with a 10 ms control period; ``ftf_mj.envs.gym_env.FormationTrackingEnv``
+#: documents them (Version History: what v0 keeps).
+_V1 = "ftf_mj.envs.gym_env:"
+ENV_SPECS = {
+    "ftf_mj/Formation-v1": (_V1 + "FormationEnv", {}, 500),
+    "ftf_mj/FormationNoFaults-v1": (_V1 + "FormationEnv", {"faults": "off"}, 500),
+    "ftf_mj/FormationRandomFaults-v1": (_V1 + "FormationEnv",
+                                        {"randomize": ("initial", "faults")}, 500),
+    "ftf_mj/FormationRandomGraph-v1": (_V1 + "FormationEnv",
+                                       {"randomize": ("initial", "graph")}, 500),
+    "ftf_mj/Manipulators-v1": (_V1 + "ManipulatorsEnv", {}, 300),
+    "ftf_mj/ManipulatorsNoFaults-v1": (_V1 + "ManipulatorsEnv", {"faults": "off"}, 300),
+    "ftf_mj/ManipulatorsRandomFaults-v1": (_V1 + "ManipulatorsEnv",
+                                           {"randomize": ("initial", "faults")}, 300),
+    "ftf_mj/ManipulatorsRandomGraph-v1": (_V1 + "ManipulatorsEnv",
+                                          {"randomize": ("initial", "graph")}, 300),
+    # legacy: the scenario's dt and 30 s, frame_skip 1, the dict observation, the cost reward
+    "ftf_mj/Formation-v0": (_V1 + "FormationEnvV0", {}, None),
+    "ftf_mj/Manipulators-v0": (_V1 + "ManipulatorsEnvV0", {}, None),
 }
+#: Gymnasium ids -> entry points (namespaced and versioned).
+ENV_IDS = {env_id: spec[0] for env_id, spec in ENV_SPECS.items()}
+#: The current tasks (what the leaderboard evaluates).
+TASK_IDS = [env_id for env_id in ENV_SPECS if env_id.endswith("-v1")]
 
 
 def _register_envs() -> None:
@@ -29,11 +49,12 @@ def _register_envs() -> None:
         from gymnasium.envs.registration import register, registry
     except ImportError:  # pragma: no cover - gymnasium is a dependency
         return
-    for env_id, entry_point in ENV_IDS.items():
+    for env_id, (entry_point, kwargs, max_steps) in ENV_SPECS.items():
         if env_id not in registry:
-            # no max_episode_steps: the env truncates itself after ``duration`` (it depends
-            # on dt and frame_skip); no "human" render mode (aborts headless)
-            register(id=env_id, entry_point=entry_point)
+            # v0: no max_episode_steps (the env truncates itself after ``duration``); no
+            # "human" render mode (it aborts headless runs)
+            register(id=env_id, entry_point=entry_point, kwargs=dict(kwargs),
+                     max_episode_steps=max_steps)
 
 
 _register_envs()

@@ -1,25 +1,32 @@
-"""Registered controllers as policies acting through the environments' observations only.
+"""Registered controllers as policies of the envs (``ftf_mj/Formation-v1`` ... ).
 
-A ``Policy`` maps the observation dictionary of ``ftf_mj/Formation-v0`` or
-``ftf_mj/Manipulators-v0`` to an action; ``reset()`` starts a new episode. ``ControllerPolicy``
-wraps any registered controller (the paper's estimator + Nussbaum law, the PD baseline, the
-consensus baseline): it rebuilds the ``Observation`` the controller expects from the env
-observation alone (own measurements, the pinned leader rows, the clock), builds the
-communication graph from the observation's static ``adjacency``/``pinning`` fields, keeps the
-controller's state itself and integrates it with explicit Euler over the env's control
-period, exactly as ``ftf_mj.sim.loop.rollout`` does::
+A ``Policy`` maps an env observation to an action; ``reset()`` starts a new episode.
+
+* ``PaperPolicy``: Feng & Hu's estimator + Nussbaum fault-tolerant law is a continuous-time
+  law; as a policy it is the **model-based reference**, not a 100 Hz policy: it needs the env
+  made with ``controller="paper"`` (``PaperPolicy.env_kwargs``), where the law runs compiled
+  inside the physics at every integrator stage and the env ignores the action
+  (``act`` returns zeros). ``PaperPolicy.make_env(env_id)`` builds that env.
+* ``ControllerPolicy`` wraps any registered controller sampled once per control period (the
+  PD baseline, the consensus baseline, a user's own, or the paper's law sampled, which needs
+  a fine control period). It rebuilds the ``Observation`` the controller expects from the
+  env's dictionary observation alone (own measurements, the pinned leader rows, the clock;
+  with the default flat observation it reads ``env.dict_observation()``, the same
+  distributed information in graph shape), builds the communication graph from its static
+  ``adjacency``/``pinning`` fields, keeps the controller's state and integrates it with
+  explicit Euler over the control period, exactly as ``ftf_mj.sim.loop.rollout`` does::
 
     u, dstate, _ = controller(obs_k, state_k)              # act(obs_k) returns u (as action)
     state_{k+1} = state_k + control_period * dstate       # applied at the next act()
 
-With ``observation_dtype="float64"``, ``frame_skip=1``, ``clip_actions=False`` (or inputs inside
-the bounds) and ``normalize_actions=False``, running the paper's policy through the env
-reproduces ``rollout``'s trajectory bit for bit (``tests/test_envs.py``).
+  With ``observation="dict"``, ``observation_dtype="float64"``, ``frame_skip=1``,
+  ``clip_actions=False`` and ``normalize_actions=False``, running the paper's law this way
+  reproduces ``rollout``'s sampled trajectory bit for bit (``tests/test_envs.py``).
+* ``ZeroPolicy`` (u = 0) and ``RandomPolicy`` (uniform in the action Box, seeded).
 
-The controllers themselves are the registry's (``make_controller``); what a policy knows
-beyond the observation is design-time knowledge only: the scenario's gains, formation offsets
-and nominal model (exactly what the controller builders read), never the true faults or
-parameters.
+What a policy knows beyond the observation is design-time knowledge only: the scenario's
+gains, formation offsets and nominal model (what the controller builders read), never the
+true faults or parameters.
 """
 
 from __future__ import annotations
@@ -41,7 +48,18 @@ class Policy(Protocol):
 
     def reset(self) -> None: ...
 
-    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray: ...
+    def act(self, obs) -> np.ndarray: ...
+
+
+def _dict_obs(obs, env):
+    """The dictionary observation: ``obs`` itself, or the bound env's."""
+    if isinstance(obs, Mapping):
+        return obs
+    if env is None:
+        raise ConfigError("a flat observation carries no absolute states; make the policy "
+                          "with Policy.for_env(env) (it then reads env.dict_observation()) or "
+                          "the env with observation='dict'")
+    return env.dict_observation()
 
 
 def observation_from_env(obs: Mapping[str, np.ndarray]) -> Observation:
@@ -77,7 +95,8 @@ class ControllerPolicy:
     """
 
     def __init__(self, scenario: Scenario, controller: str = "paper", *,
-                 control_period: float | None = None, action_scale: float | None = None):
+                 control_period: float | None = None, action_scale: float | None = None,
+                 env=None):
         if not isinstance(scenario, Scenario):
             raise ConfigError(f"scenario must be a Scenario, got {type(scenario).__name__}")
         self.scenario = scenario
@@ -89,6 +108,7 @@ class ControllerPolicy:
         if action_scale is not None and not (np.isfinite(action_scale) and action_scale > 0):
             raise ConfigError(f"action_scale must be positive or None, got {action_scale!r}")
         self.action_scale = action_scale
+        self.env = env
         make_controller(scenario, _placeholder_graph(scenario), controller)  # fail early
         self.reset()
 
@@ -98,7 +118,8 @@ class ControllerPolicy:
         period and action scaling."""
         base = env.unwrapped
         kwargs = {"control_period": base.control_period,
-                  "action_scale": base.action_bound if base.normalize_actions else None}
+                  "action_scale": base.action_bound if base.normalize_actions else None,
+                  "env": base}
         fixed = getattr(cls, "CONTROLLER", None)
         if fixed is None:
             return cls(base.scenario, controller or "paper", **kwargs)
@@ -113,7 +134,8 @@ class ControllerPolicy:
         self.signals: State = {}
         self._dstate: State | None = None
 
-    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+    def act(self, obs) -> np.ndarray:
+        obs = _dict_obs(obs, self.env)
         o = observation_from_env(obs)
         if self.controller is None:  # first observation of the episode
             from ftf_mj.envs.gym_env import graph_from_observation
@@ -140,13 +162,88 @@ def _placeholder_graph(scenario: Scenario):
     return build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
 
 
-class PaperPolicy(ControllerPolicy):
-    """Feng & Hu's distributed estimator + fault-tolerant Nussbaum law as a policy."""
+class PaperPolicy:
+    """Feng & Hu's law as the model-based reference: it runs compiled inside the physics of an
+    env made with ``controller="paper"`` (``env_kwargs``); ``act`` returns the zero action,
+    which that env ignores. Not a 100 Hz policy (the law is continuous-time)."""
+
+    CONTROLLER = "paper"
+    env_kwargs = {"controller": "paper"}
+
+    def __init__(self, env=None):
+        self.env = env
+        if env is not None and getattr(env.unwrapped, "controller", None) != "paper":
+            raise ConfigError("PaperPolicy needs an env made with controller='paper' (the "
+                              "law runs inside the physics): gym.make(env_id, "
+                              "controller='paper') or PaperPolicy.make_env(env_id)")
+        self._shape = None if env is None else env.action_space.shape
+
+    @classmethod
+    def for_env(cls, env) -> PaperPolicy:
+        return cls(env)
+
+    @classmethod
+    def make_env(cls, env_id: str, **kwargs):
+        """``gym.make(env_id, controller="paper", **kwargs)``."""
+        import gymnasium as gym
+
+        return gym.make(env_id, **{**cls.env_kwargs, **kwargs})
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs) -> np.ndarray:
+        if self._shape is None:
+            raise ConfigError("make PaperPolicy with PaperPolicy.for_env(env)")
+        return np.zeros(self._shape, dtype=np.float32)
+
+
+class SampledPaperPolicy(ControllerPolicy):
+    """The paper's law (the numpy reference) sampled once per control period: exact only
+    for fine periods (it needs dt <= 2e-4 on the arms); at the tasks' 10 ms it may diverge."""
 
     CONTROLLER = "paper"
 
     def __init__(self, scenario: Scenario, **kwargs):
         super().__init__(scenario, self.CONTROLLER, **kwargs)
+
+
+class ZeroPolicy:
+    """u = 0: the floor any controller must beat."""
+
+    def __init__(self, env):
+        self._shape = env.action_space.shape
+
+    @classmethod
+    def for_env(cls, env) -> ZeroPolicy:
+        return cls(env)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs) -> np.ndarray:
+        return np.zeros(self._shape, dtype=np.float32)
+
+
+class RandomPolicy:
+    """Uniform in the action Box, from its own generator (``seed``; reseeded by
+    ``reset(seed)``)."""
+
+    def __init__(self, env, seed: int | None = 0):
+        self.space = env.action_space
+        self.seed = seed
+        self.reset(seed)
+
+    @classmethod
+    def for_env(cls, env, seed: int | None = 0) -> RandomPolicy:
+        return cls(env, seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(self.seed if seed is None else seed)
+
+    def act(self, obs) -> np.ndarray:
+        lo, hi = self.space.low, self.space.high
+        return self.rng.uniform(lo, hi).astype(self.space.dtype)
 
 
 class PDPolicy(ControllerPolicy):
@@ -168,4 +265,4 @@ class ConsensusPolicy(ControllerPolicy):
 
 
 __all__ = ["ConsensusPolicy", "ControllerPolicy", "PDPolicy", "PaperPolicy", "Policy",
-           "observation_from_env"]
+           "RandomPolicy", "SampledPaperPolicy", "ZeroPolicy", "observation_from_env"]

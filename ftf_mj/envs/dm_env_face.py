@@ -1,8 +1,9 @@
 """dm_env face: a scenario as a ``dm_env.Environment``, on the Gymnasium env's core.
 
 ``dm_environment("agents", seed=0, **kwargs)`` (kwargs as ``FormationTrackingEnv``). The
-observation is the Gymnasium env's dictionary (``observation_spec()`` mirrors its ``Box`` es
-as ``specs.Array``), the action spec is a ``BoundedArray`` (N, 2) float32 of the same bounds,
+observation is the Gymnasium env's (``observation_spec()`` mirrors its flat ``Box`` as a
+``specs.BoundedArray``, or the ``Box`` es of ``observation="dict"`` as ``specs.Array``),
+the action spec is a ``BoundedArray`` (N, 2) float32 of the same bounds,
 the reward is the same float64 scalar. Episode ends map as dm_env prescribes: divergence
 (``terminated``) -> ``termination`` with discount 0, the time limit (``truncated``) ->
 ``truncation`` with discount 1. ``step`` on a fresh environment or after a LAST step starts a
@@ -27,9 +28,14 @@ class FtfDmEnv(dm_env.Environment):
         self._seed = seed
         self._seeded = False
         self._reset_next = True
-        self._observation_spec = {
-            key: specs.Array(space.shape, space.dtype, name=key)
-            for key, space in self.env.observation_space.spaces.items()}
+        space = self.env.observation_space
+        if hasattr(space, "spaces"):
+            self._observation_spec = {
+                key: specs.Array(sub.shape, sub.dtype, name=key)
+                for key, sub in space.spaces.items()}
+        else:
+            self._observation_spec = specs.BoundedArray(space.shape, space.dtype, space.low,
+                                                        space.high, name="observation")
         box = self.env.action_space
         self._action_spec = specs.BoundedArray(box.shape, box.dtype, box.low, box.high,
                                                name="u")

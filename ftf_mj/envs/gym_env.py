@@ -1,16 +1,32 @@
-"""Gymnasium environments on the one simulation core: ``ftf_mj/Formation-v0`` and
-``ftf_mj/Manipulators-v0`` (Sections V-A and V-B of the paper as a control benchmark).
+"""Gymnasium tasks on the one simulation core (Sections V-A and V-B of the paper as a benchmark).
 
-The environment is a thin face on ``ftf_mj.sim.loop.Simulation``: ``step`` calls
-``Simulation.step(u)`` ``frame_skip`` times (faults, plant terms, leader / desired trajectory
-and divergence checks all run there) and turns ``Simulation.observe()`` into the observation
-dictionary below. Nothing here re-implements the step.
+The environment is a thin face on ``ftf_mj.sim.loop.Simulation``: ``step`` holds the designed
+input for ``frame_skip`` physics steps (``Simulation.step``; faults, plant terms, leader and the
+divergence checks all run there), or, with ``controller="paper"``, lets the paper's law run
+compiled inside MuJoCo for those steps (``Simulation.advance``). Nothing here re-implements
+the dynamics.
 
-Information pattern (Assumption 3 and Problem 1 of the paper): row ``i`` of every per-agent
-field of the observation is what follower ``i + 1`` may use in a distributed law: its own
-measurements, the leader's state only where it is pinned (a_i0 > 0), its in-neighbours'
-broadcast positions and velocities (zero where a_ij = 0), and its own row of the graph.
-``agent_view(obs, i)`` cuts that row out; the PettingZoo face gives each agent exactly that.
+Registered ids (``import ftf_mj``; ``ftf_mj.ENV_IDS``), all at dt = 1e-3 s and a 10 ms control
+period (``frame_skip = 10``):
+
+==================================  =============================================================
+ftf_mj/Formation-v1                 point masses, the paper's faults, 500 steps (5 s)
+ftf_mj/FormationNoFaults-v1         ... no faults, g_i = 1 (the nominal plant)
+ftf_mj/FormationRandomFaults-v1     ... coefficients and a step fault drawn from the seed
+ftf_mj/FormationRandomGraph-v1      ... a random leader-rooted digraph drawn from the seed
+ftf_mj/Manipulators-v1              two-link arms, the paper's faults, 300 steps (3 s)
+ftf_mj/ManipulatorsNoFaults-v1      ... no faults
+ftf_mj/ManipulatorsRandomFaults-v1  ... random faults
+ftf_mj/ManipulatorsRandomGraph-v1   ... random graph
+ftf_mj/Formation-v0                 legacy (see Version History of ``FormationTrackingEnv``)
+ftf_mj/Manipulators-v0              legacy
+==================================  =============================================================
+
+Information pattern (Assumption 3 and Problem 1 of the paper): what follower ``i + 1`` may use
+in a distributed law is its own measurements, the leader's state only where it is pinned
+(a_i0 > 0), its in-neighbours' broadcasts (zero where a_ij = 0) and its own row of the graph.
+Row ``i`` of the flat observation (``obs.reshape(N, F)[i]``) and of every per-agent field of
+the dictionary observation is exactly that; the PettingZoo face gives each agent its row.
 """
 
 from __future__ import annotations
@@ -25,22 +41,34 @@ from typing import Any, ClassVar
 if sys.platform.startswith("linux"):  # headless rendering (platform notes section 7)
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-import gymnasium as gym 
-import mujoco 
-import numpy as np 
-from gymnasium import spaces 
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
 
-from ftf_mj.config import Scenario, override 
-from ftf_mj.errors import ConfigError, Divergence 
-from ftf_mj.faults import FaultSpec 
-from ftf_mj.graph import CommGraph 
-from ftf_mj.scenarios import get_scenario 
-from ftf_mj.sim.loop import Simulation 
+from ftf_mj.config import Scenario, override
+from ftf_mj.errors import ConfigError, Divergence
+from ftf_mj.faults import FaultSpec
+from ftf_mj.graph import CommGraph, build_graph
+from ftf_mj.scenarios import get_scenario
+from ftf_mj.sim.loop import Simulation
 
 #: Bound |u_ij| <= ACTION_BOUND[kind] of the action Box (N for point masses, N m for arms).
 #: The paper's Nussbaum law commands thousands of units in its transients because |g_i| can be
 #: as small as 0.02 (p_i = 0.1, cos t + 1.2 = 0.2), so the bounds leave it room.
 ACTION_BOUND = {"agents": 1000.0, "manipulators": 5000.0}
+#: Task defaults of the v1 ids per kind: episode length (s), tracking scale s of the reward
+#: (m, task-space units for arms) and the success tolerance on the final-window RMS error.
+TASK_DEFAULTS = {
+    "agents": {"duration": 5.0, "tracking_scale": 1.0, "success_tolerance": 0.25},
+    "manipulators": {"duration": 3.0, "tracking_scale": 0.1, "success_tolerance": 0.05},
+}
+PHYSICS_DT = 1e-3  # s, the v1 physics step
+FRAME_SKIP = 10  # physics steps per env step: a 10 ms control period
+OBS_BOUND = 100.0  # flat observations are clipped to [-OBS_BOUND, OBS_BOUND]
+#: Final window of the episode metrics: the last min(METRIC_WINDOW[kind], T / 2) seconds
+#: (``ftf_mj.sim.metrics`` takes 5 s / 10 s of a 30 s run; a short episode its second half).
+METRIC_WINDOW = {"agents": 5.0, "manipulators": 10.0}
 #: What ``randomize`` may draw (``True`` = all of them).
 RANDOMIZE_PARTS = ("initial", "faults", "graph")
 #: Ranges of the randomised draws (uniform unless stated).
@@ -53,6 +81,10 @@ FAULT_GAIN_RANGE = (0.2, 1.0)  # extra step fault: phi multiplier on one followe
 FAULT_BIAS = 2.0  # extra step fault: psi offset in [-FAULT_BIAS, FAULT_BIAS] (input units)
 MAX_EXTRA_EDGES = 3  # random graph: 0..3 extra follower -> follower edges
 RESET_OPTIONS = ("randomize", "qpos", "qvel")
+OBSERVATIONS = ("flat", "dict")
+REWARDS = ("bounded", "cost")
+FAULT_MODES = ("paper", "off")
+CONTROLLERS = (None, "paper")
 
 
 def _as_parts(value: Any, name: str) -> tuple[str, ...]:
@@ -91,6 +123,9 @@ def resolve_env_scenario(scenario: str | Scenario, overrides: Mapping[str, Any] 
     for key, _ in pending:
         if not isinstance(key, str):
             raise ConfigError(f"override keys must be dotted strings, got {key!r}")
+    # dt first: the duration check (dt <= duration) then holds for short episodes
+    if dt is not None:
+        sc = override(sc, "sim.dt", float(dt))
     # Fields validated together (graph.preset="custom" needs graph.edges) may be given in any
     # order: a key that fails is retried after the others; the last error is the one raised.
     while pending:
@@ -104,16 +139,21 @@ def resolve_env_scenario(scenario: str | Scenario, overrides: Mapping[str, Any] 
         if len(failed) == len(pending):
             raise error from None
         pending = failed
-    if dt is not None:
-        sc = override(sc, "sim.dt", float(dt))
     if duration is not None:
         sc = override(sc, "sim.duration", float(duration))
     return sc
 
 
+def faults_off(sc: Scenario) -> Scenario:
+    """The scenario with healthy actuators: g_i = 1, phi = 1, psi = 0 (the nominal plant)."""
+    coefficient = dataclasses.replace(sc.faults.coefficient, kind="none")
+    return dataclasses.replace(sc, faults=dataclasses.replace(
+        sc.faults, enabled=False, coefficient=coefficient))
+
+
 def agent_view(obs: Mapping[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
-    """What follower ``i + 1`` (0-based row ``i``) sees: its rows of the per-agent fields, plus
-    the shared clock. The result matches ``FtfParallelEnv.observation_space(agent)``."""
+    """What follower ``i + 1`` (0-based row ``i``) sees in a dictionary observation: its rows
+    of the per-agent fields, plus the shared clock (``FtfParallelEnv.observation_space``)."""
     out = {}
     for key, value in obs.items():
         if key == "time":
@@ -136,12 +176,27 @@ def graph_from_observation(obs: Mapping[str, np.ndarray]) -> CommGraph:
     return CommGraph.from_edges(edges, n)
 
 
-class FormationTrackingEnv(gym.Env):
-    """Fault-tolerant distributed formation tracking (Feng & Hu) as a Gymnasium environment.
+def feature_names(kind: str, n: int) -> list[str]:
+    """Names of the F columns of one agent's row of the flat observation."""
+    names = ["est_err_x", "est_err_y", "est_err_vx", "est_err_vy",
+             "leader_err_x", "leader_err_y", "leader_err_vx", "leader_err_vy", "pinning"]
+    for s in range(n - 1):
+        names += [f"nb{s}_rel_x", f"nb{s}_rel_y", f"nb{s}_rel_vx", f"nb{s}_rel_vy"]
+    names += [f"nb{s}_weight" for s in range(n - 1)]
+    names += ["vel_x", "vel_y", "est_vx", "est_vy"]
+    if kind == "manipulators":
+        names += ["sin_q1", "sin_q2", "cos_q1", "cos_q2", "qdot1", "qdot2"]
+    names += ["phase"]
+    return names
 
-    Registered as ``ftf_mj/Formation-v0`` (``FormationEnv``, point masses) and
-    ``ftf_mj/Manipulators-v0`` (``ManipulatorsEnv``, two-link arms); this base class accepts a
-    scenario of either kind.
+
+class FormationTrackingEnv(gym.Env):
+    """Fault-tolerant distributed formation tracking (Feng & Hu) as a Gymnasium task.
+
+    Registered as ``ftf_mj/Formation-v1`` (``FormationEnv``, point masses) and
+    ``ftf_mj/Manipulators-v1`` (``ManipulatorsEnv``, two-link arms) with the variants
+    ``*NoFaults-v1``, ``*RandomFaults-v1``, ``*RandomGraph-v1`` (``ftf_mj.ENV_IDS``); this base
+    class accepts a scenario of either kind.
 
     ## Description
 
@@ -155,18 +210,42 @@ class FormationTrackingEnv(gym.Env):
 
     ## Action Space
 
-    ``Box(-b, b, (N, 2), float32)``: the designed inputs u_i of all followers *before* faults
-    (forces (N) on the x/y slides of a point mass, joint torques (N m) tau_1, tau_2 of an arm),
-    row i = follower i + 1. b = ``action_bound``. With ``normalize_actions=True`` the Box is
-    ``[-1, 1]`` and u = b * action. Actions outside the Box are clipped to it unless
-    ``clip_actions=False`` (then any finite action is applied as given; needed to run the
-    paper's unbounded Nussbaum law exactly). One env step applies u for ``frame_skip`` physics
-    steps (zero-order hold); one env step is one control period ``frame_skip * dt``.
+    ``Box(-1, 1, (N, 2), float32)``: the designed inputs u_i = b * action_i of all followers
+    *before* faults (forces (N) on the x/y slides of a point mass, joint torques (N m) of an
+    arm), row i = follower i + 1, b = ``action_bound``. With ``normalize_actions=False`` the
+    Box is ``[-b, b]`` and the action is u itself. Actions outside the Box are clipped to it
+    unless ``clip_actions=False``. One env step holds u for ``frame_skip`` physics steps
+    (zero-order hold): one control period ``frame_skip * dt`` = 10 ms by default.
+
+    With ``controller="paper"`` the paper's law (estimator + Nussbaum fault-tolerant controller)
+    runs compiled inside the physics at every integrator stage, the continuous-time closed loop
+    of the paper, and the action is **ignored**: the env is then the model-based reference,
+    not a 100 Hz policy (``ftf_mj.controllers.policies.PaperPolicy`` selects it).
 
     ## Observation Space
 
-    ``Dict`` of ``Box(-inf, inf)`` arrays of dtype ``observation_dtype`` (float32 by default).
-    Per-agent fields have a leading axis N; row i is follower i + 1's own information:
+    ``observation="flat"`` (default): ``Box(-100, 100, (N * F,), float32)``, N rows of F
+    features (``obs.reshape(N, F)``, names in ``env.feature_names``), each row only what
+    follower i may use, clipped to +-100. Formation coordinates z_i = y_i - Delta_i (agents)
+    or the tip x_i (arms); v_i its velocity; (zhat_i, vhat_i) the follower's own estimate of
+    the leader from the paper's distributed estimator (E0)-(Fb), run by the env on the
+    broadcasts (a communication layer, the same for every policy):
+
+    ======================  =====  ==============================================================
+    est_err                 4      (z_i - zhat_i, v_i - vhat_i): own error against own estimate
+    leader_err              4      (z_i - y_0, v_i - y_0') where pinned (a_i0 > 0), else 0
+    pinning                 1      a_i0
+    nb_rel                  4(N-1) per other follower j (in index order, j != i):
+                                   a_ij > 0 ? (z_i - z_j, v_i - v_j) : 0
+    nb_weight               N-1    a_ij of those slots
+    own                     4      (v_i, vhat_i)
+    joints                  6      arms only: sin q_i, cos q_i, q_i' (rad, rad/s)
+    phase                   1      t / episode length
+    ======================  =====  ==============================================================
+
+    F = 39 (agents) or 45 (arms) for N = 6. ``observation="dict"``: the full graph-shaped
+    ``Dict`` of ``Box(-inf, inf)`` arrays of dtype ``observation_dtype`` (row i = follower
+    i + 1's information):
 
     ======================  =========  ==========================================================
     time                    (1,)       simulated time t (s), the shared clock
@@ -187,110 +266,168 @@ class FormationTrackingEnv(gym.Env):
     ======================  =========  ==========================================================
 
     The true fault state, the true leader and the other agents' private data are never in the
-    observation (see ``info``).
+    observation (see ``info``). ``env.dict_observation()`` returns the dictionary in either mode
+    (the baselines' controllers read it; it carries the same distributed information).
 
     ## Reward
 
-    With e_i the tracking error (||y_i - y_0 - Delta_i|| for agents, ||x_i - x_d|| for arms),
-    ev_i the velocity error (||y_i' - y_0'||, ||x_i' - x_d'||) and u the designed input::
+    ``reward="bounded"`` (default), the same formula for every controller, with e_i the
+    tracking error (||y_i - y_0 - Delta_i|| for agents, ||x_i - x_d|| for arms) after the step,
+    s = ``tracking_scale``, u_i the designed input at the step's start (the held action, or the
+    native law's ctrl) and b = ``action_bound``::
 
-        reward = -(tracking_weight * mean_i e_i^2 + velocity_weight * mean_i ev_i^2
-                   + control_weight * mean_i ||u_i / action_bound||^2) * control_period
+        reward_tracking = -mean_i tanh(e_i^2 / s^2)                      in [-1, 0]
+        reward_effort   = -effort_weight * mean_i min(||u_i / b||^2 / 2, 1) in [-w, 0]
+        reward          = reward_tracking + reward_effort               in [-(1 + w), 0]
 
-    evaluated after the step, so the return approximates minus the time integral of the cost
-    and does not depend on the control period. A divergence ends the episode with reward
-    ``-divergence_penalty``. ``info`` holds ``reward_tracking``, ``reward_velocity``,
-    ``reward_control`` (the three signed terms), ``tracking_error`` and ``velocity_error``
-    (N,), the true fault state per actuator ``fault_gain`` = g phi, ``fault_bias`` = g psi,
-    ``fault_sign`` = sign(g phi) (each (N, 2), from ``StepFrame``), the true ``leader``
-    (2, 2) and ``time``.
+    A divergence ends the episode and that step is charged the worst per-step reward
+    -(1 + effort_weight) for itself and every remaining step of the episode, so diverging never
+    pays better than tracking badly. ``reward="cost"`` is the v0 reward (see Version History).
+    ``info`` holds ``reward_tracking``, ``reward_effort``, ``tracking_error`` and
+    ``velocity_error`` (N,), ``u`` (N, 2), the true fault state per actuator ``fault_gain`` =
+    g phi, ``fault_bias`` = g psi, ``fault_sign`` (each (N, 2)), the true ``leader`` (2, 2)
+    and ``time``. At the episode's end ``info["metrics"]`` holds ``return``, ``steps``,
+    ``diverged``, ``rms_tracking_error`` (max over followers of the RMS error over the final
+    window, the last min(5 s | 10 s, T/2) as ``ftf_mj.sim.metrics``), ``mean_rms_tracking_error``,
+    ``settling_time`` (first time after which every error stays below the success tolerance,
+    ``ftf_mj.sim.metrics.settling_time``; None if never), ``effort`` (mean ||u_i / b||^2),
+    ``max_abs_input`` and ``success`` (no divergence and rms_tracking_error <
+    ``success_tolerance``).
 
     ## Starting State
 
-    The scenario's initial state (``initial.*``) at t = 0 with the nominal model. Reset options
-    (``env.reset(seed=..., options={...})``): ``qpos``/``qvel`` (N, 2) start from the given joint
-    state; ``randomize`` (as the constructor argument) draws, from ``self.np_random``:
-    ``initial`` = uniform noise on the initial state (agents +-0.5 m, +-0.2 m/s; arms +-0.15 rad,
-    +-0.1 rad/s, non-singular), ``faults`` = random coefficients |p_i| in [0.1, 0.6] with random
-    sign plus a step fault on one random follower (onset uniform in the episode, phi multiplier
-    in [0.2, 1], psi offset in [-2, 2]), ``graph`` = a random spanning tree rooted at the leader
-    plus 0..3 extra edges. The same seed gives the same episode exactly.
+    The scenario's initial state (``initial.*``) at t = 0 with the nominal model, plus
+    (``randomize`` containing "initial", the v1 default) uniform noise drawn from the reset
+    seed: agents +-0.5 m, +-0.2 m/s; arms +-0.15 rad, +-0.1 rad/s (non-singular). "faults" draws
+    coefficients |p_i| in [0.1, 0.6] with random sign plus a step fault on one random follower
+    (onset uniform in the episode, phi multiplier in [0.2, 1], psi offset in [-2, 2]); "graph" a
+    random spanning tree rooted at the leader plus 0..3 extra edges. The same seed gives the
+    same episode exactly; different seeds different ones. Reset options: ``qpos``/``qvel``
+    (N, 2) start from the given joint state; ``randomize`` overrides the constructor's.
 
     ## Episode End
 
-    ``terminated`` when the simulation diverges (``ftf_mj.errors.Divergence`` from
-    ``Simulation.step``: non-finite state, |u| beyond MuJoCo's limit, a MuJoCo bad-state
-    warning); ``info["divergence"]`` then names cause, t, agent and quantity, and the
-    observation is the last finite one. ``truncated`` after ``duration`` simulated seconds.
+    ``terminated`` when the simulation diverges (``ftf_mj.errors.Divergence``: non-finite
+    state, |u| beyond MuJoCo's limit, a MuJoCo bad-state warning, the native law's status);
+    ``info["divergence"]`` names cause, t, agent and quantity, and the observation is the last
+    finite one. ``truncated`` after ``duration`` s (``episode_steps`` env steps; the registered
+    ``max_episode_steps`` is the same number). ``step`` after the end, before the first
+    ``reset`` or after ``close`` raises ``RuntimeError``.
 
     ## Arguments
 
-    ``gym.make("ftf_mj/Formation-v0", **kwargs)``; all but ``scenario`` are keyword-only:
+    ``gym.make("ftf_mj/Formation-v1", **kwargs)``; all but ``scenario`` are keyword-only:
 
     ======================  ===================  ================================================
     scenario                "agents" /           scenario preset name (``ftf_mj.scenarios``),
                             "manipulators"       e.g. "agents-paper"; must match the env's kind
     overrides               None                 dict of dotted scenario keys, validated, e.g.
-                                                 {"gains.k2": 40, "faults.enabled": False}
-    duration                None                 episode length in simulated s (None: the
-                                                 scenario's sim.duration)
-    dt                      None                 physics step in s (None: the scenario's sim.dt)
-    frame_skip              1                    physics steps per env step; 1 = the paper's
-                                                 setting (control period = physics step)
-    tracking_weight         1.0                  weight of mean e_i^2
-    velocity_weight         0.1                  weight of mean ev_i^2
-    control_weight          0.01                 weight of mean ||u_i / action_bound||^2
-    divergence_penalty      100.0                reward of a step that diverges is minus this
-    action_bound            None                 b of the action Box (None: 1000.0 for agents,
-                                                 5000.0 for arms, ``ACTION_BOUND``)
-    normalize_actions       False                action in [-1, 1], u = action_bound * action
-    clip_actions            True                 clip actions to the Box before applying them
-    observation_dtype       "float32"            "float32" or "float64" (exact reproduction of
-                                                 ``rollout`` by a policy needs float64)
-    randomize               False                True, False or a list of "initial", "faults",
-                                                 "graph" drawn at every reset
-    render_mode             None                 None or "rgb_array" (mujoco.Renderer, headless)
-    camera                  "overview"           camera name ("overview"; agents also "follow")
-    width                   320                  rendered image width in pixels (<= 640)
-    height                  240                  rendered image height in pixels (<= 480)
+                                                 {"gains.k2": 40}
+    duration                None                 episode length in s (None: 5.0 for agents,
+                                                 3.0 for arms, ``TASK_DEFAULTS``)
+    dt                      0.001                physics step in s (None: the scenario's)
+    frame_skip              10                   physics steps per env step
+    faults                  "paper"              "paper": the scenario's faults; "off": g = 1
+    randomize               ("initial",)         parts drawn from the reset seed
+                                                 (``RANDOMIZE_PARTS``), True = all, False none
+    controller              None                 "paper": the paper's law runs natively inside
+                                                 the physics and actions are ignored
+    observation             "flat"               "flat" (Box) or "dict" (graph-shaped Dict)
+    reward                  "bounded"            "bounded" (above) or "cost" (v0's)
+    tracking_scale          None                 s of the tracking term (None: 1.0 for agents,
+                                                 0.1 for arms)
+    effort_weight           0.1                  w of the effort term
+    success_tolerance       None                 RMS error for success (None: 0.25 agents,
+                                                 0.05 arms)
+    tracking_weight         1.0                  reward="cost": weight of mean e_i^2
+    velocity_weight         0.1                  reward="cost": weight of mean ev_i^2
+    control_weight          0.01                 reward="cost": weight of mean ||u_i / b||^2
+    divergence_penalty      100.0                reward="cost": reward of a diverging step
+    action_bound            None                 b (None: 1000.0 for agents, 5000.0 for arms,
+                                                 ``ACTION_BOUND``)
+    normalize_actions       True                 action Box [-1, 1] (u = b * action)
+    clip_actions            True                 clip actions to the Box
+    observation_dtype       "float32"            dtype of the dict observation ("float64")
+    render_mode             None                 None or "rgb_array" ("human" would abort
+                                                 headless runs)
+    camera                  None                 None: a camera that frames the team;
+                                                 "overview"/"follow" (agents): the scene's
+    width                   320                  rgb_array width, 1..1920 (1280 for 720p)
+    height                  240                  rgb_array height, 1..1080 (720 for 720p)
     ======================  ===================  ================================================
-
-    A coarser, faster setting for learning: ``dt=1e-3, frame_skip=10`` (100 Hz control).
 
     ## Version History
 
-    * v0: initial version (issue #5).
+    * v1: dt = 1e-3 s, 10 ms control period (frame_skip 10), episodes of 500 (agents) / 300
+      (arms) steps with ``max_episode_steps`` in the spec, actions normalised to [-1, 1],
+      initial conditions drawn from the reset seed, the bounded reward with the divergence
+      charge and the episode metrics, flat per-agent Box observations with the env-side
+      distributed estimator, variants NoFaults / RandomFaults / RandomGraph, the native
+      ``controller="paper"`` option, pickling, a framing camera and per-agent colours.
+    * v0: kept as registered (``FormationEnvV0`` / ``ManipulatorsEnvV0``): the scenario's dt,
+      frame_skip 1, the scenario's 30 s duration, no max_episode_steps, unnormalised actions,
+      no randomisation, the dictionary observation and the "cost" reward
+      -(tracking_weight mean e_i^2 + velocity_weight mean ev_i^2 + control_weight mean
+      ||u_i/b||^2) * control_period with -divergence_penalty on a diverging step. Changed in
+      v0 too: ``step`` after the end raises.
     """
 
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 100}
     KIND: str | None = None
     DEFAULT_SCENARIO: str | None = None
 
     def __init__(self, scenario: str | Scenario | None = None, *,
                  overrides: Mapping[str, Any] | None = None, duration: float | None = None,
-                 dt: float | None = None, frame_skip: int = 1, tracking_weight: float = 1.0,
+                 dt: float | None = 0.001, frame_skip: int = 10, faults: str = "paper",
+                 randomize: bool | Sequence[str] = ("initial",), controller: str | None = None,
+                 observation: str = "flat", reward: str = "bounded",
+                 tracking_scale: float | None = None, effort_weight: float = 0.1,
+                 success_tolerance: float | None = None, tracking_weight: float = 1.0,
                  velocity_weight: float = 0.1, control_weight: float = 0.01,
                  divergence_penalty: float = 100.0, action_bound: float | None = None,
-                 normalize_actions: bool = False, clip_actions: bool = True,
-                 observation_dtype: str = "float32", randomize: bool | Sequence[str] = False,
-                 render_mode: str | None = None, camera: str = "overview", width: int = 320,
-                 height: int = 240):
+                 normalize_actions: bool = True, clip_actions: bool = True,
+                 observation_dtype: str = "float32", render_mode: str | None = None,
+                 camera: str | None = None, width: int = 320, height: int = 240):
+        self._init_args = (scenario, {k: v for k, v in locals().items()
+                                      if k not in ("self", "scenario", "__class__")})
         scenario = self.DEFAULT_SCENARIO if scenario is None else scenario
         if scenario is None:
             raise ConfigError("scenario is required (a preset name such as 'agents')")
         sc = resolve_env_scenario(scenario, overrides, duration, dt)
+        if duration is None and not self._legacy_duration() \
+                and "sim.duration" not in (overrides or {}):
+            sc = override(sc, "sim.duration", TASK_DEFAULTS[sc.kind]["duration"])
         if self.KIND is not None and sc.kind != self.KIND:
             raise ConfigError(f"scenario {sc.name!r} is of kind {sc.kind!r}, but "
                               f"{type(self).__name__} needs kind {self.KIND!r}")
         if not isinstance(frame_skip, (int, np.integer)) or isinstance(frame_skip, bool) \
                 or frame_skip < 1:
             raise ConfigError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+        if faults not in FAULT_MODES:
+            raise ConfigError(f"faults must be one of {', '.join(FAULT_MODES)} (random faults: "
+                              f"randomize=['initial', 'faults']), got {faults!r}")
+        if controller not in CONTROLLERS:
+            raise ConfigError(f"controller must be None or 'paper' (the only law compiled "
+                              f"into the physics; PD and consensus act through "
+                              f"ftf_mj.controllers.policies at the control period), got "
+                              f"{controller!r}")
+        if observation not in OBSERVATIONS:
+            raise ConfigError(f"observation must be 'flat' or 'dict', got {observation!r}")
+        if reward not in REWARDS:
+            raise ConfigError(f"reward must be 'bounded' or 'cost', got {reward!r}")
         for name, value in (("tracking_weight", tracking_weight),
                             ("velocity_weight", velocity_weight),
                             ("control_weight", control_weight),
-                            ("divergence_penalty", divergence_penalty)):
+                            ("divergence_penalty", divergence_penalty),
+                            ("effort_weight", effort_weight)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+        for name, value in (("tracking_scale", tracking_scale),
+                            ("success_tolerance", success_tolerance)):
+            if value is not None and not (isinstance(value, (int, float))
+                                          and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be a finite positive number or None, got "
+                                  f"{value!r}")
         bound = ACTION_BOUND[sc.kind] if action_bound is None else action_bound
         if not isinstance(bound, (int, float)) or not (math.isfinite(bound) and bound > 0):
             raise ConfigError(f"action_bound must be a finite positive number, got "
@@ -301,21 +438,32 @@ class FormationTrackingEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode must be None or one of "
                               f"{self.metadata['render_modes']}, got {render_mode!r}")
-        cameras = ("overview", "follow") if sc.kind == "agents" else ("overview",)
+        cameras = (None, "overview", "follow") if sc.kind == "agents" else (None, "overview")
         if camera not in cameras:
-            raise ConfigError(f"camera must be one of {', '.join(cameras)} for {sc.kind}, got "
-                              f"{camera!r}")
-        for name, value, limit in (("width", width, 640), ("height", height, 480)):
+            raise ConfigError(f"camera must be one of {', '.join(map(str, cameras))} for "
+                              f"{sc.kind}, got {camera!r}")
+        for name, value, limit in (("width", width, 1920), ("height", height, 1080)):
             if not isinstance(value, (int, np.integer)) or not 1 <= value <= limit:
                 raise ConfigError(f"{name} must be an integer in 1..{limit}, got {value!r}")
+        if faults == "off":
+            sc = faults_off(sc)
+        task = TASK_DEFAULTS[sc.kind]
         self.randomize = _as_parts(randomize, "randomize")
         self.scenario = sc  # the resolved scenario of the current episode
         self.base_scenario = sc  # before any per-episode randomisation
         self.kind = sc.kind
-        self.n_agents = sc.n_followers
+        self.n_agents = n = sc.n_followers
         self.frame_skip = int(frame_skip)
         self.control_period = sc.sim.dt * self.frame_skip
         self.episode_steps = max(1, round(sc.sim.duration / self.control_period))
+        self.faults = faults
+        self.controller = controller
+        self.observation_mode = observation
+        self.reward_mode = reward
+        self.tracking_scale = float(tracking_scale or task["tracking_scale"])
+        self.success_tolerance = float(success_tolerance or task["success_tolerance"])
+        self.effort_weight = float(effort_weight)
+        self.worst_reward = -(1.0 + self.effort_weight)
         self.weights = {"tracking": float(tracking_weight), "velocity": float(velocity_weight),
                         "control": float(control_weight)}
         self.divergence_penalty = float(divergence_penalty)
@@ -329,21 +477,61 @@ class FormationTrackingEnv(gym.Env):
         self.metadata = {**type(self).metadata,
                          "render_fps": round(min(1.0 / self.control_period, 1000.0))}
         self.possible_agent_names = [f"{'arm' if self.kind == 'manipulators' else 'agent'}_{i}"
-                                     for i in range(1, self.n_agents + 1)]
+                                     for i in range(1, n + 1)]
+        self.feature_names = feature_names(self.kind, n)
+        self.n_features = len(self.feature_names)
         self._renderer = None
-        self.simulation = Simulation(sc)
+        self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int)
+        self.simulation = self._make_simulation(sc)
         self._set_graph(self.simulation.graph)
-        n, f32 = self.n_agents, np.float32
         high = 1.0 if self.normalize_actions else self.action_bound
-        self.action_space = spaces.Box(-high, high, (n, 2), f32)
-        self.observation_space = spaces.Dict(
+        self.action_space = spaces.Box(-high, high, (n, 2), np.float32)
+        self.dict_space = spaces.Dict(
             {k: spaces.Box(-np.inf, np.inf, shape, self.dtype)
              for k, shape in self.observation_shapes().items()})
+        if observation == "flat":
+            self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n * self.n_features,),
+                                                np.float32)
+        else:
+            self.observation_space = self.dict_space
         self._steps = 0
-        self._last_obs: dict | None = None
+        self._phase = "new"  # new | running | ended | closed
+        self._last_obs = None
+        self._last_dict: dict | None = None
+        self._est_state: dict | None = None
+        self._log: dict = {}
 
-    # -- spaces -----------------------------------------------------------------------------
+    @classmethod
+    def _legacy_duration(cls) -> bool:
+        """v0: ``duration=None`` means the scenario's own sim.duration."""
+        return False
+
+    # -- construction -----------------------------------------------------------------------
+    def _make_simulation(self, sc: Scenario) -> Simulation:
+        graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
+        law = None
+        if self.controller is not None:
+            from ftf_mj.controllers import make_controller
+            from ftf_mj.sim.loop import native_law
+
+            law = make_controller(sc, graph, self.controller)
+            if not native_law(sc, law):
+                raise ConfigError(f"controller {self.controller!r} has no compiled kernel for "
+                                  f"{sc.name!r} with sim.law = {sc.sim.law!r}")
+        sim = Simulation(sc, graph, law=law)
+        from ftf_mj.envs.render import style_model
+
+        style_model(sim.model, sc)
+        self._estimator = self._make_estimator(sc, sim.graph)
+        return sim
+
+    def _make_estimator(self, sc: Scenario, graph: CommGraph):
+        from ftf_mj.controllers.estimator import LeaderEstimator
+
+        return LeaderEstimator(graph, sc.estimator, order=2, dim=2)
+
     def observation_shapes(self) -> dict[str, tuple[int, ...]]:
+        """Shapes of the dictionary observation's fields."""
         n = self.n_agents
         shapes = {"time": (1,), "position": (n, 2), "velocity": (n, 2)}
         if self.kind == "manipulators":
@@ -354,20 +542,32 @@ class FormationTrackingEnv(gym.Env):
             shapes["offset"] = (n, 2)
         return shapes
 
+    def _offsets(self, sc: Scenario) -> np.ndarray:
+        if self.kind == "agents":
+            return np.asarray(sc.plant.offsets, dtype=float)
+        return np.zeros((self.n_agents, 2))
+
     def _set_graph(self, graph: CommGraph) -> None:
         self.graph = graph
-        self._neighbours = (np.asarray(graph.adjacency) > 0)[:, :, None]  # (N, N, 1)
-        self._static = {"leader_mask": (np.asarray(graph.pinning) > 0).astype(self.dtype),
-                        "adjacency": np.asarray(graph.adjacency, dtype=self.dtype),
-                        "pinning": np.asarray(graph.pinning, dtype=self.dtype)}
+        adjacency = np.asarray(graph.adjacency, dtype=float)
+        pinning = np.asarray(graph.pinning, dtype=float)
+        self._adjacency = adjacency
+        self._pinning = pinning
+        self._pinned = pinning > 0
+        self._neighbours = (adjacency > 0)[:, :, None]  # (N, N, 1)
+        rows = np.arange(self.n_agents)[:, None]
+        self._slot_weight = adjacency[rows, self._others]  # (N, N-1)
+        self._slot_mask = (self._slot_weight > 0)[:, :, None]
+        self._offset_arr = self._offsets(self.scenario)
+        self._static = {"leader_mask": self._pinned.astype(self.dtype),
+                        "adjacency": adjacency.astype(self.dtype),
+                        "pinning": pinning.astype(self.dtype)}
         if self.kind == "agents":
-            self._static["offset"] = np.asarray(self.scenario.plant.offsets, dtype=self.dtype)
-        sim = self.simulation
-        self._act_ids = sim.index.actuator_ids  # (N, 2): (agent, input) -> actuator id
+            self._static["offset"] = self._offset_arr.astype(self.dtype)
+        self._act_ids = self.simulation.index.actuator_ids  # (N, 2): actuator ids
 
     # -- observation ------------------------------------------------------------------------
-    def _observation(self, o=None) -> dict[str, np.ndarray]:
-        o = self.simulation.observe() if o is None else o
+    def _dict_observation(self, o) -> dict[str, np.ndarray]:
         dt = self.dtype
         pos, vel = np.asarray(o.position), np.asarray(o.velocity)
         obs = {"time": np.array([o.t], dtype=dt), "position": pos.astype(dt),
@@ -382,17 +582,64 @@ class FormationTrackingEnv(gym.Env):
             obs[key] = value.copy()
         return obs
 
+    def _flat_rows(self, o) -> np.ndarray:
+        """(N, F) float64 feature rows (before clipping)."""
+        z = np.asarray(o.position) - self._offset_arr
+        v = np.asarray(o.velocity)
+        xhat = self._est_state["xhat"]
+        lead = np.asarray(o.leader)
+        est_err = np.concatenate([z - xhat[:, 0], v - xhat[:, 1]], axis=1)
+        lead_err = np.where(self._pinned[:, None],
+                            np.concatenate([z - lead[:, 0], v - lead[:, 1]], axis=1), 0.0)
+        zv = np.concatenate([z, v], axis=1)  # (N, 4)
+        rel = zv[:, None, :] - zv[self._others]  # (N, N-1, 4): i minus slot j
+        rel = np.where(self._slot_mask, rel, 0.0)
+        parts = [est_err, lead_err, self._pinning[:, None], rel.reshape(self.n_agents, -1),
+                 self._slot_weight, v, xhat[:, 1]]
+        if self.kind == "manipulators":
+            q, qdot = np.asarray(o.q), np.asarray(o.qdot)
+            parts += [np.sin(q), np.cos(q), qdot]
+        parts.append(np.full((self.n_agents, 1), o.t / (self.episode_steps
+                                                        * self.control_period)))
+        return np.concatenate(parts, axis=1)
+
+    def _observe(self, o):
+        self._last_dict = self._dict_observation(o)
+        if self.observation_mode == "dict":
+            return self._last_dict
+        rows = self._flat_rows(o)
+        return np.clip(rows, -OBS_BOUND, OBS_BOUND).astype(np.float32).ravel()
+
+    def dict_observation(self) -> dict[str, np.ndarray]:
+        """The dictionary observation of the current time (whatever ``observation`` is)."""
+        if self._last_dict is None:
+            raise RuntimeError("call reset() first")
+        return {k: v.copy() for k, v in self._last_dict.items()}
+
+    def agent_rows(self, obs: np.ndarray) -> np.ndarray:
+        """A flat observation as its (N, F) per-agent rows."""
+        return np.asarray(obs).reshape(self.n_agents, self.n_features)
+
     def _errors(self, o) -> tuple[np.ndarray, np.ndarray]:
         """(N,) true tracking and velocity errors against the leader / x_d (privileged)."""
         leader = self.simulation.leader_state()
-        pos = np.asarray(o.position) - leader[0]
-        if self.kind == "agents":
-            pos = pos - np.asarray(self.scenario.plant.offsets)
+        pos = np.asarray(o.position) - leader[0] - self._offset_arr
         vel = np.asarray(o.velocity) - leader[1]
         return np.linalg.norm(pos, axis=-1), np.linalg.norm(vel, axis=-1)
 
+    def _advance_estimator(self, leader: np.ndarray) -> None:
+        """Explicit Euler over the control period in ``frame_skip`` sub-steps of dt, the
+        broadcasts (the pinned leader rows) held at their step-start values."""
+        est, state, h = self._estimator, self._est_state, self.scenario.sim.dt
+        for _ in range(self.frame_skip):
+            d = est.derivative(state, leader)
+            state = {k: state[k] + h * d[k] for k in state}
+        self._est_state = state
+
     # -- Gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if self._phase == "closed":
+            raise RuntimeError(f"{type(self).__name__} is closed; make a new env")
         super().reset(seed=seed)
         options = {} if options is None else dict(options)
         unknown = sorted(set(options) - set(RESET_OPTIONS))
@@ -404,19 +651,40 @@ class FormationTrackingEnv(gym.Env):
         if sc != self.scenario or self.simulation.scenario != sc:
             self._close_renderer()
             self.scenario = sc
-            self.simulation = Simulation(sc)
+            self.simulation = self._make_simulation(sc)
             self._set_graph(self.simulation.graph)
         qpos, qvel = self._initial_state(parts, options)
-        self.simulation.reset(qpos, qvel)
+        sim = self.simulation
+        sim.reset(qpos, qvel)
+        if sim.law is not None:
+            self._reset_law_state()
         self._steps = 0
-        o = self.simulation.observe()
-        obs = self._observation(o)
+        self._phase = "running"
+        o = sim.observe()
+        z = np.asarray(o.position) - self._offset_arr
+        xhat0 = np.stack([z, np.asarray(o.velocity)], axis=-2)
+        self._est_state = self._estimator.initial_state(xhat0)
+        obs = self._observe(o)
         self._last_obs = obs
         e, ev = self._errors(o)
-        info = {"time": self.simulation.t, "tracking_error": e, "velocity_error": ev,
-                "leader": self.simulation.leader_state().copy(),
+        self._log = {"t": [sim.t], "e": [e], "effort": [], "umax": 0.0, "return": 0.0}
+        info = {"time": sim.t, "tracking_error": e, "velocity_error": ev,
+                "leader": sim.leader_state().copy(),
                 "graph_edges": np.array(self.graph.edges, dtype=float)}
         return obs, info
+
+    def _reset_law_state(self) -> None:
+        """The native law's state computed from the (possibly randomised) t = 0 observation,
+        as ``Simulation`` does for its keyframe."""
+        from ftf_mj.native import layout as L
+
+        sim = self.simulation
+        state = sim.law.initial_state(sim.observe())
+        block = L.pack_state(state, sim.native.domain)
+        size = sim.native.state_size
+        for i, adr in enumerate(sim.native.act_adr):
+            sim.data.act[adr:adr + size] = block[i]
+        mujoco.mj_forward(sim.model, sim.data)
 
     def _draw_scenario(self, parts: tuple[str, ...]) -> Scenario:
         sc = self.base_scenario
@@ -430,9 +698,13 @@ class FormationTrackingEnv(gym.Env):
                              start=float(rng.uniform(0.0, sc.sim.duration)),
                              gain=float(rng.uniform(*FAULT_GAIN_RANGE)),
                              bias=float(rng.uniform(-FAULT_BIAS, FAULT_BIAS)))
-            coefficient = dataclasses.replace(sc.faults.coefficient, p=tuple(p.tolist()))
+            coefficient = sc.faults.coefficient
+            if coefficient.kind == "none":  # faults="off": random constant coefficients
+                coefficient = dataclasses.replace(coefficient, kind="constant")
+            coefficient = dataclasses.replace(coefficient, p=tuple(p.tolist()))
             sc = dataclasses.replace(sc, faults=dataclasses.replace(
-                sc.faults, coefficient=coefficient, faults=tuple(sc.faults.faults) + (step,)))
+                sc.faults, enabled=True, coefficient=coefficient,
+                faults=tuple(sc.faults.faults) + (step,)))
         if "graph" in parts:
             extra = int(rng.integers(0, MAX_EXTRA_EDGES + 1))
             graph = dataclasses.replace(sc.graph, preset="random", extra_edges=extra)
@@ -484,60 +756,162 @@ class FormationTrackingEnv(gym.Env):
             u = u * self.action_bound
         return u
 
+    def _check_can_step(self) -> None:
+        if self._phase == "running":
+            return
+        name = type(self).__name__
+        if self._phase == "closed":
+            raise RuntimeError(f"{name}.step() after close(); make a new env")
+        if self._phase == "ended":
+            raise RuntimeError(f"{name}.step() after the episode ended (terminated or "
+                               f"truncated); call reset() first")
+        raise RuntimeError(f"{name}.step() before reset(); call reset() first")
+
     def step(self, action):
-        u = self.input_from_action(action)
+        self._check_can_step()
         sim = self.simulation
+        native = sim.law is not None
+        u = None if native else self.input_from_action(action)
+        o0 = sim.observe()
         divergence = None
         frame = None
         try:
-            frame = sim.step(u, nstep=self.frame_skip)
+            if native:
+                frame = sim.frame()  # the law's ctrl at the step's start (after mj_forward)
+                u = np.asarray(frame.ctrl)[self._act_ids]
+                sim.advance(self.frame_skip)
+            else:
+                frame = sim.step(u, nstep=self.frame_skip)
         except Divergence as exc:
             divergence = {"cause": exc.cause, "t": exc.t if exc.t is not None else sim.t,
                           "agent": exc.agent, "quantity": exc.quantity}
         self._steps += 1
         truncated = self._steps >= self.episode_steps
         info: dict[str, Any] = {"time": sim.t, "leader": sim.leader_state().copy()}
+        effort = np.minimum(np.sum((np.asarray(u) / self.action_bound) ** 2, axis=-1) / 2, 1.0)
         if divergence is not None:
-            obs = self._observation()
-            if not all(np.all(np.isfinite(v)) for v in obs.values()):
-                obs = {k: v.copy() for k, v in self._last_obs.items()}
+            self._phase = "ended"
+            obs = self._last_obs
+            if self.observation_mode == "dict":
+                obs = {k: v.copy() for k, v in obs.items()}
+            else:
+                obs = obs.copy()
             info["divergence"] = divergence
-            info.update({"reward_tracking": 0.0, "reward_velocity": 0.0, "reward_control": 0.0,
-                         "reward_divergence": -self.divergence_penalty})
-            self._last_obs = obs
-            return obs, -self.divergence_penalty, True, bool(truncated), info
+            if self.reward_mode == "bounded":
+                remaining = self.episode_steps - self._steps + 1
+                reward = self.worst_reward * max(remaining, 1)
+                info.update({"reward_tracking": -1.0, "reward_effort": -self.effort_weight,
+                             "reward_divergence": reward - self.worst_reward})
+            else:
+                reward = -self.divergence_penalty
+                info.update({"reward_tracking": 0.0, "reward_velocity": 0.0,
+                             "reward_control": 0.0, "reward_divergence": reward})
+            self._log["return"] += reward
+            info["metrics"] = self._episode_metrics(divergence)
+            return obs, float(reward), True, bool(truncated), info
+        self._advance_estimator(np.asarray(o0.leader))
         o = sim.observe()
-        obs = self._observation(o)
+        obs = self._observe(o)
         self._last_obs = obs
         e, ev = self._errors(o)
-        w, h = self.weights, self.control_period
-        terms = {"reward_tracking": -w["tracking"] * float(np.mean(e ** 2)) * h,
-                 "reward_velocity": -w["velocity"] * float(np.mean(ev ** 2)) * h,
-                 "reward_control": -w["control"] * float(
-                     np.mean(np.sum((u / self.action_bound) ** 2, axis=-1))) * h}
+        if self.reward_mode == "bounded":
+            terms = {"reward_tracking": -float(np.mean(np.tanh((e / self.tracking_scale) ** 2))),
+                     "reward_effort": -self.effort_weight * float(np.mean(effort))}
+        else:
+            w, h = self.weights, self.control_period
+            terms = {"reward_tracking": -w["tracking"] * float(np.mean(e ** 2)) * h,
+                     "reward_velocity": -w["velocity"] * float(np.mean(ev ** 2)) * h,
+                     "reward_control": -w["control"] * float(
+                         np.mean(np.sum((u / self.action_bound) ** 2, axis=-1))) * h}
         reward = float(sum(terms.values()))
-        ids = self._act_ids
-        gain = np.asarray(frame.gain)[ids]
+        log = self._log
+        log["t"].append(sim.t)
+        log["e"].append(e)
+        log["effort"].append(float(np.mean(np.sum((u / self.action_bound) ** 2, axis=-1))))
+        log["umax"] = max(log["umax"], float(np.abs(u).max()))
+        log["return"] += reward
+        gain = np.asarray(frame.gain)[self._act_ids]
         info.update(terms)
-        info.update({"tracking_error": e, "velocity_error": ev, "fault_gain": gain,
-                     "fault_bias": np.asarray(frame.bias)[ids], "fault_sign": np.sign(gain)})
+        info.update({"tracking_error": e, "velocity_error": ev, "u": np.array(u, dtype=float),
+                     "fault_gain": gain, "fault_bias": np.asarray(frame.bias)[self._act_ids],
+                     "fault_sign": np.sign(gain)})
+        if truncated:
+            self._phase = "ended"
+            info["metrics"] = self._episode_metrics(None)
         return obs, reward, False, bool(truncated), info
+
+    def _episode_metrics(self, divergence: dict | None) -> dict:
+        """The episode's metrics, as ``ftf_mj.sim.metrics`` computes them for a run."""
+        from ftf_mj.sim.metrics import settling_time
+
+        log = self._log
+        t = np.asarray(log["t"], dtype=float)
+        e = np.asarray(log["e"], dtype=float)  # (K, N)
+        t_end = float(t[-1])
+        window = min(METRIC_WINDOW[self.kind], t_end / 2) if t_end > 0 else 0.0
+        last = t >= t_end - window
+        rms = np.sqrt(np.mean(e[last] ** 2, axis=0))
+        worst = float(rms.max())
+        settle = settling_time(t, e.max(axis=1), self.success_tolerance)
+        effort = float(np.mean(log["effort"])) if log["effort"] else 0.0
+        return {"return": float(log["return"]), "steps": self._steps,
+                "diverged": divergence is not None,
+                "diverged_at": None if divergence is None else float(divergence["t"]),
+                "rms_tracking_error": worst, "mean_rms_tracking_error": float(rms.mean()),
+                "settling_time": None if divergence is not None else settle,
+                "effort": effort, "max_abs_input": float(log["umax"]),
+                "window": [t_end - window, t_end],
+                "success": bool(divergence is None and worst < self.success_tolerance)}
+
+    # -- pickling ---------------------------------------------------------------------------
+    def __getstate__(self) -> dict:
+        """What rebuilds the env exactly: the constructor's arguments, the episode's scenario,
+        the random generator, MuJoCo's full integration state, the estimator and the logs
+        (the compiled model, its native callbacks and the renderer are rebuilt)."""
+        sim = self.simulation
+        spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+        physics = np.empty(mujoco.mj_stateSize(sim.model, spec))
+        mujoco.mj_getState(sim.model, sim.data, physics, spec)
+        copy = {"scenario": self.scenario, "physics": physics, "steps": self._steps,
+                "phase": self._phase, "last_obs": self._last_obs, "last_dict": self._last_dict,
+                "est_state": self._est_state, "log": self._log,
+                "np_random": self._np_random, "np_random_seed": self._np_random_seed,
+                "spec": self.spec, "render_mode": self.render_mode, "init": self._init_args}
+        return _deep(copy)
+
+    def __setstate__(self, state: dict) -> None:
+        scenario, kwargs = state["init"]
+        type(self).__init__(self, scenario, **kwargs)
+        if state["scenario"] != self.scenario:
+            self.scenario = state["scenario"]
+            self.simulation = self._make_simulation(self.scenario)
+            self._set_graph(self.simulation.graph)
+        sim = self.simulation
+        mujoco.mj_setState(sim.model, sim.data, state["physics"],
+                           int(mujoco.mjtState.mjSTATE_INTEGRATION))
+        mujoco.mj_forward(sim.model, sim.data)
+        self._steps = state["steps"]
+        self._phase = state["phase"]
+        self._last_obs = state["last_obs"]
+        self._last_dict = state["last_dict"]
+        self._est_state = state["est_state"]
+        self._log = state["log"]
+        self._np_random = state["np_random"]
+        self._np_random_seed = state["np_random_seed"]
+        self.spec = state["spec"]
 
     # -- rendering --------------------------------------------------------------------------
     def render(self):
         if self.render_mode != "rgb_array":
             return None
+        if self._phase == "closed":
+            raise RuntimeError(f"{type(self).__name__}.render() after close()")
         if self._renderer is None:
-            try:
-                self._renderer = mujoco.Renderer(self.simulation.model, self.height, self.width)
-            except Exception as exc:  # no GL platform: say how to get one
-                raise RuntimeError(
-                    f"could not create a MuJoCo renderer ({exc}); for headless rendering set "
-                    f"MUJOCO_GL=egl (or osmesa) before mujoco is first imported") from exc
-        r = self._renderer
-        r.update_scene(self.simulation.data, camera=self.camera)
-        r.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # 4x faster in software GL
-        return r.render()
+            from ftf_mj.envs.render import SceneRenderer
+
+            self._renderer = SceneRenderer(self.simulation, self.width, self.height,
+                                           camera=self.camera)
+        return self._renderer.render()
 
     def _close_renderer(self) -> None:
         if self._renderer is not None:
@@ -546,36 +920,70 @@ class FormationTrackingEnv(gym.Env):
 
     def close(self):
         self._close_renderer()
+        self._phase = "closed"
         super().close()
 
 
+def _deep(value):
+    import copy
+
+    return copy.deepcopy(value)
+
+
 class FormationEnv(FormationTrackingEnv):
-    """``ftf_mj/Formation-v0``: six point masses in a hexagon around the nonlinear leader
+    """``ftf_mj/Formation-v1``: six point masses in a hexagon around the nonlinear leader
     (Example A, scenario ``agents`` or ``agents-paper``). Documentation: ``FormationTrackingEnv``
-    (observation ``offset`` = Delta_i; no ``q``/``qdot``; cameras "overview", "follow")."""
+    (dict observation ``offset`` = Delta_i; no ``q``/``qdot``; cameras "overview", "follow")."""
 
     KIND = "agents"
     DEFAULT_SCENARIO = "agents"
 
 
 class ManipulatorsEnv(FormationTrackingEnv):
-    """``ftf_mj/Manipulators-v0``: six Table I two-link arms track the circle in task space
+    """``ftf_mj/Manipulators-v1``: six Table I two-link arms track the circle in task space
     (Example B, scenario ``manipulators`` or ``manipulators-paper``). Documentation:
-    ``FormationTrackingEnv`` (observation adds ``q``/``qdot``; actions are joint torques)."""
+    ``FormationTrackingEnv`` (adds joint features; actions are joint torques)."""
 
     KIND = "manipulators"
     DEFAULT_SCENARIO = "manipulators"
 
 
+#: The v0 defaults (``FormationTrackingEnv`` Version History).
+V0_DEFAULTS = {"dt": None, "frame_skip": 1, "randomize": False, "observation": "dict",
+               "reward": "cost", "normalize_actions": False, "camera": "overview"}
+
+
+class _V0:
+    """Mixin: the v0 defaults; ``duration=None`` is the scenario's own duration."""
+
+    def __init__(self, scenario=None, **kwargs):
+        merged = {**V0_DEFAULTS, **kwargs}
+        super().__init__(scenario, **merged)
+        self._init_args = (scenario, kwargs)
+
+    @classmethod
+    def _legacy_duration(cls) -> bool:
+        return True
+
+
+class FormationEnvV0(_V0, FormationEnv):
+    """``ftf_mj/Formation-v0`` (legacy defaults, see Version History)."""
+
+
+class ManipulatorsEnvV0(_V0, ManipulatorsEnv):
+    """``ftf_mj/Manipulators-v0`` (legacy defaults, see Version History)."""
+
+
 ENV_CLASSES = {"agents": FormationEnv, "manipulators": ManipulatorsEnv}
 
 
-def make_env(scenario: str = "agents", **kwargs) -> FormationTrackingEnv:
-    """The Gymnasium env for a scenario of either kind (without ``gym.make``'s wrappers)."""
+def make_env(scenario: str | Scenario = "agents", **kwargs) -> FormationTrackingEnv:
+    """The v1 Gymnasium env for a scenario of either kind (without ``gym.make``'s wrappers)."""
     kind = (get_scenario(scenario) if isinstance(scenario, str) else scenario).kind
     return ENV_CLASSES[kind](scenario, **kwargs)
 
 
-__all__ = ["ACTION_BOUND", "RANDOMIZE_PARTS", "FormationEnv", "FormationTrackingEnv",
-           "ManipulatorsEnv", "agent_view", "graph_from_observation", "make_env",
+__all__ = ["ACTION_BOUND", "OBS_BOUND", "RANDOMIZE_PARTS", "TASK_DEFAULTS", "FormationEnv",
+           "FormationEnvV0", "FormationTrackingEnv", "ManipulatorsEnv", "ManipulatorsEnvV0",
+           "agent_view", "faults_off", "feature_names", "graph_from_observation", "make_env",
            "resolve_env_scenario"]

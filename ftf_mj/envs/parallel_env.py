@@ -1,11 +1,16 @@
 """PettingZoo ParallelEnv face: one agent per follower, on the same core as the Gymnasium env.
 
-``parallel_env("manipulators", **kwargs)`` wraps the Gymnasium env of that scenario (every
-keyword argument of ``FormationTrackingEnv`` is accepted and validated there). Agents are
-``agent_1`` .. ``agent_N`` (point masses) or ``arm_1`` .. ``arm_N`` (arms), the paper's
-followers 1..N; all of them act at every step, and they share one team reward.
+``parallel_env("manipulators", **kwargs)`` wraps the v1 Gymnasium env of that scenario (every
+keyword argument of ``FormationTrackingEnv`` is accepted and validated there; ``max_cycles``
+sets the episode length in env steps, PettingZoo's convention). Agents are ``agent_1`` ..
+``agent_N`` (point masses) or ``arm_1`` .. ``arm_N`` (arms), the paper's followers 1..N; all
+of them act at every step, and they share one team reward. The modules
+``ftf_mj.envs.formation_v1`` and ``ftf_mj.envs.manipulators_v1`` follow PettingZoo's layout
+(``env()``, ``raw_env()``, ``parallel_env()``).
 
-Per agent (``observation_space(agent)``, a ``Dict`` of ``Box`` es of ``observation_dtype``):
+Per agent, with the default ``observation="flat"``: ``Box(-100, 100, (F,), float32)``, the
+agent's row of the Gymnasium env's flat observation (``FormationTrackingEnv``, Observation
+Space). With ``observation="dict"`` a ``Dict`` of ``Box`` es of ``observation_dtype``:
 ``time`` (1,), ``position``/``velocity`` (2,), arms also ``q``/``qdot`` (2,), ``leader``
 (2, 2) (zero unless pinned), ``leader_mask`` (1,), ``neighbour_position``/
 ``neighbour_velocity`` (N, 2) (row j = follower j + 1's broadcast if this agent hears it, else
@@ -20,6 +25,10 @@ fault state (gain, bias, sign of its two actuators) plus the team's reward terms
 
 Reset options are those of the Gymnasium env; unknown option keys are reported with a
 ``UserWarning`` and ignored (PettingZoo's ``parallel_api_test`` passes a dummy option).
+``render_mode="rgb_array"`` gives frames; ``"human"`` is accepted (PettingZoo's
+``render_test`` builds it) but not advertised in ``metadata``: it opens MuJoCo's viewer at
+the first ``render()``, which needs a display. ``step`` after the episode's end or after
+``close()`` raises ``RuntimeError``.
 """
 
 from __future__ import annotations
@@ -32,21 +41,40 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ftf_mj.envs.gym_env import RESET_OPTIONS, FormationTrackingEnv, agent_view, make_env
+from ftf_mj.envs.gym_env import OBS_BOUND, RESET_OPTIONS, FormationTrackingEnv, agent_view, make_env
 from ftf_mj.errors import ConfigError
 
-_TEAM_INFO = ("reward_tracking", "reward_velocity", "reward_control", "reward_divergence",
-              "divergence", "time")
+_TEAM_INFO = ("reward_tracking", "reward_effort", "reward_velocity", "reward_control",
+              "reward_divergence", "divergence", "time", "metrics")
 
 
 class FtfParallelEnv(ParallelEnv):
     """The followers of a scenario as PettingZoo parallel agents (see the module docstring)."""
 
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "name": "ftf_mj_v0", "is_parallelizable": True}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "name": "ftf_mj_v1",
+                                "is_parallelizable": True}
 
-    def __init__(self, scenario: str = "agents", **kwargs):
-        self.env: FormationTrackingEnv = make_env(scenario, **kwargs)
-        self.render_mode = self.env.render_mode
+    def __init__(self, scenario: str = "agents", *, max_cycles: int | None = None,
+                 render_mode: str | None = None, **kwargs):
+        if max_cycles is not None:
+            if not isinstance(max_cycles, int) or isinstance(max_cycles, bool) or max_cycles < 1:
+                raise ConfigError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
+            if "duration" in kwargs:
+                raise ConfigError("give either max_cycles= or duration=, not both")
+            dt = kwargs.get("dt", 0.001)
+            probe = make_env(scenario, **kwargs) if dt is None else None
+            period = probe.control_period if probe is not None else dt * kwargs.get(
+                "frame_skip", 10)
+            kwargs["duration"] = max_cycles * period
+        if render_mode not in (None, "rgb_array", "human"):
+            raise ConfigError(f"render_mode must be None, 'rgb_array' or 'human', got "
+                              f"{render_mode!r}")
+        self.env: FormationTrackingEnv = make_env(
+            scenario, render_mode="rgb_array" if render_mode else None, **kwargs)
+        self.render_mode = render_mode
+        self.max_cycles = self.env.episode_steps
+        self._viewer = None
+        self._flat = self.env.observation_mode == "flat"
         self.possible_agents = list(self.env.possible_agent_names)
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
@@ -69,8 +97,10 @@ class FtfParallelEnv(ParallelEnv):
 
     # PettingZoo needs the same space object per agent (parallel_api_test); one env, few agents
     @functools.lru_cache(maxsize=None)  # noqa: B019
-    def observation_space(self, agent: str) -> spaces.Dict:
+    def observation_space(self, agent: str) -> spaces.Space:
         self._check_agent(agent)
+        if self._flat:
+            return spaces.Box(-OBS_BOUND, OBS_BOUND, (self.env.n_features,), np.float32)
         return spaces.Dict({k: spaces.Box(-np.inf, np.inf, s, self._dtype)
                             for k, s in self._agent_shapes.items()})
 
@@ -83,7 +113,10 @@ class FtfParallelEnv(ParallelEnv):
         if agent not in self._index:
             raise ConfigError(f"unknown agent {agent!r}; agents: {', '.join(self.possible_agents)}")
 
-    def _split(self, obs: dict) -> dict[str, dict]:
+    def _split(self, obs) -> dict:
+        if self._flat:
+            rows = self.env.agent_rows(obs)
+            return {a: rows[i].copy() for a, i in self._index.items()}
         return {a: agent_view(obs, i) for a, i in self._index.items()}
 
     def _infos(self, info: dict) -> dict[str, dict]:
@@ -113,6 +146,8 @@ class FtfParallelEnv(ParallelEnv):
         return self._split(obs), self._infos(info)
 
     def step(self, actions: dict):
+        if not self.agents:
+            self.env._check_can_step()  # RuntimeError: before reset, after the end or close
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ConfigError(f"actions missing for agent(s) {', '.join(missing)}")
@@ -146,9 +181,20 @@ class FtfParallelEnv(ParallelEnv):
         return np.concatenate(parts).astype(np.float32)
 
     def render(self):
+        if self.render_mode == "human":
+            if self._viewer is None:
+                import mujoco.viewer
+
+                sim = self.env.simulation
+                self._viewer = mujoco.viewer.launch_passive(sim.model, sim.data)
+            self._viewer.sync()
+            return None
         return self.env.render()
 
     def close(self):
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
         self.env.close()
 
 
@@ -157,4 +203,11 @@ def parallel_env(scenario_name: str = "agents", **kwargs) -> FtfParallelEnv:
     return FtfParallelEnv(scenario_name, **kwargs)
 
 
-__all__ = ["FtfParallelEnv", "parallel_env"]
+def aec_env(scenario_name: str = "agents", **kwargs):
+    """The AEC form (``parallel_to_aec``, order enforced) of ``parallel_env``."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(FtfParallelEnv(scenario_name, **kwargs))
+
+
+__all__ = ["FtfParallelEnv", "aec_env", "parallel_env"]

@@ -1,0 +1,342 @@
+"""The leaderboard: every registered policy on every task (``ftf_mj.TASK_IDS``) over fixed seeds.
+
+``python -m ftf_mj.leaderboard`` (or ``main()``) writes ``docs/leaderboard.md`` (mean +- std
+of the return and of the task metrics, success rate) and ``docs/figures/leaderboard.png``.
+A policy enters with one registration call::
+
+    from ftf_mj.leaderboard import register_policy
+
+    @register_policy("mine", description="my controller")
+    def make_mine(env):                  # env: the task's env (gym.make'd, wrapped)
+        return MyPolicy(env)             # .reset() per episode, .act(obs) -> action
+
+``register_policy(name, factory, env_kwargs={...})`` makes the task's env with extra kwargs
+(the paper's law needs ``controller="paper"``). ``examples/custom_controller.py`` is a worked
+example. Each (task, policy, seed) episode runs ``gym.make(task, **env_kwargs)`` reset with
+``seed``; the random policy is seeded with the same seed. The metrics are the env's
+``info["metrics"]`` at the episode's end (``FormationTrackingEnv``, Reward section).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ftf_mj.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+SEEDS = (0, 1, 2, 3, 4)
+PPO_DIR = ROOT / "benchmarks" / "results" / "ppo"
+
+
+@dataclass
+class PolicyEntry:
+    name: str
+    factory: Callable  # (env) -> policy with reset() and act(obs)
+    env_kwargs: dict = field(default_factory=dict)
+    description: str = ""
+    tasks: tuple[str, ...] | None = None  # None: every task it can be built for
+
+
+POLICIES: dict[str, PolicyEntry] = {}
+
+
+def register_policy(name: str, factory: Callable | None = None, *, env_kwargs: dict | None = None,
+                    description: str = "", tasks: Sequence[str] | None = None):
+    """Register ``factory(env) -> policy`` under ``name`` (usable as a decorator). A factory
+    that raises ``LookupError`` for a task (e.g. no trained model) skips that task."""
+
+    def deco(fn: Callable) -> Callable:
+        POLICIES[name] = PolicyEntry(name, fn, dict(env_kwargs or {}), description,
+                                     None if tasks is None else tuple(tasks))
+        return fn
+
+    return deco(factory) if factory is not None else deco
+
+
+def _builtin() -> None:
+    from ftf_mj.controllers.policies import ControllerPolicy, PaperPolicy, RandomPolicy, ZeroPolicy
+
+    register_policy("zero", ZeroPolicy.for_env, description="u = 0")
+    register_policy("random", RandomPolicy.for_env,
+                    description="uniform in the action Box (seeded with the episode seed)")
+    register_policy("pd", lambda env: ControllerPolicy.for_env(env, "pd"),
+                    description="PD + distributed estimator, nominal control direction, 100 Hz")
+    register_policy("consensus", lambda env: ControllerPolicy.for_env(env, "consensus"),
+                    description="leader-following PD consensus, no estimator, 100 Hz")
+    register_policy("paper", PaperPolicy.for_env, env_kwargs=PaperPolicy.env_kwargs,
+                    description="Feng & Hu's law running natively inside the physics "
+                                "(model-based reference, continuous time)")
+    register_policy("ppo", ppo_policy,
+                    description="SB3 PPO, benchmarks/train_ppo.py (fixed budget and seed)")
+
+
+def ppo_model_path(task: str) -> Path:
+    return PPO_DIR / (task.replace("/", "_") + ".zip")
+
+
+def ppo_policy(env):
+    """The PPO policy trained by ``benchmarks/train_ppo.py`` for this task (LookupError when
+    there is none or stable-baselines3 is not installed)."""
+    task = env.spec.id if env.spec is not None else None
+    path = ppo_model_path(task or "")
+    if not path.exists():
+        raise LookupError(f"no trained PPO model at {path}")
+    try:
+        from stable_baselines3 import PPO
+    except ImportError as exc:
+        raise LookupError(f"stable-baselines3 is not installed ({exc})") from None
+    model = PPO.load(path, device="cpu")
+    stats = path.with_suffix(".norm.npz")
+    norm = np.load(stats) if stats.exists() else None
+
+    class _PPO:
+        def reset(self):
+            pass
+
+        def act(self, obs):
+            x = np.asarray(obs, dtype=np.float32)
+            if norm is not None:
+                x = np.clip((x - norm["mean"]) / np.sqrt(norm["var"] + 1e-8),
+                            -float(norm["clip"]), float(norm["clip"])).astype(np.float32)
+            action, _ = model.predict(x, deterministic=True)
+            return action
+
+    return _PPO()
+
+
+# -- evaluation -----------------------------------------------------------------------------------
+
+
+def run_episode(task: str, entry: PolicyEntry, seed: int, env_kwargs: dict | None = None) -> dict:
+    """One episode of ``entry`` on ``task`` from ``seed``: the env's end-of-episode metrics
+    plus ``wall_time`` and ``env_steps_per_s``."""
+    import gymnasium as gym
+
+    import ftf_mj  # noqa: F401  (registers the ids)
+
+    env = gym.make(task, **{**entry.env_kwargs, **(env_kwargs or {})})
+    try:
+        policy = entry.factory(env)
+        obs, _ = env.reset(seed=seed)
+        if hasattr(policy, "rng"):  # the random policy: seeded with the episode seed
+            policy.reset(seed)
+        else:
+            policy.reset()
+        start = time.perf_counter()
+        steps = 0
+        info: dict = {}
+        while True:
+            try:
+                action = policy.act(obs)
+            except Exception as exc:  # the policy itself failed (e.g. its law overflowed)
+                from ftf_mj.errors import Divergence
+
+                if not isinstance(exc, Divergence):
+                    raise
+                return _charged(env, steps, str(exc))
+            obs, _, terminated, truncated, info = env.step(action)
+            steps += 1
+            if terminated or truncated:
+                break
+        wall = time.perf_counter() - start
+    finally:
+        env.close()
+    metrics = dict(info.get("metrics", {}))
+    metrics["wall_time"] = wall
+    metrics["env_steps_per_s"] = steps / wall if wall > 0 else float("nan")
+    return metrics
+
+
+def _charged(env, steps: int, cause: str) -> dict:
+    """A policy that raised: charged like a divergence (every remaining step the worst)."""
+    base = env.unwrapped
+    ret = base._log.get("return", 0.0) + base.worst_reward * (base.episode_steps - steps)
+    return {"return": ret, "steps": steps, "diverged": True, "success": False,
+            "rms_tracking_error": float("nan"), "mean_rms_tracking_error": float("nan"),
+            "settling_time": None, "effort": float("nan"), "max_abs_input": float("nan"),
+            "cause": cause, "wall_time": 0.0, "env_steps_per_s": float("nan")}
+
+
+def evaluate(tasks: Sequence[str] | None = None, policies: Sequence[str] | None = None,
+             seeds: Sequence[int] = SEEDS, env_kwargs: dict | None = None,
+             progress: bool = True) -> list[dict]:
+    """Rows (task, policy, seed, metrics...) of every policy on every task."""
+    import ftf_mj
+
+    if not POLICIES:
+        _builtin()
+    tasks = list(ftf_mj.TASK_IDS if tasks is None else tasks)
+    names = list(POLICIES if policies is None else policies)
+    unknown = [p for p in names if p not in POLICIES]
+    if unknown:
+        raise ConfigError(f"unknown policy {unknown[0]!r}; registered: {', '.join(POLICIES)}")
+    rows = []
+    for task in tasks:
+        for name in names:
+            entry = POLICIES[name]
+            if entry.tasks is not None and task not in entry.tasks:
+                continue
+            for seed in seeds:
+                try:
+                    m = run_episode(task, entry, seed, env_kwargs)
+                except LookupError as exc:
+                    if progress:
+                        print(f"  {task} / {name}: skipped ({exc})", file=sys.stderr)
+                    break
+                rows.append({"task": task, "policy": name, "seed": seed, **m})
+            if progress and rows and rows[-1]["policy"] == name and rows[-1]["task"] == task:
+                r = [x["return"] for x in rows if x["task"] == task and x["policy"] == name]
+                print(f"  {task:<36} {name:<12} return {np.mean(r):9.2f} +- {np.std(r):7.2f}",
+                      file=sys.stderr)
+    return rows
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """Mean and std per (task, policy)."""
+    out = []
+    keys = sorted({(r["task"], r["policy"]) for r in rows},
+                  key=lambda k: ([r["task"] for r in rows].index(k[0]),
+                                 [r["policy"] for r in rows].index(k[1])))
+    for task, policy in keys:
+        sel = [r for r in rows if r["task"] == task and r["policy"] == policy]
+
+        def stat(key):
+            v = np.array([np.nan if r.get(key) is None else float(r[key]) for r in sel])
+            v = v[np.isfinite(v)]
+            return (float(v.mean()), float(v.std())) if v.size else (math.nan, math.nan)
+
+        out.append({"task": task, "policy": policy, "episodes": len(sel),
+                    "return": stat("return"), "rms_tracking_error": stat("rms_tracking_error"),
+                    "settling_time": stat("settling_time"), "effort": stat("effort"),
+                    "success_rate": float(np.mean([bool(r["success"]) for r in sel])),
+                    "diverged": int(sum(bool(r["diverged"]) for r in sel)),
+                    "env_steps_per_s": stat("env_steps_per_s")})
+    return out
+
+
+def _fmt(pair, spec=".3g"):
+    m, s = pair
+    if not math.isfinite(m):
+        return "–"
+    return f"{m:{spec}} ± {s:{spec}}"
+
+
+def markdown(summary: list[dict], seeds: Sequence[int], command: str) -> str:
+    if not POLICIES:
+        _builtin()
+    lines = ["# Leaderboard", "",
+             f"Every registered policy on every v1 task, seeds {list(seeds)} (one episode "
+             f"each; mean ± std over the episodes). Generated by `{command}`; do not edit by "
+             "hand.", "",
+             "* **return**: the sum of the bounded per-step reward (tracking term "
+             "−mean tanh(e²/s²) in [−1, 0] plus the effort term in [−0.1, 0]); a divergence "
+             "charges every remaining step the worst reward −1.1. Higher is better; the floor "
+             "is −1.1 × episode steps (500 agents, 300 arms).",
+             "* **RMS error**: max over followers of the RMS tracking error over the "
+             "episode's final window (its second half), m (task-space units for the arms); "
+             "finite only for episodes that did not diverge.",
+             "* **settling**: first time after which every follower's error stays below the "
+             "success tolerance (0.25 m agents, 0.05 arms), s; – if never.",
+             "* **success**: no divergence and RMS error below the success tolerance.",
+             "* **effort**: mean ||u_i / b||² (b the action bound).", "",
+             "Policies:", ""]
+    for entry in POLICIES.values():
+        lines.append(f"* `{entry.name}`: {entry.description}"
+                     + (f" (env kwargs {entry.env_kwargs})" if entry.env_kwargs else ""))
+    lines.append("")
+    task = None
+    for row in summary:
+        if row["task"] != task:
+            task = row["task"]
+            lines += ["", f"## {task}", "",
+                      "| policy | return | RMS error | settling (s) | success | diverged | "
+                      "effort | env steps/s |",
+                      "|---|---|---|---|---|---|---|---|"]
+        lines.append(f"| {row['policy']} | {_fmt(row['return'], '.1f')} | "
+                     f"{_fmt(row['rms_tracking_error'])} | {_fmt(row['settling_time'])} | "
+                     f"{row['success_rate']:.0%} | {row['diverged']}/{row['episodes']} | "
+                     f"{_fmt(row['effort'])} | {row['env_steps_per_s'][0]:.0f} |")
+    lines += ["", "![returns](figures/leaderboard.png)", ""]
+    return "\n".join(lines)
+
+
+def figure(summary: list[dict], path: Path) -> None:
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(r["task"] for r in summary))
+    policies = list(dict.fromkeys(r["policy"] for r in summary))
+    fig, ax = plt.subplots(figsize=(12, 4.8))
+    width = 0.8 / max(len(policies), 1)
+    for k, p in enumerate(policies):
+        xs, ms, ss = [], [], []
+        for i, t in enumerate(tasks):
+            row = next((r for r in summary if r["task"] == t and r["policy"] == p), None)
+            if row is None:
+                continue
+            steps = 500 if "Formation" in t else 300
+            xs.append(i + (k - (len(policies) - 1) / 2) * width)
+            ms.append(row["return"][0] / steps)
+            ss.append(row["return"][1] / steps)
+        ax.bar(xs, ms, width, yerr=ss, label=p, capsize=2)
+    ax.set_xticks(range(len(tasks)))
+    ax.set_xticklabels([t.split("/")[-1] for t in tasks], rotation=20, ha="right")
+    ax.set_ylabel("return / episode steps (per-step reward)")
+    ax.set_ylim(-1.15, 0.02)
+    ax.axhline(-1.1, color="k", lw=0.6, ls=":")
+    ax.legend(ncol=len(policies), fontsize=8, loc="lower right")
+    ax.set_title("ftf_mj leaderboard: mean per-step reward (higher is better)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m ftf_mj.leaderboard",
+                                description="Evaluate every registered policy on every task.")
+    p.add_argument("--tasks", nargs="*", help="task ids (default: every v1 task)")
+    p.add_argument("--policies", nargs="*", help="policy names (default: all registered)")
+    p.add_argument("--seeds", type=int, nargs="*", default=list(SEEDS))
+    p.add_argument("--out", type=Path, default=ROOT / "docs" / "leaderboard.md")
+    p.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "leaderboard.png")
+    p.add_argument("--json", type=Path, help="also write the per-episode rows as JSON")
+    p.add_argument("--import", dest="imports", nargs="*", default=[],
+                   help="modules to import first (they register their policies)")
+    args = p.parse_args(argv)
+    import importlib
+    import runpy
+
+    _builtin()
+    for mod in args.imports:
+        if mod.endswith(".py"):
+            runpy.run_path(mod, run_name="ftf_mj_leaderboard_plugin")
+        else:
+            importlib.import_module(mod)
+    rows = evaluate(args.tasks, args.policies, args.seeds)
+    summary = summarize(rows)
+    command = "python -m ftf_mj.leaderboard" + (" " + " ".join(argv) if argv else "")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(markdown(summary, args.seeds, command))
+    figure(summary, args.figure)
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1, default=str) + "\n")
+    print(f"wrote {args.out} and {args.figure}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
