@@ -1,0 +1,78 @@
+"""Runs at scale: N suite runs of 30 s of Example B through ``ftf_mj.suite.run_family``.
+
+Measures wall time per run and runs/minute of a family (rows written to a scratch CSV, the
+same code path as ``python -m ftf_mj.suite``), for one or more time steps, and extrapolates to
+the issue's target (1,000 runs of 30 s in <= 10 minutes). The machine's load average is
+recorded before and after (the machine is shared: numbers are only as quiet as it was).
+
+    python benchmarks/bench_scale.py --runs 100 --dt 1e-3 --family nominal
+    python benchmarks/bench_scale.py --runs 20 --family paper          # the preset's dt
+
+Writes ``benchmarks/results/suite_scale.json`` (one entry per measurement, appended).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from ftf_mj.scenarios import get_scenario
+from ftf_mj.suite import run_family
+
+OUT = Path(__file__).parent / "results" / "suite_scale.json"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", type=int, default=100)
+    p.add_argument("--family", default="nominal")
+    p.add_argument("--domain", default="manipulators")
+    p.add_argument("--level", default="medium")
+    p.add_argument("--controller", default="paper")
+    p.add_argument("--dt", type=float, default=None, help="default: the preset's dt")
+    p.add_argument("--threads", type=int, default=os.cpu_count() or 2)
+    p.add_argument("--chunk", type=int, default=None)
+    p.add_argument("--duration", type=float, default=30.0)
+    p.add_argument("--out", default=str(OUT))
+    args = p.parse_args()
+
+    dt = args.dt or get_scenario(args.domain).sim.dt
+    sets = [f"sim.dt={dt:g}", f"sim.duration={args.duration:g}"]
+    load0 = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        rows = run_family(args.family, args.domain, args.runs, 0, args.level,
+                          controller=args.controller, out=tmp, nthread=args.threads,
+                          chunk=args.chunk, overrides=sets, resume=False,
+                          progress=lambda s: print(s, flush=True))
+        wall = time.perf_counter() - t0
+    load1 = os.getloadavg()
+    statuses: dict[str, int] = {}
+    for r in rows:
+        statuses[r["cause_class"]] = statuses.get(r["cause_class"], 0) + 1
+    sim = sum(float(r["simulated_time"] or 0) for r in rows)
+    per_run = wall / args.runs
+    entry = {
+        "family": args.family, "domain": args.domain, "level": args.level,
+        "controller": args.controller, "dt": dt, "duration": args.duration, "runs": args.runs,
+        "threads": args.threads, "cpus": os.cpu_count(), "wall_s": wall,
+        "wall_per_run_s": per_run, "runs_per_min": 60.0 / per_run,
+        "simulated_s": sim, "simulated_fraction": sim / (args.runs * args.duration),
+        "member_wall_mean_s": sum(float(r["wall_time"] or 0) for r in rows) / args.runs,
+        "extrapolated_1000_runs_min": 1000 * per_run / 60.0, "outcomes": statuses,
+        "loadavg_before": load0, "loadavg_after": load1,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+    print(json.dumps(entry, indent=1))
+    out = Path(args.out)
+    data = json.loads(out.read_text()) if out.exists() else []
+    data.append(entry)
+    out.write_text(json.dumps(data, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,894 @@
+"""Benchmark suite: named scenario families (domains x tasks x difficulty levels), seeded.
+
+A *family* is a seeded generator of scenarios for a domain (``agents`` = Example A,
+``manipulators`` = Example B), in the spirit of dm_control's domains x tasks. Each family
+draws, per run, a few *parameters* from documented distributions (one table per difficulty
+level, ``easy`` / ``medium`` / ``hard``) and turns them into overrides of the domain's preset
+(``ftf_mj.scenarios.get_scenario(domain)``, whatever its current gains and dt). Every family
+also draws a shift of the initial condition (``ic_dx``, ``ic_dy``) so that no two runs of one
+family are the same simulation.
+
+Determinism: run ``index`` of ``(family, domain, level, seed)`` draws from
+``numpy.random.default_rng([seed, index, crc32(family/domain/level)])``: it does not depend on
+``n_runs`` (a longer suite extends a shorter one) nor on the controller (the paper's law and
+the baselines see the very same scenarios).
+
+Families (ranges per level ``easy | medium | hard``; U = uniform, U{a..b} = uniform integer,
+"agents" = a random subset of the followers of that size, every actuator of each):
+
+======================  ==========================================================================
+nominal                 faults off (``faults.enabled=false``; the signed coefficient g stays)
+paper                   the paper's piecewise profile phi(t), psi(t) on every actuator
+loss                    loss of effectiveness from a random onset: phi *= phi_level for
+                        t >= onset; phi U(0.5,1) | U(0.2,0.5) | U(0.05,0.2); onset U(1,10) s;
+                        agents U{1..2} | U{1..4} | U{1..6}
+float                   float (bias) fault from a random onset: psi += psi_level (random sign);
+                        |psi| U(0.5,2) | U(2,5) | U(5,10); onset U(1,10) s; agents as ``loss``
+stuck                   single actuators (one joint / one axis) frozen at output ``bias`` on
+                        [onset, onset + duration): duration U(0.5,2) | U(2,5) | permanent;
+                        |bias| U(0,1) | U(0,3) | U(0,5) (random sign); actuators 1 | U{1..2} |
+                        U{1..3}; onset U(2,10) s
+intermittent            actuators of random agents drop to phi_on = 0.5 | 0.2 | 0 during the first
+                        ``duty`` of every ``period`` after onset: period U(0.5,5) s; duty
+                        U(0.1,0.3) | U(0.2,0.5) | U(0.4,0.8); agents U{1..2} | U{1..4} | U{1..6};
+                        onset U(1,5) s
+sign-flip               the control direction of random agents reverses at t_flip (phi, psi
+                        *= -1): t_flip U(5,40) s of a 60 s run; agents 1 | U{1..3} | U{4..6}
+time-varying-direction  phi *= c + A sin(2 pi f t + phase), A > c so that g changes sign twice
+                        per period: c U(0.3,1); A/c U(1.1,1.5) | U(1.5,3) | U(3,6); f U(0.01,0.03)
+                        | U(0.03,0.1) | U(0.1,0.3) Hz; phase U(0, 2 pi); agents U{1..2} |
+                        U{1..4} | U{1..6}; 60 s run
+random-graph            faults off, ``graph.preset=random`` (random recursive spanning tree
+                        rooted at the leader + extra follower edges): extra U{3..6} | U{1..3} |
+                        0; graph seed U{0..2^31-1}
+A+B                     any two families combined (their fault lists concatenated, the graph of
+                        the one that sets it, the longer duration); registered: paper+random-graph,
+                        loss+random-graph, sign-flip+random-graph, loss+float
+======================  ==========================================================================
+
+Initial shift (every family): Example B ``initial.start_offset`` = preset + (ic_dx, ic_dy), each
+U(-0.02,0.02) | U(-0.05,0.05) | U(-0.1,0.1) m; Example A every follower's initial position
++ (ic_dx, ic_dy), each U(-0.25,0.25) | U(-0.5,0.5) | U(-1,1).
+
+Derived columns (computed from the built scenario): ``depth`` (graph depth of the deepest
+faulty follower, leader = 0; for families without targeted agents, the graph's depth) and
+``n_faulty``.
+
+Running: ``run_family`` runs a family through ``ftf_mj.sim.batch.batch_rollout`` in chunks and
+appends one CSV row per run (resumable: rows already in the file are skipped); ``main`` is the
+``suite`` command line; ``report`` builds the robustness atlas (tables + figures) from the CSVs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ftf_mj.config import Scenario, apply_overrides, override
+from ftf_mj.errors import ConfigError
+from ftf_mj.faults import FaultSpec
+
+LEVELS = ("easy", "medium", "hard")
+DOMAIN_NAMES = ("agents", "manipulators")
+CONTROLLERS = ("paper", "pd", "consensus")
+N_FOLLOWERS = 6
+SEED_MAX = 2 ** 31 - 1
+
+
+# -- distributions -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Uniform:
+    lo: float
+    hi: float
+
+    def draw(self, rng: np.random.Generator):
+        return float(rng.uniform(self.lo, self.hi)) if self.hi > self.lo else float(self.lo)
+
+    def contains(self, v) -> bool:
+        return self.lo <= v <= self.hi
+
+    def __str__(self) -> str:
+        return f"U({self.lo:g}, {self.hi:g})" if self.hi > self.lo else f"{self.lo:g}"
+
+
+@dataclass(frozen=True)
+class Integers:
+    lo: int
+    hi: int  # inclusive
+
+    def draw(self, rng: np.random.Generator):
+        return int(rng.integers(self.lo, self.hi + 1))
+
+    def contains(self, v) -> bool:
+        return float(v).is_integer() and self.lo <= v <= self.hi
+
+    def __str__(self) -> str:
+        return f"U{{{self.lo}..{self.hi}}}" if self.hi > self.lo else f"{self.lo}"
+
+
+@dataclass(frozen=True)
+class Sign:
+    def draw(self, rng: np.random.Generator):
+        return float(rng.choice([-1.0, 1.0]))
+
+    def contains(self, v) -> bool:
+        return v in (-1.0, 1.0)
+
+    def __str__(self) -> str:
+        return "+-1"
+
+
+@dataclass(frozen=True)
+class Const:
+    value: float
+
+    def draw(self, rng: np.random.Generator):
+        return self.value
+
+    def contains(self, v) -> bool:
+        return v == self.value
+
+    def __str__(self) -> str:
+        return f"{self.value:g}"
+
+
+Dist = Uniform | Integers | Sign | Const
+
+#: The initial shift every family draws (ic_dx, ic_dy), per domain and level.
+IC_SCALE = {"manipulators": {"easy": 0.02, "medium": 0.05, "hard": 0.1},
+            "agents": {"easy": 0.25, "medium": 0.5, "hard": 1.0}}
+
+
+# -- families ----------------------------------------------------------------------------------
+
+
+@dataclass
+class Draw:
+    """What one component of a family contributes to one run."""
+
+    params: dict = field(default_factory=dict)
+    faults: list[FaultSpec] = field(default_factory=list)
+    sets: dict = field(default_factory=dict)  # dotted key -> value (override, text=False)
+    faulty: list[int] = field(default_factory=list)  # 1-based followers the faults target
+
+
+Builder = Callable[[dict, np.random.Generator, str], Draw]
+
+
+@dataclass(frozen=True)
+class Family:
+    """A named scenario family: per-level parameter distributions and a builder.
+
+    ``levels[level]`` maps parameter name -> distribution (documented ranges; the tests
+    check every draw against them); ``build(params, rng, domain)`` turns drawn parameters into
+    faults and overrides (``rng`` only for discrete choices such as which agents). ``faults``
+    False: ``faults.enabled=false``.
+    """
+
+    name: str
+    summary: str
+    levels: dict[str, dict[str, Dist]]
+    build: Builder
+    duration: float = 30.0
+    faults: bool = True
+    components: tuple[str, ...] = ()
+
+    def param_names(self) -> list[str]:
+        names = []
+        for spec in self.levels.values():
+            names += [k for k in spec if k not in names]
+        return names
+
+    def describe(self, level: str | None = None) -> str:
+        lines = [f"{self.name}: {self.summary} ({self.duration:g} s runs)"]
+        for lv in ([level] if level else LEVELS):
+            spec = self.levels[lv]
+            text = ", ".join(f"{k} {v}" for k, v in spec.items()) or "no parameters"
+            lines.append(f"  {lv:6s} {text}")
+        return "\n".join(lines)
+
+    def scenarios(self, domain: str, n_runs: int, seed: int = 0, level: str = "medium", *,
+                  controller: str = "paper", overrides: Sequence[str] = (),
+                  start: int = 0) -> list[SuiteRun]:
+        """Runs ``start .. start + n_runs - 1`` of this family (deterministic, see module doc)."""
+        return [make_run(self, domain, level, seed, i, controller, overrides)
+                for i in range(start, start + n_runs)]
+
+
+@dataclass(frozen=True)
+class SuiteRun:
+    """One generated run: its identity, drawn parameters and the scenario."""
+
+    family: str
+    domain: str
+    level: str
+    seed: int
+    index: int
+    controller: str
+    params: dict
+    scenario: Scenario
+
+    @property
+    def key(self) -> str:
+        return (f"{self.family}/{self.domain}/{self.level}/{self.controller}/{self.seed}/"
+                f"{self.index}")
+
+
+def _agents(rng: np.random.Generator, k: int) -> list[int]:
+    k = max(1, min(N_FOLLOWERS, int(k)))
+    return sorted(int(a) for a in rng.choice(np.arange(1, N_FOLLOWERS + 1), size=k, replace=False))
+
+
+def _prefix(domain: str) -> str:
+    return "arm" if domain == "manipulators" else "agent"
+
+
+def _inputs(domain: str) -> tuple[str, str]:
+    return ("tau1", "tau2") if domain == "manipulators" else ("fx", "fy")
+
+
+def _build_none(params, rng, domain) -> Draw:
+    return Draw()
+
+
+def _build_paper(params, rng, domain) -> Draw:
+    return Draw(faults=[FaultSpec(kind="paper")], faulty=list(range(1, N_FOLLOWERS + 1)))
+
+
+def _build_loss(params, rng, domain) -> Draw:
+    who = _agents(rng, params["n_agents"])
+    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    return Draw(faults=[FaultSpec(kind="step", actuators=acts, start=params["onset"],
+                                  gain=params["phi"])], faulty=who)
+
+
+def _build_float(params, rng, domain) -> Draw:
+    who = _agents(rng, params["n_agents"])
+    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    psi = params["psi"] * params["psi_sign"]
+    return Draw(faults=[FaultSpec(kind="step", actuators=acts, start=params["onset"], bias=psi)],
+                faulty=who)
+
+
+def _build_stuck(params, rng, domain) -> Draw:
+    n_act = int(params["n_actuators"])
+    picks = rng.choice(2 * N_FOLLOWERS, size=n_act, replace=False)
+    faults, who = [], []
+    end = params["onset"] + params["duration"] if params["duration"] > 0 else math.inf
+    for k in sorted(int(p) for p in picks):
+        agent, j = k // 2 + 1, k % 2
+        bias = params["bias"] * float(rng.choice([-1.0, 1.0]))
+        faults.append(FaultSpec(kind="stuck", actuators=(f"{_prefix(domain)}{agent}/"
+                                                         f"{_inputs(domain)[j]}",),
+                                start=params["onset"], end=end, bias=bias))
+        who.append(agent)
+    return Draw(faults=faults, faulty=sorted(set(who)))
+
+
+def _build_intermittent(params, rng, domain) -> Draw:
+    who = _agents(rng, params["n_agents"])
+    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    return Draw(faults=[FaultSpec(kind="intermittent", actuators=acts, start=params["onset"],
+                                  gain=params["phi_on"], period=params["period"],
+                                  duty=params["duty"])], faulty=who)
+
+
+def _build_sign_flip(params, rng, domain) -> Draw:
+    who = _agents(rng, params["n_agents"])
+    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    return Draw(faults=[FaultSpec(kind="sign_reversal", actuators=acts,
+                                  start=params["t_flip"])], faulty=who)
+
+
+def _build_tv_direction(params, rng, domain) -> Draw:
+    who = _agents(rng, params["n_agents"])
+    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    c = params["center"]
+    return Draw(faults=[FaultSpec(kind="sinusoid", actuators=acts, gain=c,
+                                  amplitude=c * params["ratio"], frequency=params["frequency"],
+                                  phase=params["phase"])], faulty=who)
+
+
+def _build_random_graph(params, rng, domain) -> Draw:
+    return Draw(sets={"graph.preset": "random", "graph.extra_edges": int(params["extra_edges"]),
+                      "sim.seed": int(params["graph_seed"])})
+
+
+def _levels(common: dict[str, Dist] | None = None, **per_level: dict[str, Dist]) -> dict:
+    return {lv: {**(common or {}), **per_level.get(lv, {})} for lv in LEVELS}
+
+
+ONSET = Uniform(1.0, 10.0)
+AGENTS_SUBSET = {"easy": Integers(1, 2), "medium": Integers(1, 4), "hard": Integers(1, 6)}
+
+FAMILIES: dict[str, Family] = {}
+
+
+def register(family: Family) -> Family:
+    FAMILIES[family.name] = family
+    return family
+
+
+register(Family("nominal", "faults off (phi = 1, psi = 0; the signed coefficient g stays)",
+                _levels(), _build_none, faults=False))
+register(Family("paper", "the paper's piecewise fault profile on every actuator",
+                _levels(), _build_paper))
+register(Family(
+    "loss", "loss of effectiveness phi from a random onset on random agents",
+    {"easy": {"phi": Uniform(0.5, 1.0), "onset": ONSET, "n_agents": AGENTS_SUBSET["easy"]},
+     "medium": {"phi": Uniform(0.2, 0.5), "onset": ONSET, "n_agents": AGENTS_SUBSET["medium"]},
+     "hard": {"phi": Uniform(0.05, 0.2), "onset": ONSET, "n_agents": AGENTS_SUBSET["hard"]}},
+    _build_loss))
+register(Family(
+    "float", "float (bias) fault psi of random sign from a random onset on random agents",
+    {"easy": {"psi": Uniform(0.5, 2.0), "psi_sign": Sign(), "onset": ONSET,
+              "n_agents": AGENTS_SUBSET["easy"]},
+     "medium": {"psi": Uniform(2.0, 5.0), "psi_sign": Sign(), "onset": ONSET,
+                "n_agents": AGENTS_SUBSET["medium"]},
+     "hard": {"psi": Uniform(5.0, 10.0), "psi_sign": Sign(), "onset": ONSET,
+              "n_agents": AGENTS_SUBSET["hard"]}},
+    _build_float))
+register(Family(
+    "stuck", "single actuators frozen at output +-bias on [onset, onset + duration) "
+             "(duration 0 = permanent)",
+    {"easy": {"duration": Uniform(0.5, 2.0), "bias": Uniform(0.0, 1.0),
+              "n_actuators": Const(1), "onset": Uniform(2.0, 10.0)},
+     "medium": {"duration": Uniform(2.0, 5.0), "bias": Uniform(0.0, 3.0),
+                "n_actuators": Integers(1, 2), "onset": Uniform(2.0, 10.0)},
+     "hard": {"duration": Const(0.0), "bias": Uniform(0.0, 5.0),
+              "n_actuators": Integers(1, 3), "onset": Uniform(2.0, 10.0)}},
+    _build_stuck))
+register(Family(
+    "intermittent", "actuators of random agents at phi_on during the first duty of every period",
+    {"easy": {"phi_on": Const(0.5), "period": Uniform(0.5, 5.0), "duty": Uniform(0.1, 0.3),
+              "onset": Uniform(1.0, 5.0), "n_agents": AGENTS_SUBSET["easy"]},
+     "medium": {"phi_on": Const(0.2), "period": Uniform(0.5, 5.0), "duty": Uniform(0.2, 0.5),
+                "onset": Uniform(1.0, 5.0), "n_agents": AGENTS_SUBSET["medium"]},
+     "hard": {"phi_on": Const(0.0), "period": Uniform(0.5, 5.0), "duty": Uniform(0.4, 0.8),
+              "onset": Uniform(1.0, 5.0), "n_agents": AGENTS_SUBSET["hard"]}},
+    _build_intermittent))
+register(Family(
+    "sign-flip", "the control direction of random agents reverses at t_flip",
+    {"easy": {"t_flip": Uniform(5.0, 40.0), "n_agents": Const(1)},
+     "medium": {"t_flip": Uniform(5.0, 40.0), "n_agents": Integers(1, 3)},
+     "hard": {"t_flip": Uniform(5.0, 40.0), "n_agents": Integers(4, 6)}},
+    _build_sign_flip, duration=60.0))
+register(Family(
+    "time-varying-direction", "phi *= c + A sin(2 pi f t + phase) with A > c: g changes sign "
+                              "repeatedly",
+    {"easy": {"center": Uniform(0.3, 1.0), "ratio": Uniform(1.1, 1.5),
+              "frequency": Uniform(0.01, 0.03), "phase": Uniform(0.0, 2 * math.pi),
+              "n_agents": AGENTS_SUBSET["easy"]},
+     "medium": {"center": Uniform(0.3, 1.0), "ratio": Uniform(1.5, 3.0),
+                "frequency": Uniform(0.03, 0.1), "phase": Uniform(0.0, 2 * math.pi),
+                "n_agents": AGENTS_SUBSET["medium"]},
+     "hard": {"center": Uniform(0.3, 1.0), "ratio": Uniform(3.0, 6.0),
+              "frequency": Uniform(0.1, 0.3), "phase": Uniform(0.0, 2 * math.pi),
+              "n_agents": AGENTS_SUBSET["hard"]}},
+    _build_tv_direction, duration=60.0))
+register(Family(
+    "random-graph", "random spanning tree rooted at the leader + extra edges (alone: faults "
+                    "off)",
+    {"easy": {"extra_edges": Integers(3, 6), "graph_seed": Integers(0, SEED_MAX)},
+     "medium": {"extra_edges": Integers(1, 3), "graph_seed": Integers(0, SEED_MAX)},
+     "hard": {"extra_edges": Const(0), "graph_seed": Integers(0, SEED_MAX)}},
+    _build_random_graph, faults=False))
+
+
+def combine(*names: str) -> Family:
+    """The family ``A+B+...``: every component draws its parameters (a name two components
+    share is prefixed by the later one's family, e.g. ``float.onset``), fault lists
+    concatenate, faults are on if any component has them, the longest duration wins."""
+    parts = [FAMILIES[n] for n in names]
+    rename: list[dict[str, str]] = []  # per component: own name -> merged name
+    taken: set[str] = set()
+    for fam in parts:
+        own = {k: (k if k not in taken else f"{fam.name}.{k}") for k in fam.param_names()}
+        taken.update(own.values())
+        rename.append(own)
+    levels = {lv: {rename[c][k]: v for c, fam in enumerate(parts)
+                   for k, v in fam.levels[lv].items()} for lv in LEVELS}
+
+    def build(params, rng, domain) -> Draw:
+        out = Draw()
+        for fam, own in zip(parts, rename):
+            d = fam.build({k: params[m] for k, m in own.items() if m in params}, rng, domain)
+            out.faults += d.faults
+            for key, value in d.sets.items():
+                if key in out.sets and out.sets[key] != value:
+                    raise ConfigError(f"families {'+'.join(names)} both set {key}")
+                out.sets[key] = value
+            out.faulty = sorted(set(out.faulty) | set(d.faulty))
+        return out
+
+    return Family("+".join(names), " + ".join(f.summary for f in parts), levels, build,
+                  duration=max(f.duration for f in parts), faults=any(f.faults for f in parts),
+                  components=tuple(names))
+
+
+for _combo in ("paper+random-graph", "loss+random-graph", "sign-flip+random-graph",
+               "loss+float"):
+    register(combine(*_combo.split("+")))
+
+
+def get_family(name: str) -> Family:
+    """A registered family, or any ``A+B`` combination of registered base families."""
+    if name in FAMILIES:
+        return FAMILIES[name]
+    parts = name.split("+")
+    if len(parts) > 1 and all(p in FAMILIES and not FAMILIES[p].components for p in parts):
+        return combine(*parts)
+    raise ConfigError(f"unknown family {name!r}; families: {', '.join(FAMILIES)} (or A+B)")
+
+
+def list_families() -> str:
+    """The text of ``suite --list``: every family with its distributions per level."""
+    lines = [f"families ({len(FAMILIES)}; levels {', '.join(LEVELS)}; domains "
+             f"{', '.join(DOMAIN_NAMES)}; any A+B of base families):"]
+    for fam in FAMILIES.values():
+        lines.append(fam.describe())
+    ic = {d: ", ".join(f"{lv} U(-{s:g},{s:g})" for lv, s in IC_SCALE[d].items())
+          for d in DOMAIN_NAMES}
+    lines.append(f"every family also draws ic_dx, ic_dy (initial shift): manipulators "
+                 f"{ic['manipulators']} m; agents {ic['agents']}")
+    return "\n".join(lines)
+
+
+# -- generation --------------------------------------------------------------------------------
+
+
+def run_rng(family: str, domain: str, level: str, seed: int, index: int) -> np.random.Generator:
+    tag = zlib.crc32(f"{family}/{domain}/{level}".encode())
+    return np.random.default_rng([int(seed), int(index), tag])
+
+
+def graph_depths(scenario: Scenario) -> dict[int, int]:
+    """Follower -> depth in the scenario's graph (shortest path length from the leader)."""
+    import networkx as nx
+
+    from ftf_mj.graph import build_graph
+
+    g = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
+    lengths = nx.single_source_shortest_path_length(g.digraph, 0)
+    return {i: int(lengths[i]) for i in range(1, scenario.n_followers + 1)}
+
+
+def draw_params(family: Family, domain: str, level: str, rng: np.random.Generator) -> dict:
+    s = IC_SCALE[domain][level]
+    params = {"ic_dx": float(rng.uniform(-s, s)), "ic_dy": float(rng.uniform(-s, s))}
+    for k, dist in family.levels[level].items():
+        params[k] = dist.draw(rng)
+    return params
+
+
+def make_run(family: Family | str, domain: str, level: str, seed: int, index: int,
+             controller: str = "paper", overrides: Sequence[str] = ()) -> SuiteRun:
+    """Run ``index`` of a family: draw, build, apply to the domain's preset."""
+    from ftf_mj.scenarios import get_scenario
+
+    fam = get_family(family) if isinstance(family, str) else family
+    if domain not in DOMAIN_NAMES:
+        raise ConfigError(f"unknown domain {domain!r}; domains: {', '.join(DOMAIN_NAMES)}")
+    if level not in LEVELS:
+        raise ConfigError(f"unknown level {level!r}; levels: {', '.join(LEVELS)}")
+    rng = run_rng(fam.name, domain, level, seed, index)
+    params = draw_params(fam, domain, level, rng)
+    built = fam.build(params, rng, domain)
+    sc = get_scenario(domain)
+    sc = override(sc, "sim.duration", fam.duration, text=False)
+    if domain == "manipulators":
+        x0 = sc.initial.start_offset
+        sc = override(sc, "initial.start_offset",
+                      (x0[0] + params["ic_dx"], x0[1] + params["ic_dy"]), text=False)
+    else:
+        pos = tuple((x + params["ic_dx"], y + params["ic_dy"]) for x, y in sc.initial.positions)
+        sc = override(sc, "initial.positions", pos, text=False)
+    if fam.faults:
+        sc = dataclasses.replace(sc, faults=dataclasses.replace(
+            sc.faults, enabled=True, faults=tuple(built.faults)))
+    else:
+        sc = override(sc, "faults.enabled", False, text=False)
+    for key, value in built.sets.items():
+        sc = override(sc, key, value, text=False)
+    sc = override(sc, "controller", controller, text=False)
+    sc = apply_overrides(sc, list(overrides))
+    sc = dataclasses.replace(sc, name=f"{fam.name}-{level}-{seed}-{index}")
+    depths = graph_depths(sc)
+    faulty = built.faulty
+    params["n_faulty"] = len(faulty) if fam.faults else 0
+    params["depth"] = (max(depths[a] for a in faulty) if faulty and fam.faults
+                       else max(depths.values()))
+    if faulty and fam.faults:
+        params["faulty"] = ";".join(str(a) for a in faulty)
+    return SuiteRun(fam.name, domain, level, int(seed), int(index), controller, params, sc)
+
+
+# -- running -----------------------------------------------------------------------------------
+
+BASE_COLUMNS = ["key", "family", "domain", "level", "controller", "seed", "index"]
+METRIC_COLUMNS = ["status", "success", "cause_class", "diverged_at", "diverged_quantity",
+                  "diverged_agent", "max_rms_error", "mean_rms_error", "rms_error_last10",
+                  "settling_time", "peak_effort", "peak_applied", "kappa_max", "simulated_time",
+                  "wall_time"]
+CAUSE_CLASSES = ("converged", "not_converged", "kappa_overflow", "singular_J_hat",
+                 "state_blowup", "diverged_other", "error")
+SUCCESS_WINDOW = 10.0  # s: success = every follower's RMS error over the last 10 s < tolerance
+
+
+def cause_class(status: str, quantity: str | None, success: bool) -> str:
+    if status == "error":
+        return "error"
+    if status == "diverged":
+        if quantity == "kappa":
+            return "kappa_overflow"
+        if quantity == "J_hat":
+            return "singular_J_hat"
+        if quantity in ("qacc", "qvel", "qpos", "ctrl", "state"):
+            return "state_blowup"
+        return "diverged_other"
+    return "converged" if success else "not_converged"
+
+
+def result_row(run: SuiteRun, result) -> dict:
+    """One CSV row for a finished run (metrics from ``ftf_mj.sim.metrics``)."""
+    from ftf_mj.sim.metrics import TRACKING_TOL, compute_metrics, settling_time, tracking_errors
+
+    row = {"key": run.key, "family": run.family, "domain": run.domain, "level": run.level,
+           "controller": run.controller, "seed": run.seed, "index": run.index, **run.params}
+    if result.status == "error":
+        row.update(status="error", success=0, cause_class="error", wall_time=result.wall_time)
+        return row
+    m = compute_metrics(result)
+    per = m.get("per_agent", [])
+    tol = TRACKING_TOL[run.domain]
+    rms = [a["rms_tracking_error"] for a in per if a["rms_tracking_error"] is not None]
+    tr = result.trajectory
+    t = tr.get("t", np.zeros(0))
+    settle = last10 = None
+    success = False
+    if result.status == "completed" and t.size:
+        pos_err, _ = tracking_errors(result)
+        worst = pos_err.max(axis=1)
+        settle = settling_time(t, worst, tol)
+        win = t >= t[-1] - SUCCESS_WINDOW
+        per_rms = np.sqrt(np.mean(pos_err[win] ** 2, axis=0))
+        last10 = float(per_rms.max())
+        success = bool(np.all(per_rms < tol))
+    kappas = [max(abs(a["kappa_range"][0]), abs(a["kappa_range"][1])) for a in per
+              if a.get("kappa_range")]
+    inputs = [a["max_abs_input"] for a in per if a.get("max_abs_input") is not None]
+    applied = [a["max_abs_applied"] for a in per if a.get("max_abs_applied") is not None]
+    row.update(status=m["status"], success=int(success),
+               cause_class=cause_class(m["status"], m["diverged_quantity"], success),
+               diverged_at=m["diverged_at"], diverged_quantity=m["diverged_quantity"],
+               diverged_agent=m["diverged_agent"],
+               max_rms_error=m.get("max_rms_tracking_error"),
+               mean_rms_error=float(np.mean(rms)) if rms else None, rms_error_last10=last10,
+               settling_time=settle, peak_effort=max(inputs) if inputs else None,
+               peak_applied=max(applied) if applied else None,
+               kappa_max=max(kappas) if kappas else None,
+               simulated_time=m["simulated_time"], wall_time=result.wall_time)
+    return row
+
+
+def csv_path(out: Path, family: str, domain: str, level: str, controller: str) -> Path:
+    return Path(out) / f"suite_{family}_{domain}_{level}_{controller}.csv"
+
+
+def read_rows(path: Path) -> list[dict]:
+    if not Path(path).exists():
+        return []
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _columns(family: Family) -> list[str]:
+    params = ["ic_dx", "ic_dy", *family.param_names(), "n_faulty", "depth", "faulty"]
+    return BASE_COLUMNS + params + METRIC_COLUMNS
+
+
+def _fmt(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return v
+
+
+def run_family(family: str | Family, domain: str = "manipulators", n_runs: int = 10,
+               seed: int = 0, level: str = "medium", *, controller: str = "paper",
+               out: str | Path | None = None, nthread: int = 2, chunk: int | None = None,
+               overrides: Sequence[str] = (), progress: Callable[[str], None] | None = print,
+               resume: bool = True) -> list[dict]:
+    """Run ``n_runs`` runs of a family through ``batch_rollout`` in chunks; with ``out``, append
+    each chunk's rows to ``csv_path(out, ...)`` (rows whose key is already there are skipped when
+    ``resume``). Returns the rows of all ``n_runs`` runs (read back ones included)."""
+    from ftf_mj.sim.batch import batch_rollout
+
+    fam = get_family(family) if isinstance(family, str) else family
+    runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
+    columns = _columns(fam)
+    path = csv_path(out, fam.name, domain, level, controller) if out is not None else None
+    done: dict[str, dict] = {}
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if resume:
+            done = {r["key"]: r for r in read_rows(path)}
+        elif path.exists():
+            path.unlink()
+        if not path.exists():
+            with open(path, "w", newline="") as fh:
+                csv.writer(fh).writerow(columns)
+    todo = [r for r in runs if r.key not in done]
+    chunk = chunk or max(1, 4 * nthread)
+    rows: dict[str, dict] = {}
+    start = time.perf_counter()
+    ran = 0
+    for c in range(0, len(todo), chunk):
+        part = todo[c:c + chunk]
+        results = batch_rollout([r.scenario for r in part], nthread=nthread)
+        new = [result_row(r, res) for r, res in zip(part, results)]
+        for r in new:
+            rows[r["key"]] = r
+        if path is not None:
+            with open(path, "a", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+                for r in new:
+                    w.writerow({k: _fmt(r.get(k)) for k in columns})
+        ran += len(part)
+        if progress:
+            el = time.perf_counter() - start
+            ok = sum(int(r["success"]) for r in rows.values())
+            eta = el / ran * (len(todo) - ran)
+            progress(f"[{fam.name} {domain} {level} {controller}] {ran}/{len(todo)} runs "
+                     f"({len(done)} skipped), {ok}/{ran} success, {el:.0f} s elapsed, "
+                     f"{ran / el * 60:.1f} runs/min, eta {eta:.0f} s")
+    return [rows.get(r.key, done.get(r.key)) for r in runs]
+
+
+# -- summaries and the atlas -------------------------------------------------------------------
+
+
+def _num(v) -> float | None:
+    if v is None or v == "":
+        return None
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def percentiles(values, q=(10, 50, 90)) -> list[float | None]:
+    vals = [x for x in (_num(v) for v in values) if x is not None]
+    if not vals:
+        return [None] * len(q)
+    return [float(p) for p in np.percentile(vals, q)]
+
+
+def summarize(rows: list[dict]) -> dict:
+    """Success rate, cause classes and p10/p50/p90 of settling time (successful runs), RMS error
+    over the last 10 s and peak effort (completed runs), kappa max (all)."""
+    n = len(rows)
+    succ = [r for r in rows if int(float(r["success"] or 0))]
+    done = [r for r in rows if r["status"] in ("converged", "not_converged")]
+    causes = {c: sum(1 for r in rows if r["cause_class"] == c) for c in CAUSE_CLASSES}
+    return {"runs": n, "success_rate": len(succ) / n if n else None, "causes": causes,
+            "settling_time": percentiles([r["settling_time"] for r in succ]),
+            "rms_error_last10": percentiles([r["rms_error_last10"] for r in done]),
+            "peak_effort": percentiles([r["peak_effort"] for r in done]),
+            "kappa_max": percentiles([r["kappa_max"] for r in rows])}
+
+
+def _p(v: list) -> str:
+    return " / ".join("-" if x is None else f"{x:.3g}" for x in v)
+
+
+def format_summary(title: str, s: dict) -> str:
+    causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items() if v)
+    return (f"{title}: {s['runs']} runs, success {s['success_rate']:.1%}\n"
+            f"  causes: {causes}\n"
+            f"  settling time p10/p50/p90 (s, successful runs): {_p(s['settling_time'])}\n"
+            f"  RMS error last 10 s p10/p50/p90 (completed runs): {_p(s['rms_error_last10'])}\n"
+            f"  peak effort max|u| p10/p50/p90 (completed runs): {_p(s['peak_effort'])}\n"
+            f"  kappa max p10/p50/p90: {_p(s['kappa_max'])}")
+
+
+#: The two parameters of each family's success-rate map (x, y) and their bin counts.
+MAPS = {"loss": ("onset", "phi"), "float": ("onset", "psi"), "stuck": ("duration", "bias"),
+        "intermittent": ("period", "duty"), "sign-flip": ("t_flip", "depth"),
+        "time-varying-direction": ("frequency", "ratio"),
+        "random-graph": ("extra_edges", "depth"), "paper+random-graph": ("extra_edges", "depth"),
+        "loss+random-graph": ("phi", "depth"), "sign-flip+random-graph": ("t_flip", "depth"),
+        "loss+float": ("phi", "psi"), "nominal": ("ic_dx", "ic_dy"),
+        "paper": ("ic_dx", "ic_dy")}
+
+
+def _axis(values: np.ndarray, bins: int):
+    """(labels, bin index per value, discrete?): integer parameters with <= 8 values keep their
+    values, others get ``bins`` equal bins over their range."""
+    u = np.unique(values[np.isfinite(values)])
+    if u.size <= 8 and np.all(u == np.round(u)):
+        return [f"{v:g}" for v in u], np.searchsorted(u, values), True
+    lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
+    edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
+    idx = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, bins - 1)
+    return [f"{0.5 * (a + b):.3g}" for a, b in zip(edges[:-1], edges[1:])], idx, False
+
+
+def success_map(rows: list[dict], x: str, y: str, bins: int = 6):
+    """(x labels, y labels, success-rate grid (ny, nx), count grid) over parameters x, y."""
+    xs = np.array([np.nan if _num(r.get(x)) is None else _num(r.get(x)) for r in rows], float)
+    ys = np.array([np.nan if _num(r.get(y)) is None else _num(r.get(y)) for r in rows], float)
+    ok = np.array([int(float(r["success"] or 0)) for r in rows], float)
+    xl, xi, _ = _axis(xs, bins)
+    yl, yi, _ = _axis(ys, bins)
+    count = np.zeros((len(yl), len(xl)))
+    good = np.zeros_like(count)
+    for a, b, s in zip(xi, yi, ok):
+        count[b, a] += 1
+        good[b, a] += s
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = np.where(count > 0, good / count, np.nan)
+    return xl, yl, rate, count
+
+
+def plot_map(rows: list[dict], family: str, title: str, path: Path) -> Path | None:
+    """Success-rate map of a family over its two parameters ``MAPS[family]`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x, y = MAPS.get(family, ("ic_dx", "ic_dy"))
+    if not rows or any(all(_num(r.get(k)) is None for r in rows) for k in (x, y)):
+        return None
+    xl, yl, rate, count = success_map(rows, x, y)
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
+    im = ax.imshow(rate, origin="lower", vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
+    for j in range(rate.shape[0]):
+        for i in range(rate.shape[1]):
+            if count[j, i]:
+                ax.text(i, j, f"{rate[j, i]:.0%}\nn={int(count[j, i])}", ha="center",
+                        va="center", fontsize=7)
+    ax.set_xticks(range(len(xl)), xl, fontsize=7)
+    ax.set_yticks(range(len(yl)), yl, fontsize=7)
+    ax.set_xlabel(f"{x} (bin centre)" if len(xl) and "." in "".join(xl) else x)
+    ax.set_ylabel(y)
+    ax.set_title(title, fontsize=8)
+    fig.colorbar(im, ax=ax, label="success rate")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def report(results: str | Path, figures: str | Path | None = None, json_out: str | Path | None
+           = None) -> str:
+    """The atlas from every ``suite_*.csv`` under ``results``: a markdown table per domain
+    (family x controller: runs, success, causes, percentiles), success-rate maps per family
+    (paper's law) into ``figures``, and the numbers as JSON."""
+    results = Path(results)
+    groups: dict[tuple, list[dict]] = {}
+    for path in sorted(results.glob("suite_*.csv")):
+        for r in read_rows(path):
+            groups.setdefault((r["domain"], r["family"], r["level"], r["controller"]),
+                              []).append(r)
+    atlas = {"/".join(k): summarize(v) for k, v in groups.items()}
+    lines = []
+    for domain in DOMAIN_NAMES:
+        keys = sorted(k for k in groups if k[0] == domain)
+        if not keys:
+            continue
+        lines += [f"### {domain}", "",
+                  "| family | level | controller | runs | success | causes (conv / notconv / "
+                  "kappa / J_hat / blow-up / error) | settle p10/p50/p90 (s) | RMS last 10 s "
+                  "p10/p50/p90 | peak effort p10/p50/p90 | kappa max p50 |",
+                  "|---|---|---|---:|---:|---|---|---|---|---:|"]
+        order = {f: i for i, f in enumerate(FAMILIES)}
+        ctrl = {c: i for i, c in enumerate(CONTROLLERS)}
+        keys.sort(key=lambda k: (order.get(k[1], 99), k[1], LEVELS.index(k[2]),
+                                 ctrl.get(k[3], 9)))
+        for k in keys:
+            s = atlas["/".join(k)]
+            c = s["causes"]
+            cs = (f"{c['converged']} / {c['not_converged']} / {c['kappa_overflow']} / "
+                  f"{c['singular_J_hat']} / {c['state_blowup'] + c['diverged_other']} / "
+                  f"{c['error']}")
+            km = s["kappa_max"][1]
+            lines.append(f"| {k[1]} | {k[2]} | {k[3]} | {s['runs']} | "
+                         f"{s['success_rate']:.0%} | {cs} | {_p(s['settling_time'])} | "
+                         f"{_p(s['rms_error_last10'])} | {_p(s['peak_effort'])} | "
+                         f"{'-' if km is None else f'{km:.3g}'} |")
+        lines.append("")
+    if figures is not None:
+        for (domain, family, level, controller), rows in groups.items():
+            if controller != "paper" or family in ("nominal", "paper"):
+                continue
+            name = f"benchmark_{domain}_{family}_{level}.png".replace("+", "_")
+            plot_map(rows, family, f"{family} ({level}), {domain}, paper's law: success rate "
+                     f"(n={len(rows)})", Path(figures) / name)
+    if json_out is not None:
+        Path(json_out).write_text(json.dumps(atlas, indent=1, sort_keys=True) + "\n")
+    return "\n".join(lines)
+
+
+# -- command line ------------------------------------------------------------------------------
+
+
+def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description="Benchmark suite: scenario families "
+                                "(--list), runs at scale, the robustness atlas (report DIR).")
+    p.add_argument("family", nargs="?", help="family name (see --list), or 'report'")
+    p.add_argument("results", nargs="?", help="for 'report': the folder of suite_*.csv")
+    p.add_argument("--list", action="store_true", help="list the families and exit")
+    p.add_argument("--domain", default="manipulators", choices=DOMAIN_NAMES)
+    p.add_argument("--level", default="medium", choices=LEVELS)
+    p.add_argument("--runs", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--controller", default="paper",
+                   help="comma-separated controllers (paper, pd, consensus)")
+    p.add_argument("--out", default=None, help="folder for suite_<family>_<domain>_<level>_"
+                   "<controller>.csv (resumable) and its .json summary")
+    p.add_argument("--threads", type=int, default=os.cpu_count() or 2)
+    p.add_argument("--chunk", type=int, default=None, help="runs per batch (default 4 x threads)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override on every scenario (e.g. sim.duration=0.2)")
+    p.add_argument("--fresh", action="store_true", help="start the CSV over (no resume)")
+    p.add_argument("--figures", default=None, help="for 'report': folder for the maps")
+    p.add_argument("--json", default=None, help="for 'report': write the atlas as JSON")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        if args.list:
+            print(list_families())
+            return 0
+        if args.family == "report":
+            print(report(args.results or "benchmarks/results", args.figures, args.json))
+            return 0
+        if not args.family:
+            print("error: give a family (see --list)", file=sys.stderr)
+            return 2
+        fam = get_family(args.family)
+        for controller in [c.strip() for c in args.controller.split(",") if c.strip()]:
+            rows = run_family(fam, args.domain, args.runs, args.seed, args.level,
+                              controller=controller, out=args.out, nthread=args.threads,
+                              chunk=args.chunk, overrides=args.set,
+                              progress=lambda s: print(s, file=sys.stderr, flush=True),
+                              resume=not args.fresh)
+            s = summarize(rows)
+            print(format_summary(f"{fam.name} / {args.domain} / {args.level} / {controller}",
+                                 s))
+            if args.out:
+                path = csv_path(args.out, fam.name, args.domain, args.level, controller)
+                path.with_suffix(".json").write_text(json.dumps(s, indent=1) + "\n")
+                print(f"  rows: {path}")
+        return 0
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted (rows written so far are kept; rerun to resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
