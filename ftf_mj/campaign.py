@@ -1036,7 +1036,8 @@ def run_campaign(path_or_dict: str | Path | dict, *, backend: str | None = None,
             log(f"{skipped} run(s) already done in {out_dir}, {len(todo)} to go")
         try:
             _execute(plan, _chunks(todo, opts["batch"]), out_dir, log, stored)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # the table of what is stored (Ctrl-C may land mid-save)
+            stored.update(_load_done(out_dir, plan.runs))
             _write_outputs(plan, out_dir, stored, len(todo), skipped,
                            time.perf_counter() - start, log, figure=False)
             raise

@@ -194,12 +194,12 @@ def check_outputs(args: argparse.Namespace) -> None:
 
 
 def run_scenario(args: argparse.Namespace) -> int:
+    check_outputs(args)  # first: before the simulation modules are even imported
     from ftf_mj.controllers import make_controller
     from ftf_mj.sim.io import atomic_write_bytes, check_run_dir, default_run_dir, save_run
     from ftf_mj.sim.loop import Simulation, build_spec, rollout
     from ftf_mj.sim.metrics import compute_metrics, format_table
 
-    check_outputs(args)
     sc = resolve_scenario(args)
     if args.export_xml:
         atomic_write_bytes(args.export_xml, build_spec(sc).to_xml().encode())

@@ -23,6 +23,7 @@ import json
 import math
 import os
 import secrets
+import struct
 import zipfile
 from collections.abc import Iterator
 from datetime import datetime
@@ -270,6 +271,25 @@ def save_run(out_dir: Path, result, metrics: dict) -> Path:
     return out_dir
 
 
+def _check_layout(zf: zipfile.ZipFile, fh: IO[bytes]) -> None:
+    """ConfigError unless the members' local headers and data tile the archive exactly up to
+    its central directory (a corrupt directory entry would otherwise hide members)."""
+    pos = 0
+    for info in sorted(zf.infolist(), key=lambda i: i.header_offset):
+        fh.seek(pos)
+        header = fh.read(30)
+        if info.header_offset != pos or len(header) < 30 or header[:4] != b"PK\x03\x04":
+            raise ConfigError(f"member {info.filename!r} is not where the archive's directory "
+                              f"says")
+        name_len, extra_len = struct.unpack("<HH", header[26:30])
+        pos += 30 + name_len + extra_len + info.compress_size
+        if info.flag_bits & 0x08:  # a data descriptor follows the data
+            fh.seek(pos)
+            pos += 16 if fh.read(4) == b"PK\x07\x08" else 12
+    if pos != zf.start_dir:
+        raise ConfigError("the archive's directory does not account for all of its members")
+
+
 def _check_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
     """ConfigError unless the member is a .npy array of plain dtype whose header declares no
     more data than the member holds (so reading it allocates what is there, no more)."""
@@ -300,16 +320,17 @@ def load_trajectory(path: Path, max_bytes: float = MAX_TRAJECTORY_BYTES
     if not path.is_file():
         raise ConfigError(f"{path} is missing or not a file")
     try:
-        with zipfile.ZipFile(path) as zf:
+        with open(path, "rb") as fh, zipfile.ZipFile(fh) as zf:
             total = sum(info.file_size for info in zf.infolist())
             if total > max_bytes:
                 raise ConfigError(f"{path} would decompress to {total / 2**30:.2f} GiB, above "
                                   f"the limit of {max_bytes / 2**30:.2f} GiB")
-            for info in zf.infolist():
-                try:
+            try:
+                _check_layout(zf, fh)
+                for info in zf.infolist():
                     _check_member(zf, info)
-                except ConfigError as exc:
-                    raise ConfigError(f"{path}: {exc}") from None
+            except ConfigError as exc:
+                raise ConfigError(f"{path} is corrupt: {exc}") from None
         with np.load(path, allow_pickle=False) as z:
             columns = {name: z[name] for name in z.files}
     except ConfigError:
