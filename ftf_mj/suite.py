@@ -598,7 +598,7 @@ def read_rows(path: Path) -> list[dict]:
 
 def _columns(family: Family) -> list[str]:
     params = ["ic_dx", "ic_dy", *family.param_names(), "n_faulty", "depth", "faulty"]
-    return BASE_COLUMNS + params + METRIC_COLUMNS
+    return BASE_COLUMNS + params + METRIC_COLUMNS + ["overrides"]
 
 
 def _fmt(v):
@@ -621,16 +621,20 @@ def run_family(family: str | Family, domain: str = "manipulators", n_runs: int =
 
     fam = get_family(family) if isinstance(family, str) else family
     runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
+    tag = ";".join(overrides)
     columns = _columns(fam)
     path = csv_path(out, fam.name, domain, level, controller) if out is not None else None
     done: dict[str, dict] = {}
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        if resume:
-            done = {r["key"]: r for r in read_rows(path)}
+        if resume:  # a row counts as done for the same key and the same overrides
+            done = {r["key"]: r for r in read_rows(path) if (r.get("overrides") or "") == tag}
         elif path.exists():
             path.unlink()
-        if not path.exists():
+        if path.exists():  # keep the file's own header (rows stay aligned)
+            with open(path, newline="") as fh:
+                columns = next(csv.reader(fh), None) or columns
+        else:
             with open(path, "w", newline="") as fh:
                 csv.writer(fh).writerow(columns)
     todo = [r for r in runs if r.key not in done]
@@ -641,7 +645,7 @@ def run_family(family: str | Family, domain: str = "manipulators", n_runs: int =
     for c in range(0, len(todo), chunk):
         part = todo[c:c + chunk]
         results = batch_rollout([r.scenario for r in part], nthread=nthread)
-        new = [result_row(r, res) for r, res in zip(part, results)]
+        new = [{**result_row(r, res), "overrides": tag} for r, res in zip(part, results)]
         for r in new:
             rows[r["key"]] = r
         if path is not None:
@@ -787,9 +791,12 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
     groups: dict[tuple, list[dict]] = {}
     for path in sorted(results.glob("suite_*.csv")):
         for r in read_rows(path):
-            groups.setdefault((r["domain"], r["family"], r["level"], r["controller"]),
-                              []).append(r)
-    atlas = {"/".join(k): summarize(v) for k, v in groups.items()}
+            groups.setdefault((r["domain"], r["family"], r["level"], r["controller"],
+                               r.get("overrides") or ""), []).append(r)
+    def name(k):
+        return "/".join(k[:4]) + (f" [{k[4]}]" if k[4] else "")
+
+    atlas = {name(k): summarize(v) for k, v in groups.items()}
     lines = []
     for domain in DOMAIN_NAMES:
         keys = sorted(k for k in groups if k[0] == domain)
@@ -805,22 +812,25 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
         keys.sort(key=lambda k: (order.get(k[1], 99), k[1], LEVELS.index(k[2]),
                                  ctrl.get(k[3], 9)))
         for k in keys:
-            s = atlas["/".join(k)]
+            s = atlas[name(k)]
+            label = k[1] if not k[4] else f"{k[1]} (`{k[4]}`)"
             c = s["causes"]
             cs = (f"{c['converged']} / {c['not_converged']} / {c['kappa_overflow']} / "
                   f"{c['singular_J_hat']} / {c['state_blowup'] + c['diverged_other']} / "
                   f"{c['error']}")
             km = s["kappa_max"][1]
-            lines.append(f"| {k[1]} | {k[2]} | {k[3]} | {s['runs']} | "
+            lines.append(f"| {label} | {k[2]} | {k[3]} | {s['runs']} | "
                          f"{s['success_rate']:.0%} | {cs} | {_p(s['settling_time'])} | "
                          f"{_p(s['rms_error_last10'])} | {_p(s['peak_effort'])} | "
                          f"{'-' if km is None else f'{km:.3g}'} |")
         lines.append("")
     if figures is not None:
-        for (domain, family, level, controller), rows in groups.items():
+        for (domain, family, level, controller, tag), rows in groups.items():
             if controller != "paper" or family in ("nominal", "paper"):
                 continue
             name = f"benchmark_{domain}_{family}_{level}.png".replace("+", "_")
+            if tag:
+                name = name.replace(".png", f"_{zlib.crc32(tag.encode()):08x}.png")
             plot_map(rows, family, f"{family} ({level}), {domain}, paper's law: success rate "
                      f"(n={len(rows)})", Path(figures) / name)
     if json_out is not None:

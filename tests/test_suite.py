@@ -1,0 +1,159 @@
+"""The benchmark suite: families seeded, deterministic, within their documented ranges; a tiny
+end-to-end run producing rows, resuming, the CLI and the atlas report."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import pytest
+
+from ftf_mj import suite
+from ftf_mj.errors import ConfigError
+
+N = 3
+
+
+def _check_ranges(fam, run):
+    spec = fam.levels[run.level]
+    for k, dist in spec.items():
+        assert dist.contains(run.params[k]), (fam.name, run.level, k, run.params[k], str(dist))
+    s = suite.IC_SCALE[run.domain][run.level]
+    assert -s <= run.params["ic_dx"] <= s and -s <= run.params["ic_dy"] <= s
+    assert run.scenario.sim.duration == fam.duration
+    assert run.scenario.controller == run.controller
+    assert 1 <= run.params["depth"] <= suite.N_FOLLOWERS
+
+
+@pytest.mark.parametrize("name", list(suite.FAMILIES))
+@pytest.mark.parametrize("domain", suite.DOMAIN_NAMES)
+def test_family_seeded_deterministic_in_range(name, domain):
+    fam = suite.FAMILIES[name]
+    for level in suite.LEVELS:
+        a = fam.scenarios(domain, N, seed=7, level=level)
+        b = fam.scenarios(domain, N, seed=7, level=level)
+        assert [r.params for r in a] == [r.params for r in b]
+        assert [r.scenario for r in a] == [r.scenario for r in b]
+        assert len({r.key for r in a}) == N
+        for run in a:
+            _check_ranges(fam, run)
+        c = fam.scenarios(domain, N, seed=8, level=level)
+        assert [r.params for r in a] != [r.params for r in c]  # ic shift at least differs
+
+
+def test_run_index_independent_of_count_and_controller():
+    fam = suite.FAMILIES["loss"]
+    short = fam.scenarios("manipulators", 2, seed=3)
+    longer = fam.scenarios("manipulators", 4, seed=3)
+    tail = fam.scenarios("manipulators", 2, seed=3, start=2)
+    assert [r.params for r in short] == [r.params for r in longer[:2]]
+    assert [r.params for r in tail] == [r.params for r in longer[2:]]
+    pd = fam.scenarios("manipulators", 2, seed=3, controller="pd")
+    assert [r.params for r in pd] == [r.params for r in short]
+    assert all(r.scenario.controller == "pd" for r in pd)
+
+
+def test_builders_reflect_parameters():
+    run = suite.make_run("loss", "manipulators", "hard", 0, 0)
+    (spec,) = run.scenario.faults.faults
+    assert spec.kind == "step" and spec.gain == run.params["phi"] <= 0.2
+    assert spec.start == run.params["onset"] and len(spec.actuators) == run.params["n_agents"]
+    assert run.params["faulty"] == ";".join(a[3:] for a in spec.actuators)
+
+    run = suite.make_run("nominal", "agents", "medium", 0, 1)
+    assert not run.scenario.faults.enabled
+
+    run = suite.make_run("sign-flip", "manipulators", "easy", 0, 2)
+    (spec,) = run.scenario.faults.faults
+    assert spec.kind == "sign_reversal" and spec.start == run.params["t_flip"]
+    assert run.scenario.sim.duration == 60.0
+    depths = suite.graph_depths(run.scenario)
+    assert run.params["depth"] == depths[int(run.params["faulty"])]
+
+    run = suite.make_run("time-varying-direction", "agents", "medium", 0, 0)
+    (spec,) = run.scenario.faults.faults
+    assert spec.kind == "sinusoid" and spec.amplitude > spec.gain > 0  # phi changes sign
+
+    run = suite.make_run("stuck", "manipulators", "hard", 0, 0)
+    assert all(s.kind == "stuck" and math.isinf(s.end) for s in run.scenario.faults.faults)
+    assert all("/tau" in s.actuators[0] for s in run.scenario.faults.faults)
+
+    run = suite.make_run("paper+random-graph", "manipulators", "hard", 0, 0)
+    assert run.scenario.graph.preset == "random" and run.scenario.graph.extra_edges == 0
+    assert run.scenario.sim.seed == run.params["graph_seed"]
+    assert [s.kind for s in run.scenario.faults.faults] == ["paper"]
+
+    run = suite.make_run("loss+float", "agents", "medium", 0, 0)
+    assert [s.kind for s in run.scenario.faults.faults] == ["step", "step"]
+    assert "float.onset" in run.params
+
+    x0 = run.scenario.initial.positions[0]
+    base = suite.make_run("nominal", "agents", "medium", 0, 0)
+    assert x0 != base.scenario.initial.positions[0] or run.params == base.params
+
+
+def test_registry_and_list():
+    text = suite.list_families()
+    for name in suite.FAMILIES:
+        assert name in text
+    assert suite.get_family("stuck+random-graph").duration == 30.0
+    with pytest.raises(ConfigError):
+        suite.get_family("nope")
+    with pytest.raises(ConfigError):
+        suite.make_run("loss", "manipulators", "extreme", 0, 0)
+
+
+def test_cause_classes():
+    assert suite.cause_class("diverged", "kappa", False) == "kappa_overflow"
+    assert suite.cause_class("diverged", "J_hat", False) == "singular_J_hat"
+    for q in ("qacc", "qvel", "qpos", "ctrl"):
+        assert suite.cause_class("diverged", q, False) == "state_blowup"
+    assert suite.cause_class("not_converged", None, False) == "not_converged"
+    assert suite.cause_class("converged", None, True) == "converged"
+    assert suite.cause_class("error", None, False) == "error"
+
+
+def test_run_family_end_to_end_resume_cli_report(tmp_path, capsys):
+    sets = ["sim.duration=0.2"]
+    seen = []
+    rows = suite.run_family("paper", "manipulators", 2, 0, "medium", out=tmp_path, nthread=2,
+                            overrides=sets, progress=seen.append)
+    assert len(rows) == 2
+    assert all(r["status"] in ("converged", "not_converged", "diverged") for r in rows)
+    assert all(r["overrides"] == "sim.duration=0.2" for r in rows)
+    assert seen and "2/2 runs" in seen[-1]
+    path = suite.csv_path(tmp_path, "paper", "manipulators", "medium", "paper")
+    stored = list(csv.DictReader(open(path)))
+    assert len(stored) == 2 and {r["key"] for r in stored} == {r["key"] for r in rows}
+    assert all(r["cause_class"] and r["peak_effort"] for r in stored)
+    # resume: nothing runs again, one more run appends one row
+    seen.clear()
+    suite.run_family("paper", "manipulators", 3, 0, "medium", out=tmp_path, nthread=2,
+                     overrides=sets, progress=seen.append)
+    assert "(2 skipped)" in seen[-1]
+    assert len(list(csv.DictReader(open(path)))) == 3
+
+    assert suite.main(["--list"]) == 0
+    assert suite.main(["loss", "--runs", "1", "--set", "sim.duration=0.2", "--out",
+                       str(tmp_path), "--controller", "paper,pd", "--threads", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "loss / manipulators / medium / pd: 1 runs" in out
+    assert suite.csv_path(tmp_path, "loss", "manipulators", "medium", "pd").with_suffix(
+        ".json").exists()
+    table = suite.report(tmp_path, figures=tmp_path / "fig", json_out=tmp_path / "atlas.json")
+    assert "| loss (`sim.duration=0.2`) | medium | pd | 1 |" in table
+    assert list((tmp_path / "fig").glob("benchmark_manipulators_loss_medium_*.png"))
+    assert suite.main(["nope"]) == 2
+    # other overrides are other runs: nothing skipped
+    seen.clear()
+    suite.run_family("paper", "manipulators", 1, 0, "medium", out=tmp_path, nthread=1,
+                     overrides=["sim.duration=0.1"], progress=seen.append)
+    assert "(0 skipped)" in seen[-1]
+
+
+def test_docs_document_every_family():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "benchmark.md").read_text()
+    for name in suite.FAMILIES:
+        assert f"`{name}`" in doc, name
