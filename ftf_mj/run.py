@@ -182,13 +182,15 @@ def check_memory(scenario, max_gib: float = MAX_MEMORY_GIB, *, runs: int = 1,
 
 def check_outputs(args: argparse.Namespace) -> None:
     """The output paths the flags name, before any work (ConfigError naming the flag)."""
-    from ftf_mj.sim.io import check_output_file, check_run_dir
+    from ftf_mj.sim.io import check_link_free_dir, check_output_file, check_run_dir
 
     if args.export_xml is not None:
         check_output_file(args.export_xml, "--export-xml")
         return
     if args.out is not None:
         check_run_dir(args.out, "--out")
+        if args.plots:
+            check_link_free_dir(args.out / "figures", "--out")
     if args.rerun is not None:
         check_output_file(args.rerun, "--rerun")
 

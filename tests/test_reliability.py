@@ -439,6 +439,19 @@ def test_replay_replaces_a_symlinked_recording_and_never_writes_through_it(saved
     assert not [p for p in run.iterdir() if run_io.is_temporary(p)]
 
 
+def test_figures_are_never_written_through_a_symlink(saved_run, tmp_path, capsys):
+    run = _copy_run(saved_run, tmp_path / "run")
+    victim = tmp_path / "victim.png"
+    victim.write_bytes(b"keep")
+    (run / replay.FIGURES_DIR).mkdir(exist_ok=True)
+    (run / replay.FIGURES_DIR / "fig.png").symlink_to(victim)
+    assert replay.main([str(run), "--plots"]) == 2
+    one_line_error(capsys, "symbolic link")
+    assert main(["agents", "--duration", "0.01", "--quiet", "--plots", "--out", str(run)]) == 2
+    one_line_error(capsys, "symbolic link")
+    assert victim.read_bytes() == b"keep"
+
+
 # -- 6. safe writes ------------------------------------------------------------------------------
 
 

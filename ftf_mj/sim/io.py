@@ -201,6 +201,17 @@ def check_output_file(path: str | Path, flag: str) -> Path:
     return path
 
 
+def check_link_free_dir(path: str | Path, flag: str = "--out") -> Path:
+    """``check_output_dir``, and refuse a directory that is, or holds, a symbolic link: for
+    writers that open files by name (the figures), which would write through one."""
+    path = check_output_dir(path, flag)
+    links = [p.name for p in path.iterdir() if p.is_symlink()] if path.is_dir() else []
+    if path.is_symlink() or links:
+        what = f"holds a symbolic link ({links[0]})" if links else "is a symbolic link"
+        raise ConfigError(f"{flag} {path} {what}; refusing to write through it")
+    return path
+
+
 def _is_run_config(path: Path) -> bool:
     if path.is_symlink() or not path.is_file():
         return False

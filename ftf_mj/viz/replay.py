@@ -165,7 +165,7 @@ def write_recording(source, metrics: dict | None, path: str | Path | None, spawn
 
 def _outputs(args, out: Path) -> tuple[Path | None, bool]:
     """(recording path or None, whether to write figures), checked before anything runs."""
-    from ftf_mj.sim.io import check_output_dir, check_output_file
+    from ftf_mj.sim.io import check_link_free_dir, check_output_file
 
     both = args.rerun is None and not args.plots
     recording = None
@@ -174,7 +174,7 @@ def _outputs(args, out: Path) -> tuple[Path | None, bool]:
         check_output_file(recording, "--rerun" if args.rerun not in (None, True) else "--out")
     plots = args.plots or both
     if plots:
-        check_output_dir(out / FIGURES_DIR, "--out")
+        check_link_free_dir(out / FIGURES_DIR, "--out")
     return recording, plots
 
 
