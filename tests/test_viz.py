@@ -89,7 +89,10 @@ def test_recording_entities_and_sample_counts(runs, kind):
     (entry,) = reader.recordings()
     assert entry.application_id == "ftf_mj"
     sc = result.scenario
-    assert entry.recording_id == f"{sc.name}-{result.controller}-seed{sc.sim.seed}"
+    from ftf_mj.sim.io import recording_id  # one id per resolved config (name + its hash)
+
+    assert entry.recording_id == recording_id(sc, result.controller, result.graph)
+    assert entry.recording_id.startswith(sc.name)
     schema = reader.store().schema()
     paths = set(schema.entity_paths())
     rows = result.trajectory["t"].size
