@@ -1,4 +1,5 @@
-"""Command line: ``python -m ftf_mj.run {SCENARIO | compare | sweep | replay} ...``.
+"""Command line: ``python -m ftf_mj.run {SCENARIO | compare | sweep | replay | suite |
+leaderboard} ...``.
 
 Examples::
 
@@ -8,9 +9,13 @@ Examples::
     python -m ftf_mj.run manipulators --controller pd --out runs/pd
     python -m ftf_mj.run agents --export-xml agents.xml
     python -m ftf_mj.run manipulators --rerun run.rrd --plots
+    python -m ftf_mj.run manipulators --viewer             # MuJoCo's viewer, the law inside
+    python -m ftf_mj.run agents --video run.mp4            # a headless video of an episode
     python -m ftf_mj.run compare manipulators
     python -m ftf_mj.run sweep campaign.toml
     python -m ftf_mj.run replay runs/agents/<stamp>
+    python -m ftf_mj.run suite --list                      # the benchmark's scenario families
+    python -m ftf_mj.run leaderboard                       # policies x tasks -> docs/leaderboard.md
 
 Exit codes, the same for every subcommand:
 
@@ -36,7 +41,9 @@ from pathlib import Path
 
 from ftf_mj.errors import ConfigError
 
-SUBCOMMANDS = ("compare", "sweep", "replay")
+SUBCOMMANDS = {"compare": "ftf_mj.compare", "sweep": "ftf_mj.campaign",
+               "replay": "ftf_mj.viz.replay", "suite": "ftf_mj.suite",
+               "leaderboard": "ftf_mj.leaderboard"}
 EXIT_CODES = ("exit codes: 0 run completed (whatever its status), 2 bad input (one line on "
               "stderr), 130 interrupted (Ctrl-C; what was finished is saved)")
 #: Default memory budget of one run's recorded trajectory (``--max-memory``), GiB.
@@ -93,6 +100,12 @@ def scenario_parser(prog: str = "python -m ftf_mj.run") -> argparse.ArgumentPars
     p.add_argument("--rerun-spawn", action="store_true", help="open the Rerun viewer")
     p.add_argument("--plots", action="store_true", help="write the paper's figures as PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar, table only")
+    p.add_argument("--viewer", action="store_true",
+                   help="open MuJoCo's interactive viewer with the law running inside the "
+                        "physics (needs a display) instead of a recorded run")
+    p.add_argument("--video", type=path_arg, metavar="PATH.mp4",
+                   help="write a video of an episode (headless; .mp4 or .gif) instead of a "
+                        "recorded run")
     add_memory_argument(p)
     return p
 
@@ -187,6 +200,13 @@ def check_outputs(args: argparse.Namespace) -> None:
     if args.export_xml is not None:
         check_output_file(args.export_xml, "--export-xml")
         return
+    if args.video is not None:
+        if args.video.suffix.lower() not in (".mp4", ".gif"):
+            raise ConfigError(f"--video: {args.video} must end in .mp4 or .gif")
+        check_output_file(args.video, "--video")
+        return
+    if args.viewer:
+        return
     if args.out is not None:
         check_run_dir(args.out, "--out")
         if args.plots:
@@ -197,9 +217,8 @@ def check_outputs(args: argparse.Namespace) -> None:
 
 def run_scenario(args: argparse.Namespace) -> int:
     check_outputs(args)  # first: before the simulation modules are even imported
-    from ftf_mj.controllers import make_controller
     from ftf_mj.sim.io import atomic_write_bytes, check_run_dir, default_run_dir, save_run
-    from ftf_mj.sim.loop import Simulation, build_spec, rollout
+    from ftf_mj.sim.loop import build_spec, rollout
     from ftf_mj.sim.metrics import compute_metrics, format_table
 
     sc = resolve_scenario(args)
@@ -207,11 +226,16 @@ def run_scenario(args: argparse.Namespace) -> int:
         atomic_write_bytes(args.export_xml, build_spec(sc).to_xml().encode())
         print(f"wrote {args.export_xml}")
         return 0
+    if args.viewer:
+        return open_viewer(sc)
+    if args.video is not None:
+        from ftf_mj.envs.video import write_video
+
+        print(f"video: {write_video(sc, args.video)}")
+        return 0
     out = args.out if args.out is not None else check_run_dir(default_run_dir(sc.name))
     check_memory(sc, args.max_memory)
-    sim = Simulation(sc)
-    controller = make_controller(sc, sim.graph)
-    result = rollout(sc, controller, simulation=sim, progress=not args.quiet)
+    result = rollout(sc, progress=not args.quiet)
     metrics = compute_metrics(result)
     if result.status == "interrupted":
         metrics["partial"] = True
@@ -236,6 +260,23 @@ def run_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
+def open_viewer(scenario) -> int:
+    """MuJoCo's viewer on the scenario (blocks); the process then ends at once, because the
+    viewer's GL thread can crash or hang at interpreter teardown."""
+    import os
+
+    from ftf_mj.viz.viewer import launch
+
+    try:
+        launch(scenario)
+    except Exception as exc:  # no display, no GL: one line, as for any bad input
+        raise ConfigError(f"--viewer: could not open MuJoCo's viewer ({exc}); it needs a "
+                          f"display (e.g. xvfb-run) and MUJOCO_GL unset or glfw") from None
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
 def list_everything() -> str:
     from ftf_mj.controllers import controller_names, describe_controllers
     from ftf_mj.scenarios import list_scenarios
@@ -257,9 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         if argv and argv[0] in SUBCOMMANDS:
             import importlib
 
-            module = {"compare": "ftf_mj.compare", "sweep": "ftf_mj.campaign",
-                      "replay": "ftf_mj.viz.replay"}[argv[0]]
-            return importlib.import_module(module).main(argv[1:])
+            return importlib.import_module(SUBCOMMANDS[argv[0]]).main(argv[1:])
         args = scenario_parser().parse_args(argv)
         if args.list:
             print(list_everything())
