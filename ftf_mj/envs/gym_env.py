@@ -667,7 +667,8 @@ class FormationTrackingEnv(gym.Env):
         obs = self._observe(o)
         self._last_obs = obs
         e, ev = self._errors(o)
-        self._log = {"t": [sim.t], "e": [e], "effort": [], "umax": 0.0, "return": 0.0}
+        self._log = {"t": [sim.t], "e": [e], "effort": [], "umax": 0.0, "return": 0.0,
+                     "leader": [sim.leader_state()[0]]}
         info = {"time": sim.t, "tracking_error": e, "velocity_error": ev,
                 "leader": sim.leader_state().copy(),
                 "graph_edges": np.array(self.graph.edges, dtype=float)}
@@ -827,6 +828,7 @@ class FormationTrackingEnv(gym.Env):
         log = self._log
         log["t"].append(sim.t)
         log["e"].append(e)
+        log["leader"].append(info["leader"][0])
         log["effort"].append(float(np.mean(np.sum((u / self.action_bound) ** 2, axis=-1))))
         log["umax"] = max(log["umax"], float(np.abs(u).max()))
         log["return"] += reward
@@ -910,7 +912,8 @@ class FormationTrackingEnv(gym.Env):
             from ftf_mj.envs.render import SceneRenderer
 
             self._renderer = SceneRenderer(self.simulation, self.width, self.height,
-                                           camera=self.camera)
+                                           camera=self.camera,
+                                           trail=lambda: self._log.get("leader", ()))
         return self._renderer.render()
 
     def _close_renderer(self) -> None:

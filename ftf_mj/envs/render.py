@@ -101,8 +101,9 @@ class SceneRenderer:
     """Offscreen frames of a ``Simulation`` (its ``model`` styled by ``style_model``)."""
 
     def __init__(self, simulation, width: int = 1280, height: int = 720, *,
-                 camera: str | None = None):
+                 camera: str | None = None, trail=None):
         self.simulation = simulation
+        self.trail_source = trail  # () -> (K, 2) leader positions so far, or None
         self.width, self.height = int(width), int(height)
         self.camera_name = camera
         model = simulation.model
@@ -183,7 +184,15 @@ class SceneRenderer:
         if sim.t < self._last_t:  # a new episode
             self.trail.clear()
         self._last_t = sim.t
-        if not self.trail or np.linalg.norm(self.trail[-1] - p0) > 0.05:
+        if self.trail_source is not None:  # the episode's leader path, step by step
+            path = np.asarray(self.trail_source(), dtype=float).reshape(-1, 2)
+            keep = [0]
+            for k in range(1, len(path)):
+                if np.linalg.norm(path[k] - path[keep[-1]]) > 0.05:
+                    keep.append(k)
+            self.trail = [np.array([x, y, 0.0]) for x, y in path[keep][-TRAIL:]]
+            self.trail.append(p0)
+        elif not self.trail or np.linalg.norm(self.trail[-1] - p0) > 0.05:
             self.trail.append(p0)
             del self.trail[:-TRAIL]
         for a, b in zip(self.trail[:-1], self.trail[1:]):
