@@ -4,7 +4,7 @@ observation normalisation and the learning curve.
     python benchmarks/train_ppo.py                                   # both base tasks
     python benchmarks/train_ppo.py --task ftf_mj/Manipulators-v1 --timesteps 200000
 
-Defaults: 150 000 env steps per task, seed 0, 4 envs (DummyVecEnv) of the task at its
+Defaults: 50 000 env steps per task, seed 0, 4 envs (DummyVecEnv) of the task at its
 registered defaults (10 ms control, [-1, 1] actions, flat observation, bounded reward),
 ``VecNormalize`` on observations (not rewards: they are already bounded), PPO's default
 hyper-parameters except n_steps = 512 per env, batch 256, gamma 0.99. Writes
@@ -136,7 +136,7 @@ def plot(results: list[dict], path: Path) -> None:
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", nargs="*", default=list(TASKS))
-    p.add_argument("--timesteps", type=int, default=150_000)
+    p.add_argument("--timesteps", type=int, default=50_000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, default=4)
     p.add_argument("--n-steps", type=int, default=512)

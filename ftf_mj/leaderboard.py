@@ -77,7 +77,9 @@ def _builtin() -> None:
                     description="Feng & Hu's law running natively inside the physics "
                                 "(model-based reference, continuous time)")
     register_policy("ppo", ppo_policy,
-                    description="SB3 PPO, benchmarks/train_ppo.py (fixed budget and seed)")
+                    description="SB3 PPO trained by benchmarks/train_ppo.py (50 000 env steps, "
+                                "seed 0) on the base task of its kind; variants use that "
+                                "model")
 
 
 def ppo_model_path(task: str) -> Path:
@@ -87,10 +89,14 @@ def ppo_model_path(task: str) -> Path:
 def ppo_policy(env):
     """The PPO policy trained by ``benchmarks/train_ppo.py`` for this task (LookupError when
     there is none or stable-baselines3 is not installed)."""
-    task = env.spec.id if env.spec is not None else None
-    path = ppo_model_path(task or "")
+    task = env.spec.id if env.spec is not None else ""
+    path = ppo_model_path(task)
+    if not path.exists():  # a variant: the base task's model (same spaces)
+        base = "ftf_mj/Formation-v1" if "Formation" in task else "ftf_mj/Manipulators-v1"
+        path = ppo_model_path(base)
     if not path.exists():
-        raise LookupError(f"no trained PPO model at {path}")
+        raise LookupError(f"no trained PPO model at {ppo_model_path(task)} (train it with "
+                          f"python benchmarks/train_ppo.py)")
     try:
         from stable_baselines3 import PPO
     except ImportError as exc:
