@@ -250,7 +250,7 @@ def markdown(summary: list[dict], seeds: Sequence[int], command: str) -> str:
              "is −1.1 × episode steps (500 agents, 300 arms).",
              "* **RMS error**: max over followers of the RMS tracking error over the "
              "episode's final window (its second half), m (task-space units for the arms); "
-             "finite only for episodes that did not diverge.",
+             "for a diverged episode, of the final window of what ran before the divergence.",
              "* **settling**: first time after which every follower's error stays below the "
              "success tolerance (0.25 m agents, 0.05 arms), s; – if never.",
              "* **success**: no divergence and RMS error below the success tolerance.",
@@ -272,7 +272,16 @@ def markdown(summary: list[dict], seeds: Sequence[int], command: str) -> str:
                      f"{_fmt(row['rms_tracking_error'])} | {_fmt(row['settling_time'])} | "
                      f"{row['success_rate']:.0%} | {row['diverged']}/{row['episodes']} | "
                      f"{_fmt(row['effort'])} | {row['env_steps_per_s'][0]:.0f} |")
-    lines += ["", "![returns](figures/leaderboard.png)", ""]
+    lines += ["", "![returns](figures/leaderboard.png)", "",
+              "## Reproduce", "",
+              "```",
+              "python benchmarks/train_ppo.py        # PPO, 50 000 env steps per base task, "
+              "seed 0 (about 2 min each on 2 CPUs)",
+              "python -m ftf_mj.leaderboard          # this page and its figure",
+              "python -m ftf_mj.leaderboard --import examples/custom_controller.py   "
+              "# with your policy",
+              "```", "",
+              "Learning curves of the PPO runs: ![PPO](figures/leaderboard_ppo_curve.png)", ""]
     return "\n".join(lines)
 
 
@@ -322,6 +331,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, help="also write the per-episode rows as JSON")
     p.add_argument("--import", dest="imports", nargs="*", default=[],
                    help="modules to import first (they register their policies)")
+    p.add_argument("--from-json", type=Path, help="re-render the page from saved rows")
     args = p.parse_args(argv)
     import importlib
     import runpy
@@ -332,7 +342,11 @@ def main(argv: list[str] | None = None) -> int:
             runpy.run_path(mod, run_name="ftf_mj_leaderboard_plugin")
         else:
             importlib.import_module(mod)
-    rows = evaluate(args.tasks, args.policies, args.seeds)
+    if args.from_json:
+        rows = json.loads(args.from_json.read_text())
+        args.seeds = sorted({r["seed"] for r in rows})
+    else:
+        rows = evaluate(args.tasks, args.policies, args.seeds)
     summary = summarize(rows)
     command = "python -m ftf_mj.leaderboard" + (" " + " ".join(argv) if argv else "")
     args.out.parent.mkdir(parents=True, exist_ok=True)
