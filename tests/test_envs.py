@@ -51,9 +51,9 @@ ROOT = Path(__file__).resolve().parents[1]
 # The README's example for RL users (tests/test_envs.py runs it; the README must quote it).
 README_SNIPPET = '''\
 import gymnasium as gym, ftf_mj
-env = gym.make("ftf_mj/Formation-v0", dt=1e-3, frame_skip=10, duration=2.0, normalize_actions=True)
+env = gym.make("ftf_mj/Formation-v1")          # 10 ms control, 500 steps, actions in [-1, 1]
 obs, info = env.reset(seed=0)
-for _ in range(200):
+for _ in range(500):
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     if terminated or truncated:
         obs, info = env.reset()
@@ -632,8 +632,6 @@ def test_readme_snippet_runs():
 
 
 def test_readme_quotes_the_snippet():
-    readme = ROOT / "README.md"
-    text = readme.read_text() if readme.exists() else ""
-    if 'gym.make("ftf_mj/' not in text:
-        pytest.skip("README has no Gymnasium example yet")
-    assert README_SNIPPET in text
+    """The README shows exactly the snippet that test_readme_snippet_runs executes (fails if
+    the example is gone or drifted)."""
+    assert README_SNIPPET in (ROOT / "README.md").read_text()
