@@ -722,25 +722,37 @@ MAPS = {"loss": ("onset", "phi"), "float": ("onset", "psi"), "stuck": ("duration
         "paper": ("ic_dx", "ic_dy")}
 
 
-def _axis(values: np.ndarray, bins: int):
+def _axis(values: np.ndarray, bins: int, span: tuple[float, float] | None = None):
     """(labels, bin index per value, discrete?): integer parameters with <= 8 values keep their
-    values, others get ``bins`` equal bins over their range."""
+    values, others get ``bins`` equal bins over ``span`` (default: their observed range)."""
     u = np.unique(values[np.isfinite(values)])
     if u.size <= 8 and np.all(u == np.round(u)):
         return [f"{v:g}" for v in u], np.searchsorted(u, values), True
-    lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
+    lo, hi = span or (float(np.nanmin(values)), float(np.nanmax(values)))
     edges = np.linspace(lo, hi if hi > lo else lo + 1.0, bins + 1)
     idx = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, bins - 1)
     return [f"{0.5 * (a + b):.3g}" for a, b in zip(edges[:-1], edges[1:])], idx, False
 
 
-def success_map(rows: list[dict], x: str, y: str, bins: int = 6):
+def param_span(family: str, name: str, levels: Sequence[str]) -> tuple[float, float] | None:
+    """The documented range of a parameter over some levels (None unless uniform)."""
+    try:
+        dists = [get_family(family).levels[lv].get(name) for lv in levels]
+    except ConfigError:
+        return None
+    if not dists or not all(isinstance(d, Uniform) for d in dists):
+        return None
+    return min(d.lo for d in dists), max(d.hi for d in dists)
+
+
+def success_map(rows: list[dict], x: str, y: str, bins: int = 6, spans: dict | None = None):
     """(x labels, y labels, success-rate grid (ny, nx), count grid) over parameters x, y."""
+    spans = spans or {}
     xs = np.array([np.nan if _num(r.get(x)) is None else _num(r.get(x)) for r in rows], float)
     ys = np.array([np.nan if _num(r.get(y)) is None else _num(r.get(y)) for r in rows], float)
     ok = np.array([int(float(r["success"] or 0)) for r in rows], float)
-    xl, xi, _ = _axis(xs, bins)
-    yl, yi, _ = _axis(ys, bins)
+    xl, xi, _ = _axis(xs, bins, spans.get(x))
+    yl, yi, _ = _axis(ys, bins, spans.get(y))
     count = np.zeros((len(yl), len(xl)))
     good = np.zeros_like(count)
     for a, b, s in zip(xi, yi, ok):
@@ -761,7 +773,9 @@ def plot_map(rows: list[dict], family: str, title: str, path: Path) -> Path | No
     x, y = MAPS.get(family, ("ic_dx", "ic_dy"))
     if not rows or any(all(_num(r.get(k)) is None for r in rows) for k in (x, y)):
         return None
-    xl, yl, rate, count = success_map(rows, x, y)
+    levels = sorted({r["level"] for r in rows})
+    xl, yl, rate, count = success_map(rows, x, y, spans={k: param_span(family, k, levels)
+                                                         for k in (x, y)})
     fig, ax = plt.subplots(figsize=(5.6, 4.2))
     im = ax.imshow(rate, origin="lower", vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
     for j in range(rate.shape[0]):
@@ -825,13 +839,21 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
                          f"{'-' if km is None else f'{km:.3g}'} |")
         lines.append("")
     if figures is not None:
+        merged: dict[tuple, list[dict]] = {}
         for (domain, family, level, controller, tag), rows in groups.items():
             if controller != "paper" or family in ("nominal", "paper"):
+                continue
+            merged.setdefault((domain, family, "all", tag), []).extend(rows)
+            merged[(domain, family, level, tag)] = rows
+        for (domain, family, level, tag), rows in merged.items():
+            levels = sorted({r["level"] for r in rows})
+            if level == "all" and len(levels) < 2:
                 continue
             name = f"benchmark_{domain}_{family}_{level}.png".replace("+", "_")
             if tag:
                 name = name.replace(".png", f"_{zlib.crc32(tag.encode()):08x}.png")
-            plot_map(rows, family, f"{family} ({level}), {domain}, paper's law: success rate "
+            what = "levels " + "+".join(levels) if level == "all" else level
+            plot_map(rows, family, f"{family} ({what}), {domain}, paper's law: success rate "
                      f"(n={len(rows)})", Path(figures) / name)
     if json_out is not None:
         Path(json_out).write_text(json.dumps(atlas, indent=1, sort_keys=True) + "\n")
