@@ -187,10 +187,11 @@ class Simulation:
         self._pinned_rows = np.flatnonzero(self._pinning > 0)
         m, d = self.model, self.data
         if self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
-            self._tip_pos_xz = np.array([m.sensor(f"arm{i}/tip_pos").adr[0] + np.array([0, 2])
-                                         for i in range(1, n + 1)])
-            self._tip_vel_xz = np.array([m.sensor(f"arm{i}/tip_vel").adr[0] + np.array([0, 2])
-                                         for i in range(1, n + 1)])
+            el = self.domain.element
+            self._tip_pos_xz = np.array([m.sensor(el(i, "tip_pos")).adr[0] + np.array([0, 2])
+                                         for i in range(n)])
+            self._tip_vel_xz = np.array([m.sensor(el(i, "tip_vel")).adr[0] + np.array([0, 2])
+                                         for i in range(n)])
             self._base_xz = self.index.base[:, (0, 2)].copy()
             self._scale = np.asarray(scenario.plant.scale, dtype=float)
         self._ud = self.native.userdata
