@@ -853,7 +853,7 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
             if tag:
                 name = name.replace(".png", f"_{zlib.crc32(tag.encode()):08x}.png")
             what = "levels " + "+".join(levels) if level == "all" else level
-            plot_map(rows, family, f"{family} ({what}), {domain}, paper's law: success rate "
+            plot_map(rows, family, f"{family} ({what}), {domain}\npaper's law: success rate "
                      f"(n={len(rows)})", Path(figures) / name)
     if json_out is not None:
         Path(json_out).write_text(json.dumps(atlas, indent=1, sort_keys=True) + "\n")
