@@ -1,7 +1,7 @@
 """The paper's scenarios as presets (one registry), and every value the paper leaves out.
 
 This module is the single place where defaults are chosen. ``docs/scenarios.md`` explains each
-choice; ``tests/test_scenarios.py`` checks that the documented tables match these values.
+choice; ``tests/test_docs.py`` checks that the documented tables match these values.
 
 =====================  ======================================================================
 agents                 Example A (Section V-A) with the documented deviations that make it
@@ -67,20 +67,23 @@ def agents() -> Scenario:
         kind="agents",
         description="Example A: six point masses, hexagon around the nonlinear leader, faults "
                     "with unknown but fixed signs (documented deviations)",
-        sim=SimConfig(duration=30.0, dt=1e-4, integrator="RK4", record_every=20),
+        # dt = 1e-3: the law runs inside MuJoCo and its states are integrated by RK4 with the
+        # plant; record_every = 10 keeps one sample every 10 ms.
+        sim=SimConfig(duration=30.0, dt=1e-3, integrator="RK4", record_every=10),
         graph=GraphConfig(preset="default"),
         faults=FaultConfig(coefficient=CoefficientSpec(kind="shifted_agents", offset=1.2),
                            faults=(FaultSpec(kind="paper"),)),
         plant=AgentsPlant(),
         reference=LeaderConfig(),
         estimator=AGENTS_ESTIMATOR,
-        # Deviations from Section V-A (docs/scenarios.md): k_kappa 1 -> 0.01 (with k2 = 80 the
+        # Deviations from Section V-A (docs/scenarios.md): k_kappa 1 -> 0.007 (with k2 = 80 the
         # printed k_kappa sweeps kappa across several lobes of N in milliseconds), gamma_eps
-        # 1 -> 10, delta(t) = 0.05 exp(-0.1 t) (integrable, as the theory requires) and the
-        # local estimate's acceleration fed forward.
-        gains=FormationGains(k1=0.8, k2=80.0, k_kappa=0.01, gamma_eps=10.0, gamma_theta=10.0,
-                             delta0=0.05, delta_decay=0.1, nussbaum="paper", feedforward=True),
-        initial=AgentsInitial(),
+        # 1 -> 12, delta(t) = 0.05 exp(-0.02 t) (integrable, as the theory requires, and slow
+        # enough that delta(60 s) = 0.015 keeps the robust term's slope within the 1 ms step)
+        # and the local estimate's acceleration fed forward; eps_hat(0) = 1 (not given).
+        gains=FormationGains(k1=0.8, k2=80.0, k_kappa=0.007, gamma_eps=12.0, gamma_theta=10.0,
+                             delta0=0.05, delta_decay=0.02, nussbaum="paper", feedforward=True),
+        initial=AgentsInitial(eps_hat=1.0),
     )
 
 
@@ -95,6 +98,7 @@ def agents_paper() -> Scenario:
                            faults=(FaultSpec(kind="paper"),)),
         gains=FormationGains(k1=0.8, k2=80.0, k_kappa=1.0, gamma_eps=1.0, gamma_theta=10.0,
                              delta0=0.05, delta_decay=0.0, nussbaum="paper"),
+        initial=AgentsInitial(),  # eps_hat(0) = 0 as before; only dt comes from `agents`
     )
 
 
@@ -111,17 +115,25 @@ def manipulators() -> Scenario:
         kind="manipulators",
         description="Example B: six Table I arms track the circle in task space under the "
                     "paper's faults, friction, disturbances and signed coefficients",
-        # dt = 2e-4: explicit Euler on the adaptive states needs dt <= 2e-4 (ERRATA; measured)
-        sim=SimConfig(duration=30.0, dt=2e-4, integrator="RK4", record_every=10),
+        # dt = 2e-4 although the whole closed loop is integrated by MuJoCo's RK4: the Nussbaum
+        # search lands kappa where |N(kappa)| is 40..400, and that gain times the time-varying
+        # coefficient makes the loop too stiff for RK4 at dt = 1e-3 (every configuration tried
+        # diverged there, docs/scenarios.md); record_every = 50 keeps one sample every 10 ms.
+        sim=SimConfig(duration=30.0, dt=2e-4, integrator="RK4", record_every=50),
         graph=GraphConfig(preset="default"),
         faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_arms", offset=1.2),
                            faults=(FaultSpec(kind="paper"),)),
         plant=ArmsPlant(),
         reference=CircleConfig(),
         estimator=MANIPULATORS_ESTIMATOR,
-        gains=TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0, lambda_a=1.0,
-                             gamma_eps=1.0, k_kappa=2.0, delta0=0.05, delta_decay=0.1,
-                             nussbaum="kappa2_cos", nussbaum_scale=1.0, kappa0=0.0),
+        gains=TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0,
+                             lambda_a=10.0, gamma_eps=1.0, k_kappa=2.0, delta0=0.05,
+                             delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
+                             kappa0=0.0),
+        # theta_hat(0) = 0.8 theta, a_hat(0) = 0.9 a: a wrong but scaled prior. The harder prior
+        # of the tuning targets (theta_hat(0) = 0, a_hat_factors = (1.15, 0.88, 0.9, 1.12)) is
+        # one override away and documented in docs/scenarios.md; the preset keeps this one
+        # because the v1 envs run this preset at dt = 1e-3, where the hard prior dies at 0.16 s.
         initial=ArmsInitial(start_offset=(0.05, -0.05), elbow=-1.0, theta_hat_scale=0.8,
                             a_hat_scale=0.9, chi="tip"),
         arms=TABLE_I,
