@@ -36,7 +36,8 @@ def test_run_writes_config_metrics_trajectory(tmp_path, capsys):
                     "kappa_range"):
             assert key in agent
     with np.load(out / "trajectory.npz") as z:
-        assert z["t"].shape[0] == z["position"].shape[0] == 2000 // 10  # dt = 1e-4, every 10th step
+        steps = round(0.2 / cfg["sim"]["dt"])  # every 10th physics step is recorded
+        assert z["t"].shape[0] == z["position"].shape[0] == steps // 10
 
 
 def test_diverging_run_exits_zero_with_status(tmp_path, capsys):

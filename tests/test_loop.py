@@ -111,9 +111,11 @@ class _CtrlC(_Exploding):
 def test_ctrl_c_keeps_what_was_recorded(tmp_path):
     from ftf_mj.sim.io import load_run, save_run
 
-    result = rollout(short("agents", 0.2), _CtrlC())
+    sc = short("agents", 0.2, "sim.record_every=1")
+    result = rollout(sc, _CtrlC())
     assert result.status == "interrupted"
-    assert result.trajectory["t"][-1] == pytest.approx(0.03, abs=5e-3)
+    # every step is recorded until the interrupt: the last frame is one step before 0.03 s
+    assert result.trajectory["t"][-1] == pytest.approx(0.03 - sc.sim.dt, abs=1e-9)
     m = compute_metrics(result)
     m["partial"] = True
     save_run(tmp_path, result, m)
