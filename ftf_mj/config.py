@@ -72,7 +72,8 @@ class SimConfig:
     def __post_init__(self) -> None:
         _positive(self, "duration", "dt")
         if self.dt > self.duration:
-            raise ConfigError(f"SimConfig.dt ({self.dt}) must not exceed duration ({self.duration})")
+            raise ConfigError(f"SimConfig.dt ({self.dt}) must not exceed duration "
+                              f"({self.duration})")
         if self.integrator not in ("Euler", "RK4", "implicit", "implicitfast"):
             raise ConfigError(f"SimConfig.integrator must be Euler, RK4, implicit or implicitfast, "
                               f"got {self.integrator!r}")

@@ -20,10 +20,24 @@ from typing import Callable
 
 import numpy as np
 
-from ftf_mj.config import (AgentsInitial, AgentsPlant, ArmsInitial, ArmsPlant, CircleConfig,
-                           CoefficientSpec, EstimatorGains, FaultConfig, FaultSpec,
-                           FormationGains, GraphConfig, LeaderConfig, Scenario, SimConfig,
-                           TaskSpaceGains, from_dict)
+from ftf_mj.config import (
+    AgentsInitial,
+    AgentsPlant,
+    ArmsInitial,
+    ArmsPlant,
+    CircleConfig,
+    CoefficientSpec,
+    EstimatorGains,
+    FaultConfig,
+    FaultSpec,
+    FormationGains,
+    GraphConfig,
+    LeaderConfig,
+    Scenario,
+    SimConfig,
+    TaskSpaceGains,
+    from_dict,
+)
 from ftf_mj.dynamics import TABLE_I, inverse_kinematics, link_lengths
 from ftf_mj.errors import ConfigError
 

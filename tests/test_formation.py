@@ -17,7 +17,8 @@ from ftf_mj.plant import regressor_agents
 
 GRAPH = build_graph(GraphConfig(), 6, seed=0)
 INDEX = np.arange(1, 7)
-THETA = np.stack([0.3 * INDEX, 0.5 * INDEX], axis=-1)  # theta_{i,2} = 0.5 i (the paper prints theta_{i,1} twice)
+# theta_{i,2} = 0.5 i (the paper prints theta_{i,1} twice)
+THETA = np.stack([0.3 * INDEX, 0.5 * INDEX], axis=-1)
 P = (-1.0) ** INDEX * 0.1 * INDEX  # odd followers have negative control coefficients
 S3 = np.sqrt(3.0) / 2
 OFFSETS = np.array([[-1, 0], [-0.5, S3], [0.5, S3], [1, 0], [0.5, -S3], [-0.5, -S3]])
@@ -50,7 +51,8 @@ def leader_step(t, x0, dt):
 
 
 def actuator(t, faulty):
-    """(phi, psi) of Example A; healthy for t < 3 (not given by the paper) or when ``faulty`` is False."""
+    """(phi, psi) of Example A; healthy for t < 3 (not given by the paper) or when ``faulty``
+    is False."""
     if not faulty or t < 3:
         return 1.0, np.zeros(2)
     if t < 6:

@@ -35,7 +35,8 @@ def _rel(a, b):
 
 def test_mass_matrix_and_bias_forces_match_analytic(arms_sim):
     m, d, idx = arms_sim.model, arms_sim.data, arms_sim.index
-    theta = theta_physical(TABLE_I)  # (6, 5) physical parameters (theta4/theta5 as simulated, not as printed)
+    # (6, 5) physical parameters (theta4/theta5 as simulated, not as printed)
+    theta = theta_physical(TABLE_I)
     rng = np.random.default_rng(12345)
     full = np.zeros((m.nv, m.nv))
     for _ in range(100):

@@ -12,7 +12,8 @@ def test_agents_drift_is_f_transpose_theta_plus_d():
     rng = np.random.default_rng(0)
     x, v, t = rng.normal(size=(6, 2)), rng.normal(size=(6, 2)), 1.7
     plant = AgentsPlant()
-    theta = np.array([(0.3 * i, 0.5 * i) for i in range(1, 7)])  # theta_{i,2} = 0.5 i (the paper prints theta_{i,1} twice)
+    # theta_{i,2} = 0.5 i (the paper prints theta_{i,1} twice)
+    theta = np.array([(0.3 * i, 0.5 * i) for i in range(1, 7)])
     drift = np.einsum("nrk,nr->nk", regressor_agents(x, v), theta)
     d = np.stack([0.1 * np.sin(x[:, 0] + x[:, 1]) - 0.3 * math.cos(0.3 * t),
                   0.2 * np.cos(v[:, 0] * v[:, 1]) + 0.5 * math.sin(0.5 * t)], -1)
