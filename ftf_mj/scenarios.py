@@ -8,6 +8,7 @@ agents                 Example A (Section V-A) with the documented deviations th
                        satisfy the paper's own Assumption 1 and converge
 agents-paper           Example A exactly as printed (diverges, see docs/results.md)
 manipulators           Example B (Section V-B), all printed values, omitted ones chosen
+manipulators-no-prior  Example B from no model knowledge (theta_hat(0) = 0, a_hat(0) perturbed)
 manipulators-paper     Example B as close to print as it runs (paper's N(kappa))
 =====================  ======================================================================
 """
@@ -152,6 +153,19 @@ def manipulators() -> Scenario:
                             a_hat_scale=0.9, chi="tip"),
         arms=TABLE_I,
     )
+
+
+@register("manipulators-no-prior")
+def manipulators_no_prior() -> Scenario:
+    """Example B with nothing known: theta_hat(0) = 0 and a_hat(0) off by 10-15 % entry by
+    entry, not proportional to the truth (so J_hat(0) is not a scalar multiple of J)."""
+    base = manipulators()
+    return dataclasses.replace(
+        base, name="manipulators-no-prior",
+        description="Example B from no model knowledge: theta_hat(0) = 0, a_hat(0) perturbed "
+                    "entry by entry",
+        initial=dataclasses.replace(base.initial, theta_hat_scale=0.0,
+                                    a_hat_factors=(1.15, 0.88, 0.9, 1.12)))
 
 
 @register("manipulators-paper")
