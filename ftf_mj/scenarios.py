@@ -16,7 +16,6 @@ manipulators-paper     Example B as close to print as it runs (paper's N(kappa))
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Callable
 
 import numpy as np
@@ -39,7 +38,8 @@ from ftf_mj.config import (
     TaskSpaceGains,
     from_dict,
 )
-from ftf_mj.dynamics import TABLE_I, inverse_kinematics, link_lengths
+from ftf_mj.domains import domain_of
+from ftf_mj.dynamics import TABLE_I
 from ftf_mj.errors import ConfigError
 
 SCENARIOS: dict[str, Callable[[], Scenario]] = {}
@@ -183,52 +183,8 @@ def manipulators_paper() -> Scenario:
 
 
 def initial_joint_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 2) qpos and qvel of the followers at t = 0."""
-    n = scenario.n_followers
-    init = scenario.initial
-    if scenario.kind == "agents":
-        if len(init.positions) != n:
-            raise ConfigError(f"initial.positions has {len(init.positions)} rows for {n} "
-                              f"followers")
-        return np.asarray(init.positions, float), np.asarray(init.velocities, float)
-    check_reachable(scenario)
-    if init.q:
-        q = np.asarray(init.q, float)
-        if q.shape != (n, 2):
-            raise ConfigError(f"initial.q must have {n} rows (q1, q2), got shape {q.shape}")
-    else:
-        ref = scenario.reference
-        x0 = np.array([ref.center[0], ref.center[1] + ref.radius]) + np.asarray(init.start_offset)
-        lengths = link_lengths(scenario.arms)
-        v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
-        try:
-            q = inverse_kinematics(np.broadcast_to(x0, (n, 2)), lengths, v, elbow=init.elbow)
-        except ValueError:
-            raise ConfigError(f"initial tip point {x0.tolist()} is out of reach of an arm "
-                              f"(initial.start_offset / reference)") from None
-    sin_q2 = np.abs(np.sin(q[:, 1]))
-    if np.any(sin_q2 < 1e-2):
-        i = int(np.argmin(sin_q2))
-        raise ConfigError(f"initial configuration of arm {i + 1} is singular (q2 = "
-                          f"{q[i, 1]:.4f} rad: the links are aligned, J(q) has no inverse)")
-    qdot = np.asarray(init.qdot, float) if init.qdot else np.zeros((n, 2))
-    return q, qdot
-
-
-def check_reachable(scenario: Scenario, margin: float = 0.05) -> None:
-    """ConfigError if the circle leaves some arm's annulus |l1 - l2| + margin <= r <= l1 + l2
-    - margin (tip distance from the base, physical units)."""
-    ref = scenario.reference
-    v = np.asarray(scenario.plant.scale, float)
-    a = np.linspace(0, 2 * math.pi, 181)
-    pts = (np.asarray(ref.center)[None] + ref.radius * np.stack([np.sin(a), np.cos(a)], -1)) / v
-    r = np.linalg.norm(pts, axis=-1)
-    for i, arm in enumerate(scenario.arms, start=1):
-        lo, hi = abs(arm.l1 - arm.l2) + margin, arm.l1 + arm.l2 - margin
-        if r.min() < lo or r.max() > hi:
-            raise ConfigError(f"the circle (task-space radius range {r.min():.3f}..{r.max():.3f} "
-                              f"m from the base) is out of reach of arm {i} (reach "
-                              f"{lo:.3f}..{hi:.3f} m)")
+    """(N, 2) qpos and qvel of the followers at t = 0 (the scenario's domain computes them)."""
+    return domain_of(scenario).initial_state(scenario)
 
 
 def scenario_from_dict(data: dict) -> Scenario:

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 
 from ftf_mj.domains.base import Domain
+from ftf_mj.errors import ConfigError
 from ftf_mj.native import layout
 from ftf_mj.sim.scene import parent_spec, point_mass_spec
 
@@ -41,8 +42,16 @@ def offsets(scenario) -> np.ndarray:
     return np.asarray(scenario.plant.offsets, dtype=float)
 
 
+def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) positions and velocities at t = 0 (``initial.positions`` / ``velocities``)."""
+    init, n = scenario.initial, scenario.n_followers
+    if len(init.positions) != n:
+        raise ConfigError(f"initial.positions has {len(init.positions)} rows for {n} followers")
+    return np.asarray(init.positions, float), np.asarray(init.velocities, float)
+
+
 AGENTS = Domain(
     name="agents", prefix="agent", joints=("x", "y"), inputs=("fx", "fy"),
     input_labels=("x", "y"), input_unit="N", error_unit="", native_code=layout.AGENTS,
     metric_window=5.0, tracking_tol=0.05, joint_observation=False, scene_fields=(),
-    build_spec=build_spec, locate=locate, offsets=offsets)
+    build_spec=build_spec, locate=locate, offsets=offsets, initial_state=initial_state)

@@ -35,6 +35,7 @@ class Domain:
     build_spec: Callable  # (scenario) -> mujoco.MjSpec
     locate: Callable  # (model, n) -> (tip_site (N,), base (N, 3), mocap (K,))
     offsets: Callable  # (scenario) -> (N, 2) formation offsets Delta_i (zeros: none)
+    initial_state: Callable  # (scenario) -> (N, 2) joint positions, (N, 2) velocities at t = 0
 
     def element(self, i: int, name: str) -> str:
         """Name of element ``name`` of follower i (0-based), e.g. "arm3/tau1"."""

@@ -8,6 +8,8 @@ import mujoco
 import numpy as np
 
 from ftf_mj.domains.base import Domain
+from ftf_mj.dynamics import inverse_kinematics, link_lengths
+from ftf_mj.errors import ConfigError
 from ftf_mj.native import layout
 from ftf_mj.sim.scene import arm_spec, parent_spec
 
@@ -69,9 +71,54 @@ def offsets(scenario) -> np.ndarray:
     return np.zeros((len(scenario.arms), 2))
 
 
+def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) q(0), q'(0): ``initial.q`` or the inverse kinematics of each arm to x_d(0) +
+    ``initial.start_offset`` (elbow sign ``initial.elbow``); checked reachable, non-singular."""
+    n = scenario.n_followers
+    init = scenario.initial
+    check_reachable(scenario)
+    if init.q:
+        q = np.asarray(init.q, float)
+        if q.shape != (n, 2):
+            raise ConfigError(f"initial.q must have {n} rows (q1, q2), got shape {q.shape}")
+    else:
+        ref = scenario.reference
+        x0 = np.array([ref.center[0], ref.center[1] + ref.radius]) + np.asarray(init.start_offset)
+        lengths = link_lengths(scenario.arms)
+        v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
+        try:
+            q = inverse_kinematics(np.broadcast_to(x0, (n, 2)), lengths, v, elbow=init.elbow)
+        except ValueError:
+            raise ConfigError(f"initial tip point {x0.tolist()} is out of reach of an arm "
+                              f"(initial.start_offset / reference)") from None
+    sin_q2 = np.abs(np.sin(q[:, 1]))
+    if np.any(sin_q2 < 1e-2):
+        i = int(np.argmin(sin_q2))
+        raise ConfigError(f"initial configuration of arm {i + 1} is singular (q2 = "
+                          f"{q[i, 1]:.4f} rad: the links are aligned, J(q) has no inverse)")
+    qdot = np.asarray(init.qdot, float) if init.qdot else np.zeros((n, 2))
+    return q, qdot
+
+
+def check_reachable(scenario, margin: float = 0.05) -> None:
+    """ConfigError if the circle leaves some arm's annulus |l1 - l2| + margin <= r <= l1 + l2
+    - margin (tip distance from the base, physical units)."""
+    ref = scenario.reference
+    v = np.asarray(scenario.plant.scale, float)
+    a = np.linspace(0, 2 * math.pi, 181)
+    pts = (np.asarray(ref.center)[None] + ref.radius * np.stack([np.sin(a), np.cos(a)], -1)) / v
+    r = np.linalg.norm(pts, axis=-1)
+    for i, arm in enumerate(scenario.arms, start=1):
+        lo, hi = abs(arm.l1 - arm.l2) + margin, arm.l1 + arm.l2 - margin
+        if r.min() < lo or r.max() > hi:
+            raise ConfigError(f"the circle (task-space radius range {r.min():.3f}..{r.max():.3f} "
+                              f"m from the base) is out of reach of arm {i} (reach "
+                              f"{lo:.3f}..{hi:.3f} m)")
+
+
 MANIPULATORS = Domain(
     name="manipulators", prefix="arm", joints=("shoulder", "elbow"), inputs=("tau1", "tau2"),
     input_labels=("τ1", "τ2"), input_unit="N m", error_unit=" m", native_code=layout.ARMS,
     metric_window=10.0, tracking_tol=0.02, joint_observation=True,
     scene_fields=("arms", "plant.scale", "reference"), build_spec=build_spec, locate=locate,
-    offsets=offsets)
+    offsets=offsets, initial_state=initial_state)

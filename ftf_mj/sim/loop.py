@@ -207,11 +207,9 @@ class Simulation:
     def _set_keyframe(self) -> None:
         """The keyframe ``initial``: the scenario's joint state, the leader's and (native
         law) the controller's initial state, computed by the law from the t = 0 observation."""
-        from ftf_mj.scenarios import initial_joint_state  # the scenario owns the IK defaults
-
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        q0, v0 = initial_joint_state(self.scenario)
+        q0, v0 = self.domain.initial_state(self.scenario)
         d.qpos[self.index.qpos_adr.ravel()] = np.asarray(q0, float).ravel()
         d.qvel[self.index.dof_adr.ravel()] = np.asarray(v0, float).ravel()
         if self.native.leader_act >= 0:
