@@ -112,3 +112,22 @@ def test_scene_key_separates_what_the_scene_compiles():
     assert scene_key(a) == scene_key(b)
     assert scene_key(a) != scene_key(short("agents", 0.5, "sim.dt=2e-3"))
     assert scene_key(a) != scene_key(short("manipulators", 0.5))
+
+
+def test_stop_ends_running_members_at_their_next_frame():
+    """loop.STOP (what Ctrl-C sets for threads) ends a running rollout as interrupted, with
+    what was recorded; batch_rollout clears it before the next batch."""
+    import threading
+
+    from ftf_mj.sim import loop
+
+    sc = short("agents", 30.0)
+    timer = threading.Timer(0.3, loop.STOP.set)
+    timer.start()
+    try:
+        result = rollout(sc)
+    finally:
+        timer.cancel()
+        loop.STOP.clear()
+    assert result.status == "interrupted" and 0 < result.trajectory["t"][-1] < 30.0
+    assert batch_rollout([short("agents", 0.05)])[0].status == "completed"

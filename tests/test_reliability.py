@@ -798,14 +798,29 @@ def test_a_second_sweep_into_the_same_directory_refuses(tmp_path, capsys):
     capsys.readouterr()
 
 
-def test_a_single_run_interrupted_by_ctrl_c_exits_130(tmp_path, capsys):
-    timer = threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT))
+def test_a_single_run_interrupted_by_ctrl_c_exits_130(tmp_path, capsys, monkeypatch):
+    """Ctrl-C while the run is stepping (sent once the runner has started, whatever the
+    machine's load): exit 130, the partial run saved with its status."""
+    from ftf_mj.sim import loop
+
+    started = threading.Event()
+    run_native = loop._run_native
+
+    def run_and_flag(*args, **kwargs):
+        started.set()
+        return run_native(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "_run_native", run_and_flag)
+
+    def interrupt():
+        if started.wait(60):
+            time.sleep(0.3)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Thread(target=interrupt, daemon=True)
     timer.start()
-    try:
-        rc = main(["agents", "--duration", "200", "--quiet", "--out", str(tmp_path), "--set",
-                   "sim.record_every=1000"])
-    finally:
-        timer.cancel()
+    rc = main(["manipulators", "--duration", "200", "--quiet", "--out", str(tmp_path), "--set",
+               "sim.record_every=1000"])
     assert rc == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert err and err[-1].startswith("interrupted")

@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from ftf_mj.config import Scenario
 from ftf_mj.domains import domain_of
 from ftf_mj.graph import CommGraph
-from ftf_mj.sim.loop import RunResult, rollout
+from ftf_mj.sim.loop import STOP, RunResult, rollout
 
 #: Fields that shape the compiled scene (members that share them share one scene layout),
 #: plus the domain's own (``Domain.scene_fields``).
@@ -67,16 +67,31 @@ def batch_rollout(scenarios: Sequence[Scenario], *, graphs: Sequence[CommGraph] 
     Divergence of a member stops that member only; an exception other than Divergence
     raised for one member (a bad config, a MuJoCo error) makes that member's status "error"
     with the message as its cause. ``extra["batch"]`` records the batch size and wall time.
+    Ctrl-C stops every running member at its next recorded frame (``loop.STOP``), cancels
+    the members not started and raises KeyboardInterrupt at once.
     """
     scenarios = list(scenarios)
     graphs = list(graphs) if graphs is not None else [None] * len(scenarios)
     threads = max(1, min(len(scenarios), nthread or os.cpu_count() or 1))
     start = time.perf_counter()
+    STOP.clear()
     if threads == 1:
-        results = [_one(sc, g) for sc, g in zip(scenarios, graphs)]
+        results = []
+        for sc, g in zip(scenarios, graphs):
+            results.append(_one(sc, g))
+            if results[-1].status == "interrupted":  # Ctrl-C ends the batch, not one member
+                raise KeyboardInterrupt
     else:
-        with ThreadPoolExecutor(threads) as pool:
-            results = list(pool.map(_one, scenarios, graphs))
+        pool = ThreadPoolExecutor(threads)
+        futures = [pool.submit(_one, sc, g) for sc, g in zip(scenarios, graphs)]
+        try:
+            results = [f.result() for f in futures]
+        except KeyboardInterrupt:
+            STOP.set()  # the running members end at their next frame
+            pool.shutdown(wait=True, cancel_futures=True)
+            STOP.clear()
+            raise
+        pool.shutdown()
     wall = time.perf_counter() - start
     for r in results:
         r.extra["batch"] = {"size": len(scenarios), "threads": threads, "wall_time": wall}

@@ -29,6 +29,7 @@ turns the first into the run's status and keeps the trajectory recorded up to th
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -45,6 +46,10 @@ from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
 from ftf_mj.native.scene import compile_scene
 from ftf_mj.reference import make_reference
+
+#: Set to stop every rollout running in this process at its next frame, as Ctrl-C does (threads
+#: do not receive signals: ``ftf_mj.sim.batch`` sets it when the main thread is interrupted).
+STOP = threading.Event()
 
 #: Physical ranges: a run whose state leaves them has diverged (reported with the cause), even
 #: if the numbers are still finite. Far beyond anything the examples reach when they work
@@ -541,6 +546,8 @@ def _run_native(sim: Simulation, rec: Recorder, n_steps: int, every: int, callba
     k = 0
     sim.check()
     while k < n_steps:
+        if STOP.is_set():
+            raise KeyboardInterrupt
         _record(sim, rec, sim.controller_state(), sim.signals(), callback, k)
         nstep = min(every, n_steps - k)
         sim.advance(nstep)
@@ -562,6 +569,8 @@ def _run_sampled(sim: Simulation, ctrl: Controller, rec: Recorder, n_steps: int,
         raise exc.at(0.0) from None
     k = 0
     while k < n_steps:
+        if STOP.is_set():
+            raise KeyboardInterrupt
         t = sim.t
         try:
             u, dstate, signals = ctrl(obs, state)
