@@ -136,12 +136,21 @@ def compare(scenario, controllers: list[str], progress: bool = False) -> tuple[l
 
 def main(argv: list[str] | None = None) -> int:
     from ftf_mj.run import resolve_scenario
-    from ftf_mj.sim.io import atomic_write_bytes, default_run_dir, scenario_config, write_json
+    from ftf_mj.sim.io import (
+        atomic_write_bytes,
+        check_output_dir,
+        default_run_dir,
+        scenario_config,
+        write_json,
+    )
 
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
         sc = resolve_scenario(args)
         names = select_controllers(sc.kind, args.controllers, args.controller)
+        out = Path(args.out) if args.out else default_run_dir(sc.name,
+                                                               root=Path("runs") / "compare")
+        check_output_dir(out, "--out")  # before any run: results are never lost at the end
         rows, metrics = compare(sc, names, progress=not args.quiet)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -149,7 +158,6 @@ def main(argv: list[str] | None = None) -> int:
     title = (f"compare {sc.name}: {sc.sim.duration:g} s simulated, dt = {sc.sim.dt:g} s, "
              f"seed {sc.sim.seed}, graph {sc.graph.preset}")
     print(format_comparison(rows, title))
-    out = Path(args.out) if args.out else default_run_dir(sc.name, root=Path("runs") / "compare")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out / "comparison.csv", csv_text(rows).encode())
     write_json(out / "comparison.json", {"scenario": sc.name, "columns": list(COLUMNS),

@@ -860,3 +860,16 @@ def test_replay_keeps_the_recording_id(saved_run, tmp_path):
     b = rr_chunk.RrdReader(str(tmp_path / "b.rrd")).recordings()
     assert a == b and a[0].recording_id == run_io.recording_id(scenario, config["controller"],
                                                                graph)
+
+
+def test_compare_checks_its_output_before_running(tmp_path, capsys):
+    """compare --out at a file: exit 2 and one line, before any controller runs."""
+    from ftf_mj.run import main as run_main
+
+    target = tmp_path / "a_file"
+    target.write_text("x")
+    start = time.perf_counter()
+    rc = run_main(["compare", "agents", "--out", str(target), "--duration", "0.1"])
+    assert rc == 2 and time.perf_counter() - start < 1.0  # nothing simulated
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0]

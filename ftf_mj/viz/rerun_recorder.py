@@ -216,9 +216,10 @@ class RerunRecorder:
     finishes the file (also on leaving a ``with`` block).
 
     Data logged before ``save`` is buffered in memory and written when the file sink is set,
-    so the order of ``save`` and the ``log_*`` calls does not matter. The recording id is fixed
-    by the scenario name, controller and seed, and the wall-clock ``log_time`` timeline is
-    off, so two recordings of the same run hold the same data.
+    so the order of ``save`` and the ``log_*`` calls does not matter. The recording id is the
+    scenario name, the controller and a hash of the resolved config (``ftf_mj.sim.io.
+    recording_id``: two different runs never share one), and the wall-clock ``log_time``
+    timeline is off, so two recordings of the same run hold the same data.
     """
 
     def __init__(self, scenario, graph=None, *, controller: str | None = None,
