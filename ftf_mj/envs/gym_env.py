@@ -38,7 +38,7 @@ import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
-if sys.platform.startswith("linux"):  # headless rendering (platform notes section 7)
+if sys.platform.startswith("linux"):  # headless rendering: EGL unless MUJOCO_GL is set
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym
