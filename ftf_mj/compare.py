@@ -1,11 +1,12 @@
 """``python -m ftf_mj.run compare SCENARIO``: every registered controller on one scenario.
 
-Each controller registered for the scenario's kind (``ftf_mj.controllers.controller_names``)
-runs through ``rollout`` on its own fresh ``Simulation`` of the *same* resolved scenario (same
-seed, same graph, same faults); the metrics are ``ftf_mj.sim.metrics.compute_metrics``'s. One
-table is printed and written as ``comparison.csv`` and ``comparison.json`` (the table rows,
-each controller's full metrics and the scenario's config) into ``--out`` (default
-``runs/compare/<scenario>/<stamp>/``).
+Each distinct controller registered for the scenario's domain
+(``ftf_mj.controllers.distinct_controllers``: the alias ``paper`` stands for the domain's own
+law, so the law runs once) runs through ``rollout`` on its own fresh ``Simulation`` of the
+*same* resolved scenario (same seed, same graph, same faults); the metrics are
+``ftf_mj.sim.metrics.compute_metrics``'s. One table is printed and written as
+``comparison.csv`` and ``comparison.json`` (the table rows, each controller's full metrics and
+the scenario's config) into ``--out`` (default ``runs/compare/<scenario>/<stamp>/``).
 
 Columns: controller, status (converged / not_converged / diverged / interrupted),
 diverged_at (s), est_settle = max over agents of the estimation settling time (s; "never" if
@@ -27,23 +28,34 @@ import io
 import sys
 from pathlib import Path
 
+from ftf_mj.controllers import controller_names, distinct_controllers, make_controller
+from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
+from ftf_mj.run import add_scenario_arguments, resolve_scenario
+from ftf_mj.sim.io import (
+    atomic_write_bytes,
+    check_output_dir,
+    default_run_dir,
+    scenario_config,
+    write_json,
+)
+from ftf_mj.sim.loop import Simulation, rollout
+from ftf_mj.sim.metrics import compute_metrics
 
 COLUMNS = ("controller", "status", "diverged_at", "est_settle", "worst_rms", "max_abs_u",
            "wall_time")
 
 
 def parser() -> argparse.ArgumentParser:
-    from ftf_mj.run import add_scenario_arguments
-
     p = argparse.ArgumentParser(prog="python -m ftf_mj.run compare",
                                 description="Run every registered controller of the scenario's "
-                                            "kind on the same scenario and seed; print one table.")
+                                            "domain on the same scenario and seed; print one "
+                                            "table.")
     p.add_argument("scenario", help="scenario name (python -m ftf_mj.run --list)")
     add_scenario_arguments(p)
     p.add_argument("--controllers", metavar="NAMES",
                    help="comma-separated subset of controllers (default: all registered for the "
-                        "kind; --controller NAME runs just one)")
+                        "domain; --controller NAME runs just one)")
     p.add_argument("--out", type=Path,
                    help="output directory (default runs/compare/<scenario>/<time>)")
     p.add_argument("--quiet", action="store_true", help="no progress bars, table only")
@@ -51,10 +63,10 @@ def parser() -> argparse.ArgumentParser:
 
 
 def select_controllers(kind: str, controllers: str | None, single: str | None) -> list[str]:
-    from ftf_mj.controllers import consensus as _consensus  # noqa: F401  (registers it)
-    from ftf_mj.controllers import controller_names
-
-    available = controller_names(kind)
+    """The controllers to run on a scenario of domain ``kind``: ``single``, the
+    comma-separated ``controllers``, or by default one per distinct law."""
+    domain = domain_of(kind)
+    available = controller_names(domain)
     if controllers and single:
         raise ConfigError("give either --controllers or --controller, not both")
     if single:
@@ -62,10 +74,11 @@ def select_controllers(kind: str, controllers: str | None, single: str | None) -
     elif controllers:
         wanted = [c.strip() for c in controllers.split(",") if c.strip()]
     else:
-        return available
+        return distinct_controllers(domain)
     unknown = [c for c in wanted if c not in available]
     if unknown:
-        raise ConfigError(f"unknown controller(s) {', '.join(unknown)} for {kind}; available: "
+        raise ConfigError(f"unknown controller(s) {', '.join(unknown)} for {domain.name}; "
+                          f"available: "
                           f"{', '.join(available)}")
     return wanted
 
@@ -116,10 +129,6 @@ def csv_text(rows: list[dict]) -> str:
 
 def compare(scenario, controllers: list[str], progress: bool = False) -> tuple[list[dict], dict]:
     """Run each controller on ``scenario``; returns (table rows, {name: metrics})."""
-    from ftf_mj.controllers import make_controller
-    from ftf_mj.sim.loop import Simulation, rollout
-    from ftf_mj.sim.metrics import compute_metrics
-
     rows, all_metrics = [], {}
     for name in controllers:
         sim = Simulation(scenario)
@@ -135,15 +144,6 @@ def compare(scenario, controllers: list[str], progress: bool = False) -> tuple[l
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ftf_mj.run import resolve_scenario
-    from ftf_mj.sim.io import (
-        atomic_write_bytes,
-        check_output_dir,
-        default_run_dir,
-        scenario_config,
-        write_json,
-    )
-
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
         sc = resolve_scenario(args)

@@ -35,11 +35,28 @@ is estimated before it starts (``trajectory_bytes``) and refused above ``--max-m
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import importlib
 import math
+import os
 import sys
 from pathlib import Path
 
+from ftf_mj.config import GraphConfig, apply_overrides
+from ftf_mj.controllers import controller_names, describe_controllers
 from ftf_mj.errors import ConfigError
+from ftf_mj.scenarios import get_scenario, list_scenarios
+from ftf_mj.sim.io import (
+    atomic_write_bytes,
+    check_link_free_dir,
+    check_output_file,
+    check_run_dir,
+    default_run_dir,
+    save_run,
+)
+from ftf_mj.sim.loop import build_spec, rollout
+from ftf_mj.sim.metrics import compute_metrics, format_table
+from ftf_mj.viz.figures import write_figures
 
 SUBCOMMANDS = {"compare": "ftf_mj.compare", "sweep": "ftf_mj.campaign",
                "replay": "ftf_mj.viz.replay", "suite": "ftf_mj.suite",
@@ -141,11 +158,6 @@ def parse_edges(text: str) -> tuple[tuple[int, int], ...]:
 
 def resolve_scenario(args: argparse.Namespace, name: str | None = None):
     """Preset + CLI flags + --set overrides -> a validated Scenario."""
-    import dataclasses
-
-    from ftf_mj.config import GraphConfig, apply_overrides
-    from ftf_mj.scenarios import get_scenario
-
     sc = get_scenario(name or args.scenario)
     sets = []
     if args.duration is not None:
@@ -195,8 +207,6 @@ def check_memory(scenario, max_gib: float = MAX_MEMORY_GIB, *, runs: int = 1,
 
 def check_outputs(args: argparse.Namespace) -> None:
     """The output paths the flags name, before any work (ConfigError naming the flag)."""
-    from ftf_mj.sim.io import check_link_free_dir, check_output_file, check_run_dir
-
     if args.export_xml is not None:
         check_output_file(args.export_xml, "--export-xml")
         return
@@ -216,11 +226,7 @@ def check_outputs(args: argparse.Namespace) -> None:
 
 
 def run_scenario(args: argparse.Namespace) -> int:
-    check_outputs(args)  # first: before the simulation modules are even imported
-    from ftf_mj.sim.io import atomic_write_bytes, check_run_dir, default_run_dir, save_run
-    from ftf_mj.sim.loop import build_spec, rollout
-    from ftf_mj.sim.metrics import compute_metrics, format_table
-
+    check_outputs(args)  # first: before any work
     sc = resolve_scenario(args)
     if args.export_xml:
         atomic_write_bytes(args.export_xml, build_spec(sc).to_xml().encode())
@@ -229,7 +235,7 @@ def run_scenario(args: argparse.Namespace) -> int:
     if args.viewer:
         return open_viewer(sc)
     if args.video is not None:
-        from ftf_mj.envs.video import write_video
+        from ftf_mj.envs.video import write_video  # offscreen GL, imageio: only when asked
 
         print(f"video: {write_video(sc, args.video)}")
         return 0
@@ -242,14 +248,12 @@ def run_scenario(args: argparse.Namespace) -> int:
     save_run(out, result, metrics)
     print(format_table(metrics))
     if args.rerun or args.rerun_spawn:
-        from ftf_mj.viz.replay import write_recording
+        from ftf_mj.viz.replay import write_recording  # imports this module; rerun
 
         path = write_recording(result, metrics, args.rerun, spawn=args.rerun_spawn)
         if path:
             print(f"rerun recording: {path}")
     if args.plots:
-        from ftf_mj.viz.figures import write_figures
-
         for path in write_figures(result.scenario, result.trajectory, Path(out) / "figures"):
             print(f"figure: {path}")
     print(f"outputs: {out}")
@@ -263,9 +267,7 @@ def run_scenario(args: argparse.Namespace) -> int:
 def open_viewer(scenario) -> int:
     """MuJoCo's viewer on the scenario (blocks); the process then ends at once, because the
     viewer's GL thread can crash or hang at interpreter teardown."""
-    import os
-
-    from ftf_mj.viz.viewer import launch
+    from ftf_mj.viz.viewer import launch  # a display and GL: only when asked
 
     try:
         launch(scenario)
@@ -278,9 +280,6 @@ def open_viewer(scenario) -> int:
 
 
 def list_everything() -> str:
-    from ftf_mj.controllers import controller_names, describe_controllers
-    from ftf_mj.scenarios import list_scenarios
-
     lines = ["scenarios:"]
     for name, desc in list_scenarios():
         lines.append(f"  {name:20s} {desc}")
@@ -295,9 +294,7 @@ def list_everything() -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        if argv and argv[0] in SUBCOMMANDS:
-            import importlib
-
+        if argv and argv[0] in SUBCOMMANDS:  # each imports this module: loaded on demand
             return importlib.import_module(SUBCOMMANDS[argv[0]]).main(argv[1:])
         args = scenario_parser().parse_args(argv)
         if args.list:

@@ -6,7 +6,8 @@ import json
 import pytest
 
 from ftf_mj import compare, run
-from ftf_mj.controllers import controller_names
+from ftf_mj.controllers import distinct_controllers
+from ftf_mj.domains import domain_of
 
 
 @pytest.mark.parametrize("scenario", ["agents", "manipulators"])
@@ -17,8 +18,10 @@ def test_compare_runs_every_controller_and_writes_csv_and_json(scenario, tmp_pat
     printed = capsys.readouterr().out
     for column in compare.COLUMNS:
         assert column in printed
-    names = controller_names(scenario)
-    assert {"paper", "pd", "consensus"} <= set(names)
+    names = distinct_controllers(scenario)
+    # the alias "paper" stands for the domain's law: the law runs once, under the alias
+    assert names[0] == "paper" and {"pd", "consensus"} <= set(names)
+    assert domain_of(scenario).law not in names
     with open(out / "comparison.csv") as f:
         rows = list(csv.DictReader(f))
     assert [r["controller"] for r in rows] == names
@@ -52,4 +55,21 @@ def test_compare_bad_input_exits_2(tmp_path, capsys):
     assert compare.main(["agents", "--controllers", "nope", "--out", str(tmp_path)]) == 2
     assert "nope" in capsys.readouterr().err
     assert compare.main(["nowhere", "--out", str(tmp_path)]) == 2
+    # a law of the other domain is not available here
+    assert compare.main(["agents", "--controllers", domain_of("manipulators").law,
+                         "--out", str(tmp_path)]) == 2
+    assert "unknown controller(s) paper-taskspace for agents" in capsys.readouterr().err
+
+
+def test_the_paper_alias_is_the_domains_law(tmp_path):
+    """``paper`` and the domain's own law name run the very same law: equal numbers."""
+    for scenario in ("agents", "manipulators"):
+        law = domain_of(scenario).law
+        out = tmp_path / scenario
+        assert compare.main([scenario, "--duration", "0.01", "--controllers", f"paper,{law}",
+                             "--out", str(out), "--quiet"]) == 0
+        rows = json.loads((out / "comparison.json").read_text())["rows"]
+        assert [r["controller"] for r in rows] == ["paper", law]
+        assert rows[0]["worst_rms"] == rows[1]["worst_rms"] is not None
+        assert rows[0]["max_abs_u"] == rows[1]["max_abs_u"]
     assert run.main(["compare", "agents", "--set", "gains.k22=1", "--out", str(tmp_path)]) == 2

@@ -1,63 +1,57 @@
 """Controllers: the paper's estimator + Nussbaum laws, and baselines, in one registry.
 
 ``make_controller(scenario, graph, name=None)`` builds the controller registered under
-``name`` (default: ``scenario.controller``) for the scenario's kind. Registering a new law is
-one decorated builder function (dm_control ``suite`` style)::
+``name`` (default: ``scenario.controller``) for the scenario's domain
+(``ftf_mj.controllers.registry``). The registered names:
 
-    @register_controller("mine", kinds=("agents",))
+=================  ============================================================================
+``paper``          alias: the law the scenario's domain declares (``Domain.law``)
+``paper-formation``  Example A's finite-time estimator + Nussbaum formation law (agents)
+``paper-taskspace``  Example B's task-space estimator + adaptive Nussbaum law (manipulators)
+``pd``             PD + the leader estimator, nominal control direction (every domain)
+``consensus``      leader-following PD consensus, no estimator (every domain)
+=================  ============================================================================
+
+This module is where every built-in controller is registered; a new one is one decorated
+builder (here, or in the user's own module)::
+
+    from ftf_mj.controllers import register_controller
+    from ftf_mj.domains.agents import AGENTS
+
+    @register_controller("mine", domains=(AGENTS,))
     def _build(scenario, graph): return MyController(...)
 """
 
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 
 from ftf_mj.controllers.base import Controller, Observation, State
-from ftf_mj.errors import ConfigError
-
-_BUILDERS: dict[str, dict[str, Callable]] = {}
-_DESCRIPTIONS: dict[str, str] = {}
-
-
-def register_controller(name: str, kinds: tuple[str, ...], description: str = ""):
-    def deco(fn: Callable) -> Callable:
-        for kind in kinds:
-            _BUILDERS.setdefault(name, {})[kind] = fn
-        doc = (fn.__doc__ or "").strip().splitlines()
-        _DESCRIPTIONS.setdefault(name, description or (doc[0] if doc else name))
-        return fn
-
-    return deco
-
-
-def controller_names(kind: str | None = None) -> list[str]:
-    return [n for n, b in _BUILDERS.items() if kind is None or kind in b]
-
-
-def describe_controllers() -> dict[str, str]:
-    return dict(_DESCRIPTIONS)
-
-
-def make_controller(scenario, graph, name: str | None = None) -> Controller:
-    name = name or scenario.controller
-    builders = _BUILDERS.get(name)
-    if builders is None or scenario.kind not in builders:
-        raise ConfigError(f"unknown controller {name!r} for {scenario.kind}; available: "
-                          f"{', '.join(controller_names(scenario.kind))}")
-    return builders[scenario.kind](scenario, graph)
-
+from ftf_mj.controllers.baselines import FormationPD, TaskSpacePD
+from ftf_mj.controllers.consensus import FormationConsensus, TaskSpaceConsensus
+from ftf_mj.controllers.formation import FormationController
+from ftf_mj.controllers.registry import (
+    CONTROLLERS,
+    PAPER,
+    controller_names,
+    describe_controllers,
+    distinct_controllers,
+    make_controller,
+    register_controller,
+    resolve_controller,
+)
+from ftf_mj.controllers.taskspace import TaskSpaceController
+from ftf_mj.domains.agents import AGENTS
+from ftf_mj.domains.manipulators import MANIPULATORS
+from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
+from ftf_mj.plant import regressor_agents
 
 # -- the paper's laws ----------------------------------------------------------------------------
 
 
-@register_controller("paper", kinds=("agents",))
-def _paper_agents(scenario, graph):
-    """Feng & Hu: finite-time leader estimator + Nussbaum fault-tolerant controller."""
-    from ftf_mj.controllers.formation import FormationController
-    from ftf_mj.plant import regressor_agents
-
+@register_controller(AGENTS.law, domains=(AGENTS,))
+def _paper_formation(scenario, graph):
+    """Feng & Hu, Example A: finite-time leader estimator + Nussbaum formation law."""
     init = scenario.initial
     xhat0 = None
     if init.estimate == "own":
@@ -72,8 +66,6 @@ def _paper_agents(scenario, graph):
 def nominal_arm_parameters(scenario) -> tuple[np.ndarray, np.ndarray]:
     """Initial estimates (theta_hat(0), a_hat(0)): the Table I values scaled by the scenario's
     ``theta_hat_scale`` and ``a_hat_factors`` (or ``a_hat_scale``): a deliberately wrong prior."""
-    from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
-
     n = scenario.n_followers
     theta = theta_physical(scenario.arms) * scenario.initial.theta_hat_scale
     v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
@@ -82,10 +74,17 @@ def nominal_arm_parameters(scenario) -> tuple[np.ndarray, np.ndarray]:
     return theta, a
 
 
-@register_controller("paper", kinds=("manipulators",))
-def _paper_arms(scenario, graph):
-    from ftf_mj.controllers.taskspace import TaskSpaceController
+def nominal_arm_model(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, a): the Table I gravity and kinematic parameters, unscaled (the baselines'
+    model-based prior)."""
+    n = scenario.n_followers
+    v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
+    return theta_physical(scenario.arms), kinematic_params(link_lengths(scenario.arms), v)
 
+
+@register_controller(MANIPULATORS.law, domains=(MANIPULATORS,))
+def _paper_taskspace(scenario, graph):
+    """Feng & Hu, Example B: task-space estimator + adaptive Nussbaum fault-tolerant law."""
     theta0, a0 = nominal_arm_parameters(scenario)
     return TaskSpaceController(graph, scenario.estimator, scenario.gains, theta_hat0=theta0,
                                a_hat0=a0, kappa0=scenario.initial.kappa,
@@ -95,27 +94,32 @@ def _paper_arms(scenario, graph):
 
 # -- baselines ---------------------------------------------------------------------------------
 
+_PD = "PD + estimator, assumes the nominal (positive, unit) direction"
+_CONSENSUS = ("leader-following PD consensus on neighbours' measured states (no estimator, "
+              "nominal control direction)")
 
-@register_controller("pd", kinds=("agents",),
-                     description="PD + estimator, assumes the nominal (positive, unit) direction")
-def _pd_agents(scenario, graph):
-    from ftf_mj.controllers.baselines import FormationPD
 
+@register_controller("pd", domains=(AGENTS,), description=_PD)
+def _pd_formation(scenario, graph):
     return FormationPD(graph, scenario.estimator, np.asarray(scenario.plant.offsets))
 
 
-@register_controller("pd", kinds=("manipulators",),
-                     description="PD + estimator, assumes the nominal (positive, unit) direction")
-def _pd_arms(scenario, graph):
-    from ftf_mj.controllers.baselines import TaskSpacePD
-    from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
-
-    n = scenario.n_followers
-    v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
-    return TaskSpacePD(graph, scenario.estimator, theta_physical(scenario.arms),
-                       kinematic_params(link_lengths(scenario.arms), v))
+@register_controller("pd", domains=(MANIPULATORS,), description=_PD)
+def _pd_taskspace(scenario, graph):
+    return TaskSpacePD(graph, scenario.estimator, *nominal_arm_model(scenario))
 
 
-__all__ = ["Controller", "Observation", "State", "make_controller", "register_controller",
-           "controller_names", "describe_controllers", "nominal_arm_parameters"]
-from ftf_mj.controllers import consensus as _consensus  # noqa: E402, F401  (registers "consensus")
+@register_controller("consensus", domains=(AGENTS,), description=_CONSENSUS)
+def _consensus_formation(scenario, graph):
+    return FormationConsensus(graph, np.asarray(scenario.plant.offsets))
+
+
+@register_controller("consensus", domains=(MANIPULATORS,), description=_CONSENSUS)
+def _consensus_taskspace(scenario, graph):
+    return TaskSpaceConsensus(graph, *nominal_arm_model(scenario))
+
+
+__all__ = ["CONTROLLERS", "PAPER", "Controller", "Observation", "State", "controller_names",
+           "describe_controllers", "distinct_controllers", "make_controller",
+           "nominal_arm_model", "nominal_arm_parameters", "register_controller",
+           "resolve_controller"]

@@ -36,7 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftf_mj.controllers import register_controller
 from ftf_mj.controllers.base import Observation, State
 from ftf_mj.dynamics import GRAVITY, gravity, jacobian_from_params
 from ftf_mj.graph import CommGraph
@@ -120,25 +119,6 @@ class TaskSpaceConsensus:
         jac = jacobian_from_params(obs.q, self.a)
         tau = gravity(obs.q, self.theta, self.g) + np.einsum("...ji,...j->...i", jac, force)
         return tau, {}, {}
-
-
-_DESCRIPTION = ("leader-following PD consensus on neighbours' measured states (no estimator, "
-                "nominal control direction)")
-
-
-@register_controller("consensus", kinds=("agents",), description=_DESCRIPTION)
-def _consensus_agents(scenario, graph):
-    return FormationConsensus(graph, np.asarray(scenario.plant.offsets))
-
-
-@register_controller("consensus", kinds=("manipulators",), description=_DESCRIPTION)
-def _consensus_arms(scenario, graph):
-    from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
-
-    n = scenario.n_followers
-    v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
-    return TaskSpaceConsensus(graph, theta_physical(scenario.arms),
-                              kinematic_params(link_lengths(scenario.arms), v))
 
 
 __all__ = ["ConsensusGains", "FormationConsensus", "TaskSpaceConsensus"]

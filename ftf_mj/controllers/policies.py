@@ -37,10 +37,10 @@ from typing import Protocol
 import numpy as np
 
 from ftf_mj.config import Scenario
-from ftf_mj.controllers import consensus as _consensus  # noqa: F401  (registers "consensus")
 from ftf_mj.controllers import make_controller
 from ftf_mj.controllers.base import Observation, State
 from ftf_mj.errors import ConfigError
+from ftf_mj.graph import build_graph
 
 
 class Policy(Protocol):
@@ -157,8 +157,6 @@ class ControllerPolicy:
 
 def _placeholder_graph(scenario: Scenario):
     """The scenario's own graph, only to check that the controller can be built."""
-    from ftf_mj.graph import build_graph
-
     return build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
 
 

@@ -1,23 +1,23 @@
-"""The follower teams (domains), one file each, and the lookup from a scenario to its domain."""
+"""The follower teams (domains), one file each, and the lookup from a scenario to its domain.
+
+Importing this package imports every module in it (sorted by name), and each registers its
+``Domain`` (``register_domain``): a new domain is one new file here, nothing else to edit.
+"""
 
 from __future__ import annotations
 
-from ftf_mj.domains.agents import AGENTS
-from ftf_mj.domains.base import Domain
-from ftf_mj.domains.manipulators import MANIPULATORS
-from ftf_mj.errors import ConfigError
+import importlib
+import pkgutil
 
-DOMAINS: dict[str, Domain] = {d.name: d for d in (AGENTS, MANIPULATORS)}
+from ftf_mj.domains.base import DOMAINS, Domain, domain_names, domain_of, register_domain
 
 
-def domain_of(scenario_or_kind) -> Domain:
-    """The domain of a Scenario (or of a kind name)."""
-    kind = scenario_or_kind if isinstance(scenario_or_kind, str) else scenario_or_kind.kind
-    try:
-        return DOMAINS[kind]
-    except KeyError:
-        raise ConfigError(f"unknown scenario kind {kind!r}; domains: "
-                          f"{', '.join(DOMAINS)}") from None
+def _import_domains() -> None:
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if info.name != "base":
+            importlib.import_module(f"{__name__}.{info.name}")
 
 
-__all__ = ["DOMAINS", "Domain", "domain_of"]
+_import_domains()
+
+__all__ = ["DOMAINS", "Domain", "domain_names", "domain_of", "register_domain"]

@@ -5,7 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from ftf_mj.domains.base import Domain
+from ftf_mj.config import override
+from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.errors import ConfigError
 from ftf_mj.native import layout
 from ftf_mj.sim.scene import parent_spec, point_mass_spec
@@ -50,8 +51,36 @@ def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(init.positions, float), np.asarray(init.velocities, float)
 
 
-AGENTS = Domain(
+def shift_initial(scenario, dx: float, dy: float):
+    """Every follower's initial position moved by (dx, dy)."""
+    pos = tuple((x + dx, y + dy) for x, y in scenario.initial.positions)
+    return override(scenario, "initial.positions", pos, text=False)
+
+
+def task_scale(scenario) -> np.ndarray:
+    """Positions are world metres."""
+    return np.ones(2)
+
+
+def frames(scenario) -> np.ndarray:
+    """Every position is a world position: all frames at the origin."""
+    return np.zeros((scenario.n_followers + 1, 3))
+
+
+def viewpoint(n: int):
+    """The formation travels with the leader, so the camera follows it."""
+    return (0.0, -12.0, 14.0), (0.0, 0.0, 0.0), True
+
+
+AGENTS = register_domain(Domain(
     name="agents", prefix="agent", joints=("x", "y"), inputs=("fx", "fy"),
-    input_labels=("x", "y"), input_unit="N", error_unit="", native_code=layout.AGENTS,
-    metric_window=5.0, tracking_tol=0.05, joint_observation=False, scene_fields=(),
-    build_spec=build_spec, locate=locate, offsets=offsets, initial_state=initial_state)
+    input_labels=("x", "y"), input_unit="N", error_unit="", law="paper-formation",
+    native_code=layout.AGENTS, metric_window=5.0, tracking_tol=0.05, joint_observation=False,
+    scene_fields=(), build_spec=build_spec, locate=locate, offsets=offsets,
+    initial_state=initial_state,
+    initial_shift=(("easy", 0.25), ("medium", 0.5), ("hard", 1.0)), shift_initial=shift_initial,
+    figure_set="formation", task_plane=(0, 1), task_scale=task_scale, frames=frames, links=None,
+    marker_radius=0.12, graph_arcs=False, viewpoint=viewpoint,
+    error_labels=("‖e_{i,1}‖ formation error (m)", "‖e_{i,2}‖ velocity error (m/s)",
+                  "‖x̃_{i,1}‖ = ‖x̂_{i,1} − x_{0,1}‖ (m)", "‖x̃_{i,2}‖ = ‖x̂_{i,2} − x_{0,2}‖ (m/s)"),
+    adaptive_labels=(("eps_hat", "ε̂_i"), ("theta_hat", "θ̂_i"))))

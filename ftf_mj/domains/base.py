@@ -2,9 +2,16 @@
 
 A domain owns its scene builder and element names, its actuator layout, its readouts (the
 followers' output: positions, or task-space tip positions), its error against the leader, the
-metric window and tolerance, and its compiled law (a kernel code of ``ftf_mj.native``). The
-runner, the metrics, the envs and the viz ask the scenario's domain (``ftf_mj.domains.
-domain_of``) and never test a kind string. Adding a domain is one file here plus a scenario.
+metric window and tolerance, the registry name of its law (``law``; the controller alias
+``"paper"`` resolves to it), the figure set and the drawing of its followers (frames, links,
+marker size, camera), and its compiled law (a kernel code of ``ftf_mj.native``). The runner,
+the metrics, the envs, the suite, the campaigns and the viz ask the scenario's domain
+(``domain_of``) and never test a kind string.
+
+Adding a domain is one file in this package that builds a ``Domain`` and passes it to
+``register_domain`` (the package imports every module it holds), plus a preset in
+``ftf_mj/scenarios.py``. What the file must provide is the list of fields below; the
+callables' signatures are in the comments.
 """
 
 from __future__ import annotations
@@ -15,11 +22,16 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from ftf_mj.errors import ConfigError
+
+Point3 = tuple[float, float, float]
+
 
 @dataclass(frozen=True)
 class Domain:
     """One kind of follower team (see the module docstring)."""
 
+    # -- identity and element names
     name: str  # the scenario kind, e.g. "agents"
     prefix: str  # element prefix of follower i: f"{prefix}{i}/..."
     joints: tuple[str, str]  # the follower's joints, in input order
@@ -27,26 +39,99 @@ class Domain:
     input_labels: tuple[str, str]  # for plots and recordings
     input_unit: str  # "N" / "N m"
     error_unit: str  # unit of the tracking error ("" for the formation's dimensionless units)
+    # -- the law and the metrics
+    law: str  # registry name of the domain's law (what controller "paper" resolves to)
     native_code: int  # the compiled law's domain code (ftf_mj.native.layout)
     metric_window: float  # seconds at the end of a run over which RMS errors are taken
     tracking_tol: float  # RMS error below which a run counts as converged
     joint_observation: bool  # whether the output differs from the joints (record q, qdot)
     scene_fields: tuple[str, ...]  # scenario fields compiled into the scene beyond the common
+    # -- scene and initial state
     build_spec: Callable  # (scenario) -> mujoco.MjSpec
     locate: Callable  # (model, n) -> (tip_site (N,), base (N, 3), mocap (K,))
     offsets: Callable  # (scenario) -> (N, 2) formation offsets Delta_i (zeros: none)
     initial_state: Callable  # (scenario) -> (N, 2) joint positions, (N, 2) velocities at t = 0
+    # -- the benchmark suite: a seeded shift of the initial condition
+    initial_shift: tuple[tuple[str, float], ...]  # (level, half-width of U(-s, s)) per level
+    shift_initial: Callable  # (scenario, dx, dy) -> the scenario with its start shifted
+    # -- drawing (ftf_mj.sim.trajectory, ftf_mj.viz)
+    figure_set: str  # name of the figure set in ftf_mj.viz.figures.FIGURE_SETS
+    task_plane: tuple[int, int]  # world axes of the task-space components (x-y or x-z)
+    task_scale: Callable  # (scenario) -> (2,) task coordinate per metre (v1, v2; ones: none)
+    frames: Callable  # (scenario) -> (N + 1, 3) world origin of the leader's, then each
+    #                   follower's task frame (where task-space points are drawn)
+    links: Callable | None  # (scenario, q (..., N, 2)) -> (..., N, P, 3) world points along
+    #                         each follower's links (base .. tip), or None: a point, no links
+    marker_radius: float  # m, the followers' markers in a recording
+    graph_arcs: bool  # draw graph edges as arcs (followers on one line: straight edges overlap)
+    viewpoint: Callable  # (n) -> (eye position, look target, follow the leader?) of the 3D view
+    error_labels: tuple[str, str, str, str]  # ||e_1||, ||e_2||, ||x_hat_1 - x_0,1||, ... order 2
+    adaptive_labels: tuple[tuple[str, str], ...]  # (state key, label) of the adaptive plots
 
     def element(self, i: int, name: str) -> str:
         """Name of element ``name`` of follower i (0-based), e.g. "arm3/tau1"."""
         return f"{self.prefix}{i + 1}/{name}"
+
+    def follower(self, i: int) -> str:
+        """The selector of follower i (0-based) in fault specs, e.g. "arm3"."""
+        return f"{self.prefix}{i + 1}"
+
+    def actuator_names(self, n: int) -> list[str]:
+        """The 2N actuator names in ctrl order (follower-major), as the scene names them."""
+        return [self.element(i, a) for i in range(n) for a in self.inputs]
 
     def position_error(self, scenario, position: np.ndarray, leader_position: np.ndarray
                        ) -> np.ndarray:
         """y_i - y_0 - Delta_i (agents) or x_i - x_d (arms), (..., N, 2)."""
         return position - leader_position[..., None, :] - self.offsets(scenario)
 
+    def shift_scale(self, level: str) -> float:
+        """Half-width of the suite's initial shift at ``level``."""
+        scales = dict(self.initial_shift)
+        if level not in scales:
+            raise ConfigError(f"unknown level {level!r}; levels: {', '.join(scales)}")
+        return scales[level]
+
+    def to_world(self, scenario, x: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Task-space points x (..., 2) -> world points (..., 3) about ``origin`` (..., 3)."""
+        p = np.asarray(x, dtype=float) / np.asarray(self.task_scale(scenario), dtype=float)
+        out = np.zeros(p.shape[:-1] + (3,))
+        out[..., self.task_plane[0]] = p[..., 0]
+        out[..., self.task_plane[1]] = p[..., 1]
+        return origin + out
+
 
 def scene_model(domain: Domain, scenario) -> mujoco.MjModel:
     """The domain's scene for ``scenario``, compiled."""
     return domain.build_spec(scenario).compile()
+
+
+# -- the registry ------------------------------------------------------------------------------
+
+#: Every registered domain by name (the scenario kinds), in registration order.
+DOMAINS: dict[str, Domain] = {}
+
+
+def register_domain(domain: Domain) -> Domain:
+    """Add ``domain`` to ``DOMAINS`` (a domain module calls it once, at import)."""
+    if domain.name in DOMAINS and DOMAINS[domain.name] is not domain:
+        raise ConfigError(f"domain {domain.name!r} is registered twice")
+    DOMAINS[domain.name] = domain
+    return domain
+
+
+def domain_names() -> list[str]:
+    """The registered domains' names (the valid scenario kinds)."""
+    return list(DOMAINS)
+
+
+def domain_of(scenario_or_kind) -> Domain:
+    """The domain of a Scenario (or of a kind name; a Domain is itself)."""
+    if isinstance(scenario_or_kind, Domain):
+        return scenario_or_kind
+    kind = scenario_or_kind if isinstance(scenario_or_kind, str) else scenario_or_kind.kind
+    try:
+        return DOMAINS[kind]
+    except KeyError:
+        raise ConfigError(f"unknown scenario kind {kind!r}; domains: "
+                          f"{', '.join(DOMAINS)}") from None

@@ -7,7 +7,8 @@ import math
 import mujoco
 import numpy as np
 
-from ftf_mj.domains.base import Domain
+from ftf_mj.config import override
+from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.dynamics import inverse_kinematics, link_lengths
 from ftf_mj.errors import ConfigError
 from ftf_mj.native import layout
@@ -116,9 +117,52 @@ def check_reachable(scenario, margin: float = 0.05) -> None:
                               f"{lo:.3f}..{hi:.3f} m)")
 
 
-MANIPULATORS = Domain(
+def shift_initial(scenario, dx: float, dy: float):
+    """The tip's start point (``initial.start_offset``) moved by (dx, dy) in task space."""
+    x0 = scenario.initial.start_offset
+    return override(scenario, "initial.start_offset", (x0[0] + dx, x0[1] + dy), text=False)
+
+
+def task_scale(scenario) -> np.ndarray:
+    """Task coordinates are the tip's base-frame position scaled by (v1, v2)."""
+    return np.asarray(scenario.plant.scale, dtype=float)
+
+
+def frames(scenario) -> np.ndarray:
+    """The virtual leader's frame one spacing left of arm 1, then each arm's base."""
+    n = scenario.n_followers
+    bases = np.stack([ARM_SPACING * np.arange(n), np.zeros(n), np.zeros(n)], -1)
+    return np.concatenate([[[-ARM_SPACING, 0.0, 0.0]], bases])
+
+
+def link_points(scenario, q: np.ndarray) -> np.ndarray:
+    """World (base, elbow, tip) points (..., N, 3, 3) of the arms from q (..., N, 2) and Table
+    I: arm i (0-based) has its base at (ARM_SPACING i, 0, 0) and moves in the world x-z plane
+    (the forward kinematics of ``ftf_mj.dynamics``, in world coordinates)."""
+    base = frames(scenario)[1:]
+    lengths = link_lengths(scenario.arms)  # (N, 2)
+    q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+    zero = np.zeros_like(q1)
+    elbow = base + lengths[:, 0, None] * np.stack([np.cos(q1), zero, np.sin(q1)], -1)
+    tip = elbow + lengths[:, 1, None] * np.stack([np.cos(q12), zero, np.sin(q12)], -1)
+    return np.stack([np.broadcast_to(base, tip.shape), elbow, tip], -2)
+
+
+def viewpoint(n: int):
+    """In front of the row of arms, looking at its middle."""
+    cx = ARM_SPACING * (n - 2) / 2
+    return (cx, -3.0 * ARM_SPACING * n / 2, 6.0), (cx, 0.0, 0.5), False
+
+
+MANIPULATORS = register_domain(Domain(
     name="manipulators", prefix="arm", joints=("shoulder", "elbow"), inputs=("tau1", "tau2"),
-    input_labels=("τ1", "τ2"), input_unit="N m", error_unit=" m", native_code=layout.ARMS,
-    metric_window=10.0, tracking_tol=0.02, joint_observation=True,
+    input_labels=("τ1", "τ2"), input_unit="N m", error_unit=" m", law="paper-taskspace",
+    native_code=layout.ARMS, metric_window=10.0, tracking_tol=0.02, joint_observation=True,
     scene_fields=("arms", "plant.scale", "reference"), build_spec=build_spec, locate=locate,
-    offsets=offsets, initial_state=initial_state)
+    offsets=offsets, initial_state=initial_state,
+    initial_shift=(("easy", 0.02), ("medium", 0.05), ("hard", 0.1)), shift_initial=shift_initial,
+    figure_set="taskspace", task_plane=(0, 2), task_scale=task_scale, frames=frames,
+    links=link_points, marker_radius=0.1, graph_arcs=True, viewpoint=viewpoint,
+    error_labels=("‖x̃_i‖ = ‖x_i − x_d‖ (m)", "‖ẋ_i − ẋ_d‖ (m/s)", "‖χ̃_i‖ = ‖χ_i − x_d‖ (m)",
+                  "velocity estimate error ‖x̂_{i,2} − ẋ_d‖ (m/s)"),
+    adaptive_labels=(("eps_hat", "ε̂_i"), ("theta_hat", "θ̂_i"), ("a_hat", "â_i (m)"))))

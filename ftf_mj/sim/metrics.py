@@ -22,8 +22,10 @@ import math
 import numpy as np
 
 from ftf_mj.domains import DOMAINS, domain_of
+from ftf_mj.sim import trajectory
 from ftf_mj.sim.loop import RunResult
 
+#: Per domain (``Domain.metric_window``, ``Domain.tracking_tol``), for reading.
 WINDOW = {name: d.metric_window for name, d in DOMAINS.items()}
 TRACKING_TOL = {name: d.tracking_tol for name, d in DOMAINS.items()}
 ESTIMATION_TOL = 1e-3
@@ -53,27 +55,20 @@ def settling_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
 
 def tracking_errors(result: RunResult) -> tuple[np.ndarray, np.ndarray]:
     """(K, N) position error norms and velocity error norms against the leader / x_d."""
-    tr = result.trajectory
-    lead = tr["leader"]
-    pos = domain_of(result.scenario).position_error(result.scenario, tr["position"],
-                                                     lead[:, 0, :])
-    vel = tr["velocity"] - lead[:, None, 1, :]
-    return np.linalg.norm(pos, axis=-1), np.linalg.norm(vel, axis=-1)
+    return trajectory.tracking_errors(result.scenario, result.trajectory)
 
 
 def estimation_errors(result: RunResult) -> np.ndarray | None:
     """(K, N) max over orders of ||x_hat_{i,k} - x_{0,k}||, or None without an estimator."""
-    tr = result.trajectory
-    if "state/xhat" not in tr:
-        return None
-    diff = tr["state/xhat"] - tr["leader"][:, None]
-    return np.linalg.norm(diff, axis=-1).max(axis=-1)
+    norms = trajectory.estimation_error_norms(result.trajectory)
+    return None if norms is None else norms.max(axis=-1)
 
 
 def compute_metrics(result: RunResult) -> dict:
     sc = result.scenario
     tr = result.trajectory
     kind = sc.kind
+    domain = domain_of(sc)
     n = sc.n_followers
     t = tr.get("t", np.zeros(0))
     metrics: dict = {
@@ -83,13 +78,13 @@ def compute_metrics(result: RunResult) -> dict:
         "simulated_time": float(result.steps * sc.sim.dt), "steps": result.steps,
         "dt": sc.sim.dt, "integrator": sc.sim.integrator,
         "wall_time": result.wall_time,
-        "tracking_tolerance": TRACKING_TOL[kind], "estimation_tolerance": ESTIMATION_TOL,
+        "tracking_tolerance": domain.tracking_tol, "estimation_tolerance": ESTIMATION_TOL,
     }
     if t.size == 0:
         metrics["per_agent"] = []
         return metrics
     t_end = float(t[-1])
-    window = min(WINDOW[kind], t_end / 2) if t_end > 0 else 0.0
+    window = min(domain.metric_window, t_end / 2) if t_end > 0 else 0.0
     metrics["window"] = [t_end - window, t_end]
     last = t >= t_end - window
     pos_err, vel_err = tracking_errors(result)
@@ -129,15 +124,14 @@ def compute_metrics(result: RunResult) -> dict:
                                f" a law that assumes the nominal positive direction pushes it the "
                                f"wrong way")
     if result.status == "completed":
-        ok = all(r is not None and r < TRACKING_TOL[kind] for r in rms)
+        ok = all(r is not None and r < domain.tracking_tol for r in rms)
         metrics["status"] = "converged" if ok else "not_converged"
     return metrics
 
 
 def format_table(metrics: dict) -> str:
     """A readable per-agent table plus the status line."""
-    kind = metrics["kind"]
-    unit = DOMAINS[kind].error_unit
+    unit = domain_of(metrics["kind"]).error_unit
     lines = [f"{metrics['scenario']} / controller {metrics['controller']}: "
              f"{metrics['simulated_time']:.2f} s simulated, dt = {metrics['dt']:g} s "
              f"({metrics['integrator']}), {metrics['wall_time']:.1f} s wall"]
