@@ -105,20 +105,113 @@ class SimConfig:
         return max(1, int(round(self.control_period / self.dt))) if self.control_period else 1
 
 
+LINK_FAULT_KINDS = ("link_loss", "silent", "switch", "stale")
+SWITCH_PRESETS = ("default", "chain", "star", "random")
+
+
+@dataclass(frozen=True)
+class LinkFault:
+    """One communication fault on [start, end) (``end = inf``: for good); docs/communication.md.
+
+    ``link_loss``: edge ``edge = (j, i)`` (i hears j; j = 0 is the leader) drops.
+    ``silent``: node ``agent`` (0 = the leader) stops broadcasting: all its out-edges drop.
+    ``switch``: the topology is ``edges`` ((j, i) pairs or (j, i, w) triples; weight
+    ``GraphConfig.weight`` for pairs) or, if ``preset`` is set, that preset (``random``: drawn
+    with ``seed`` and ``GraphConfig.extra_edges``). ``stale``: follower ``agent``'s broadcast
+    (xhat_j, eta_j) is a sample-and-hold refreshed every ``period`` seconds from ``start``
+    (a stand-in for a delay of up to ``period``). Node indices are checked against N when the
+    graph is built (``ftf_mj.graph.build_graph``).
+    """
+
+    kind: str = "link_loss"
+    start: float = 0.0
+    end: float = math.inf
+    edge: tuple[int, ...] = ()
+    agent: int = -1
+    edges: tuple[tuple[float, ...], ...] = ()
+    preset: str = ""
+    seed: int = 0
+    period: float = 0.0
+
+    def __post_init__(self) -> None:
+        where = "GraphConfig.faults"
+        if self.kind not in LINK_FAULT_KINDS:
+            raise ConfigError(f"{where}: unknown kind {self.kind!r}; valid kinds: "
+                              f"{', '.join(LINK_FAULT_KINDS)}")
+        for name in ("start", "end", "period"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v):
+                raise ConfigError(f"{where}: {self.kind}.{name} must be a number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if not (math.isfinite(self.start) and self.start >= 0):
+            raise ConfigError(f"{where}: {self.kind}.start must be a finite time >= 0, got "
+                              f"{self.start!r}")
+        if not self.end > self.start:
+            raise ConfigError(f"{where}: {self.kind}.end ({self.end:g}) must be after start "
+                              f"({self.start:g})")
+        for name in ("agent", "seed"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool):
+                raise ConfigError(f"{where}: {self.kind}.{name} must be an integer, got {v!r}")
+        edge = tuple(self.edge)
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in edge):
+            raise ConfigError(f"{where}: link_loss.edge must be integer nodes (from, to), got "
+                              f"{self.edge!r}")
+        object.__setattr__(self, "edge", edge)
+        rows = []
+        for e in self.edges:
+            if len(e) not in (2, 3):
+                raise ConfigError(f"{where}: switch.edges must be (from, to) pairs or (from, to,"
+                                  f" weight) triples, got {tuple(e)!r}")
+            rows.append((int(e[0]), int(e[1])) + ((float(e[2]),) if len(e) == 3 else ()))
+        object.__setattr__(self, "edges", tuple(rows))
+        if self.kind == "link_loss":
+            if len(edge) != 2 or edge[0] < 0 or edge[1] < 1 or edge[0] == edge[1]:
+                raise ConfigError(f"{where}: link_loss needs edge = [from, to] (from >= 0, "
+                                  f"to >= 1, from != to), got {self.edge!r}")
+        elif self.kind == "silent":
+            if self.agent < 0:
+                raise ConfigError(f"{where}: silent needs agent = the node that stops "
+                                  f"broadcasting (0 = the leader, 1..N), got {self.agent!r}")
+        elif self.kind == "stale":
+            if self.agent < 1:
+                raise ConfigError(f"{where}: stale needs agent = a follower 1..N, got "
+                                  f"{self.agent!r}")
+            if not (math.isfinite(self.period) and self.period > 0):
+                raise ConfigError(f"{where}: stale needs period = the hold time tau > 0 (s), "
+                                  f"got {self.period!r}")
+        elif self.kind == "switch":
+            if self.preset and self.preset not in SWITCH_PRESETS:
+                raise ConfigError(f"{where}: switch.preset must be one of "
+                                  f"{', '.join(SWITCH_PRESETS)} (or empty with edges), got "
+                                  f"{self.preset!r}")
+            if bool(self.preset) == bool(self.edges):
+                raise ConfigError(f"{where}: switch needs either edges or a preset (one of "
+                                  f"them), got edges={list(self.edges)!r}, preset="
+                                  f"{self.preset!r}")
+
+
 @dataclass(frozen=True)
 class GraphConfig:
     """Leader-follower digraph. Node 0 is the leader, followers are 1..N.
 
     ``edges`` (for ``preset="custom"``) are pairs (j, i): information flows from j to i
-    (a_ij > 0, i hears j). ``extra_edges`` is used by ``preset="random"``.
+    (a_ij > 0, i hears j). ``extra_edges`` is used by ``preset="random"``. ``faults``: the
+    communication-fault schedule (``LinkFault``; empty: the paper's fixed graph).
     """
 
     preset: str = "default"  # default | chain | star | random | custom
     edges: tuple[tuple[int, int], ...] = ()
     weight: float = 1.0
     extra_edges: int = 3
+    faults: tuple[LinkFault, ...] = ()
 
     def __post_init__(self) -> None:
+        faults = tuple(self.faults)
+        if not all(isinstance(f, LinkFault) for f in faults):
+            raise ConfigError(f"GraphConfig.faults must be a list of LinkFault tables, got "
+                              f"{self.faults!r}")
+        object.__setattr__(self, "faults", faults)
         if self.preset not in ("default", "chain", "star", "random", "custom"):
             raise ConfigError(f"GraphConfig.preset must be default, chain, star, random or custom,"
                               f" got {self.preset!r}")
@@ -576,6 +669,6 @@ def from_dict(cls: type, data: dict, key: str | None = None) -> Any:
 __all__ = [
     "Scenario", "AgentsInitial", "ArmsInitial", "AgentsPlant", "ArmsPlant", "ArmParams",
     "FaultConfig", "FaultSpec", "CoefficientSpec", "LeaderConfig", "CircleConfig", "SimConfig",
-    "GraphConfig", "EstimatorGains", "FormationGains", "TaskSpaceGains",
+    "GraphConfig", "LinkFault", "EstimatorGains", "FormationGains", "TaskSpaceGains",
     "override", "apply_overrides", "set_fields", "parse_path", "to_dict", "from_dict", "field",
 ]

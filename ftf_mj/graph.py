@@ -13,7 +13,11 @@ Symbols (paper -> code):
     H = L + B     H                      information exchange matrix (Lemma 2: H > 0 ...)
     pi            pi = (H^T)^-1 1_N      weights of the Lyapunov functions of Theorem 1
 
-Assumption 4 (a spanning tree rooted at the leader) is checked at construction.
+Assumption 4 (a spanning tree rooted at the leader) is checked at construction. A graph with
+communication faults (``GraphConfig.faults``) carries its resolved schedule
+(``ftf_mj.comm.CommSchedule``: one graph per piecewise-constant interval) in ``schedule``; its
+own matrices stay those of the nominal graph. An interval's graph may break Assumption 4 (it is
+built with ``require_spanning_tree=False``; its ``pi`` is then NaN, H being singular).
 
 Presets (``build_graph``): the paper's Fig. 1 is missing, so ``default`` is our choice. For
 N = 6 it is 0->1, 1->2, 2->3, 1->4, 4->5, 5->6: a single pinned agent makes the estimator's
@@ -26,12 +30,16 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import networkx as nx
 import numpy as np
 
 from ftf_mj.config import GraphConfig
 from ftf_mj.errors import ConfigError
+
+if TYPE_CHECKING:
+    from ftf_mj.comm import CommSchedule
 
 LEADER = 0
 
@@ -41,7 +49,8 @@ class CommGraph:
     """Weighted digraph over nodes 0..N (0 = leader); edge (j, i) with weight a_ij: i hears j.
 
     Build it with ``CommGraph.from_edges`` (which validates) or ``build_graph``; the matrices
-    are computed once and are read-only.
+    are computed once and are read-only. ``schedule``: the communication faults resolved into
+    intervals (None: the graph is fixed).
     """
 
     digraph: nx.DiGraph
@@ -51,6 +60,7 @@ class CommGraph:
     laplacian: np.ndarray = field(init=False, repr=False)
     H: np.ndarray = field(init=False, repr=False)
     pi: np.ndarray = field(init=False, repr=False)
+    schedule: CommSchedule | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         n = self.n_followers
@@ -63,7 +73,10 @@ class CommGraph:
                 adjacency[i - 1, j - 1] = w
         laplacian = np.diag(adjacency.sum(axis=1)) - adjacency
         H = laplacian + np.diag(pinning)
-        pi = np.linalg.solve(H.T, np.ones(n))  # Lemma 2
+        try:
+            pi = np.linalg.solve(H.T, np.ones(n))  # Lemma 2
+        except np.linalg.LinAlgError:  # no spanning tree (a faulty interval): H is singular
+            pi = np.full(n, np.nan)
         for name, value in (("adjacency", adjacency), ("pinning", pinning),
                             ("laplacian", laplacian), ("H", H), ("pi", pi)):
             value.setflags(write=False)
@@ -71,11 +84,12 @@ class CommGraph:
 
     @classmethod
     def from_edges(cls, edges: Iterable[Sequence[float]], n_followers: int,
-                   weight: float = 1.0) -> CommGraph:
+                   weight: float = 1.0, *, require_spanning_tree: bool = True) -> CommGraph:
         """Graph from (j, i) pairs (weight ``weight``) or (j, i, w) triples; checks Assumption 4.
 
         Raises ConfigError on node indices outside 0..N, self loops, edges into the leader,
-        duplicate edges, non-positive weights, or followers the leader cannot reach.
+        duplicate edges, non-positive weights, or (``require_spanning_tree``) followers the
+        leader cannot reach.
         """
         if not isinstance(n_followers, (int, np.integer)) or n_followers < 1:
             raise ConfigError(f"n_followers must be a positive integer, got {n_followers!r}")
@@ -103,13 +117,17 @@ class CommGraph:
                 raise ConfigError(f"graph edge ({j}, {i}) is given twice")
             g.add_edge(j, i, weight=w)
         unreachable = sorted(set(range(1, n + 1)) - nx.descendants(g, LEADER))
-        if unreachable:
+        if unreachable and require_spanning_tree:
             names = ", ".join(str(v) for v in unreachable)
             plural = "followers" if len(unreachable) > 1 else "follower"
             verb = "are" if len(unreachable) > 1 else "is"
             raise ConfigError(f"{plural} {names} {verb} not reachable from the leader (node 0):"
                               f" Assumption 4 needs a spanning tree rooted at the leader")
         return cls(g, n)
+
+    def cut_off(self) -> list[int]:
+        """Followers (1-based) the leader cannot reach: empty iff Assumption 4 holds."""
+        return sorted(set(range(1, self.n_followers + 1)) - nx.descendants(self.digraph, LEADER))
 
     def in_neighbours(self, i: int) -> list[int]:
         """Nodes that follower ``i`` (1-based) hears, sorted; contains 0 if i is pinned."""
@@ -124,9 +142,13 @@ class CommGraph:
                       for j, i, w in self.digraph.edges(data="weight", default=1.0))
 
     def to_dict(self) -> dict:
-        """JSON-ready description for logging: follower count and (from, to, weight) edges."""
-        return {"n_followers": self.n_followers,
-                "edges": [[j, i, w] for j, i, w in self.edges]}
+        """JSON-ready description for logging: follower count and (from, to, weight) edges
+        (and, with communication faults, the schedule's intervals)."""
+        out = {"n_followers": self.n_followers,
+               "edges": [[j, i, w] for j, i, w in self.edges]}
+        if self.schedule is not None:
+            out["schedule"] = self.schedule.to_dict()
+        return out
 
 
 def _default_edges(n: int) -> list[tuple[int, int]]:
@@ -163,26 +185,37 @@ def _random_edges(n: int, extra: int, rng: np.random.Generator) -> list[tuple[in
     return edges
 
 
+def preset_edges(config: GraphConfig, preset: str, n: int, seed: int) -> list[tuple]:
+    """The edge list of ``preset`` for N followers (``seed`` only for ``random``)."""
+    if preset == "default":
+        return _default_edges(n)
+    if preset == "chain":
+        return [(k, k + 1) for k in range(n)]
+    if preset == "star":
+        return [(0, k) for k in range(1, n + 1)]
+    if preset == "random":
+        if config.extra_edges < 0:
+            raise ConfigError(f"GraphConfig.extra_edges must be >= 0, got {config.extra_edges}")
+        return _random_edges(n, int(config.extra_edges), np.random.default_rng(seed))
+    if preset == "custom":
+        return list(config.edges)
+    # GraphConfig validates the name; kept for a clear message if that ever changes
+    raise ConfigError(f"unknown graph preset {preset!r}")
+
+
 def build_graph(config: GraphConfig, n_followers: int, seed: int) -> CommGraph:
-    """The graph named by ``config.preset`` for N followers (``seed`` only for ``random``)."""
+    """The graph named by ``config.preset`` for N followers (``seed`` only for ``random``),
+    with ``config.faults`` resolved into its schedule (``ftf_mj.comm.resolve_schedule``)."""
     n = int(n_followers)
     if n < 1:
         raise ConfigError(f"n_followers must be a positive integer, got {n_followers!r}")
-    if config.preset == "default":
-        edges = _default_edges(n)
-    elif config.preset == "chain":
-        edges = [(k, k + 1) for k in range(n)]
-    elif config.preset == "star":
-        edges = [(0, k) for k in range(1, n + 1)]
-    elif config.preset == "random":
-        if config.extra_edges < 0:
-            raise ConfigError(f"GraphConfig.extra_edges must be >= 0, got {config.extra_edges}")
-        edges = _random_edges(n, int(config.extra_edges), np.random.default_rng(seed))
-    elif config.preset == "custom":
-        edges = list(config.edges)
-    else:  # GraphConfig validates the name; kept for a clear message if that ever changes
-        raise ConfigError(f"unknown graph preset {config.preset!r}")
-    return CommGraph.from_edges(edges, n, weight=config.weight)
+    graph = CommGraph.from_edges(preset_edges(config, config.preset, n, seed), n,
+                                 weight=config.weight)
+    if not config.faults:
+        return graph
+    from ftf_mj.comm import resolve_schedule  # comm builds on this module
+
+    return CommGraph(graph.digraph, n, schedule=resolve_schedule(graph, config))
 
 
-__all__ = ["LEADER", "CommGraph", "build_graph"]
+__all__ = ["LEADER", "CommGraph", "build_graph", "preset_edges"]

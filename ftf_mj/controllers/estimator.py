@@ -25,7 +25,14 @@ Symbols (paper -> code):
     kappa_k        gains.kappa[k-1]                (kappa_{ki}; k = m multiplies sig^beta)
     kappa_eta, kappa_xi, kappa_rho                 gains of (Eb), (Fa), (Fb)
     alpha, beta, gamma                             exponents in (0.5, 1)
-    a_ij, a_i0     graph.adjacency, graph.pinning
+    a_ij, a_i0     graph.adjacency, graph.pinning (with communication faults: a_ij(t), a_i0(t) of
+                   the interval of ``graph.schedule`` containing t, ``ftf_mj.comm``)
+
+Communication faults (docs/communication.md): with a schedule, ``derivative(state, leader, t)``
+uses the interval's graph, and a follower j with an active stale hold contributes its held
+broadcast b_j = (xhat_j, eta_j)(t_k) instead of its state to its neighbours' sums
+sum_j a_ij(t) (b_j - own_i) (``broadcast``; the compiled law keeps the held values in
+userdata, refreshed at the first physics step at or after every t_k = start + k tau).
 """
 
 from __future__ import annotations
@@ -44,6 +51,14 @@ from ftf_mj.native.common import sign as sign_scalar
 from ftf_mj.native.layout import (
     A_ACT,
     A_PINNING,
+    B_AGENT,
+    B_END,
+    B_PERIOD,
+    B_START,
+    BROADCAST_SIZE,
+    C_NINT,
+    C_NSTALE,
+    COMM_HEADER,
     E_ALPHA,
     E_BETA,
     E_GAMMA,
@@ -55,8 +70,18 @@ from ftf_mj.native.layout import (
     H_ADJ,
     H_AGENT,
     H_AGENT_WIDTH,
+    H_COMM,
+    H_DT,
     H_EST,
     H_N,
+    H_RK4,
+    H_UD_COMM,
+    HELD_WIDTH,
+    I_END,
+    INTERVAL_FIELDS,
+    STALE_WIDTH,
+    W_LAST,
+    W_SOURCE,
     X_ETA,
     X_RHO,
     X_XHAT,
@@ -117,6 +142,16 @@ class LeaderEstimator:
         self._pinning = np.asarray(graph.pinning, dtype=float)[..., None]  # (..., N, 1): a_i0
         self._pinned = self._pinning > 0
         self._graph_batch = self._A.shape[:-2]
+        # one (a_ij, d_ii, a_i0, a_i0 > 0) per interval of the communication schedule (one
+        # entry, the graph's own, without one)
+        self.schedule = getattr(graph, "schedule", None)  # a stack of graphs has none
+        self._topologies = [(self._A, self._degree, self._pinning, self._pinned)]
+        if self.schedule is not None:
+            self._topologies = []
+            for A, b in zip(self.schedule.adjacency, self.schedule.pinning):
+                A = np.asarray(A, dtype=float)
+                pinning = np.asarray(b, dtype=float)[..., None]
+                self._topologies.append((A, A.sum(axis=-1)[..., None], pinning, pinning > 0))
         # One call works on m + 2 blocks of shape (..., N, n): own = [xhat_1 .. xhat_m, eta, xi]
         # against target = [x_{0,1} .. x_{0,m}, rho, x_{0,m}]. The first m + 1 blocks are
         # consensus errors (e_{i,k}, e^eta_i), the last is the error x_{0,m} - xi_i of (Fa),
@@ -181,37 +216,61 @@ class LeaderEstimator:
                 *(np.broadcast_to(v, batch + (n, d)) for v in (eta, xi, rho)),
                 np.broadcast_to(leader, batch + self._shape))
 
-    def _constants(self, batch: tuple[int, ...]) -> dict[str, np.ndarray]:
-        """Gains and graph weights expanded to the block shapes of a call with these batch
-        axes (built on first use and kept in ``_cache``: they depend on nothing else)."""
+    def _constants(self, batch: tuple[int, ...], k: int = 0) -> dict[str, np.ndarray]:
+        """Gains and graph weights (of interval ``k``) expanded to the block shapes of a call
+        with these batch axes (built on first use and kept in ``_cache``: they depend on
+        nothing else)."""
         g, m, c = self.gains, self.order, self._blocks
+        A, degree, pinning, pinned = self._topologies[k]
         rows = batch + (self.graph.n_followers, self.dim)  # (..., N, n)
-        pinning = np.broadcast_to(self._pinning, rows)
+        pinning = np.broadcast_to(pinning, rows)
         ndim = len(batch)
         const = {
             "axes": (ndim + 1, *range(ndim + 1), ndim + 2),  # (..., N, m, n) -> (m, ..., N, n)
             "inverse": (*range(1, ndim + 2), 0, ndim + 2),  # and back
-            "pinned": np.broadcast_to(self._pinned, (m + 2,) + rows).copy(),
+            "A": A,
+            "pinned": np.broadcast_to(pinned, (m + 2,) + rows).copy(),
             "weight": np.stack([pinning] * c + [np.ones(rows)]),  # a_i0, and 1 for (Fa)/(Fb)
-            "degree": np.stack([np.broadcast_to(self._degree, rows)] * c),
+            "degree": np.stack([np.broadcast_to(degree, rows)] * c),
             "exponent": np.stack([np.full(rows, a) for a in self._exponent]),
             "kappa": np.stack([np.full(rows, k) for k in g.kappa]),  # kappa_k
             "kappa_eta": np.array(g.kappa_eta, dtype=float),  # 0-d: cheaper than a float
             "kappa_xi": g.kappa_xi * pinning,  # kappa_xi a_i0 of (Fa)
             "kappa_rho": g.kappa_rho * pinning,  # kappa_rho a_i0 of (Fb)
         }
-        self._cache[batch] = const
+        self._cache[(batch, k)] = const
         return const
 
-    def derivative(self, state: State, leader: np.ndarray) -> State:
+    def _interval(self, t: float | None, broadcast: State | None) -> int:
+        """The schedule's interval at t (0 without a schedule); checks what t needs."""
+        schedule = self.schedule
+        if schedule is None:
+            return 0
+        if t is None:
+            if len(schedule.intervals) > 1 or schedule.stale:
+                raise ConfigError("LeaderEstimator.derivative needs the time t: the graph has "
+                                  "a communication-fault schedule")
+            return 0
+        if broadcast is None and schedule.stale_rows(t):
+            raise ConfigError(f"a stale broadcast is active at t = {t:g} s: pass the held "
+                              f"values (broadcast=...); the numpy law does not keep them "
+                              f"(run stale faults with sim.law = 'native')")
+        return schedule.index(t)
+
+    def derivative(self, state: State, leader: np.ndarray, t: float | None = None,
+                   broadcast: State | None = None) -> State:
         """Time derivative of every state entry (same keys and shapes as ``state``).
 
         ``leader``: (..., N, m, n), the leader state x_{0,1..m} seen by each follower (rows
         with a_i0 = 0 are ignored). ``dstate["xhat"]`` is also the derivative of the local
-        reference, which the controllers reuse.
+        reference, which the controllers reuse. ``t``: the time (needed with a
+        communication-fault schedule: the graph of its interval); ``broadcast``: the (xhat,
+        eta) each follower's neighbours receive (default: the state itself;
+        ``CommSchedule.broadcast`` builds it for stale holds).
         """
         xhat, eta, xi, rho, leader = self._inputs(state, leader)
-        const = self._cache.get(xhat.shape[:-3]) or self._constants(xhat.shape[:-3])
+        k = self._interval(t, broadcast)
+        const = self._cache.get((xhat.shape[:-3], k)) or self._constants(xhat.shape[:-3], k)
         m, c = self.order, self._blocks
         axes = const["axes"]
         by_order = leader.transpose(axes)  # (m, ..., N, n): x_{0,k}
@@ -223,7 +282,12 @@ class LeaderEstimator:
         np.multiply(const["weight"], target - own, out=e, where=const["pinned"])
         # + sum_j a_ij (own_j - own_i): e_{i,k} and e^eta_i
         mine = own[:c]
-        local = self._A @ mine
+        if broadcast is None:
+            local = const["A"] @ mine
+        else:  # the neighbours' broadcasts b_j in place of their states
+            sent = np.concatenate((np.asarray(broadcast["xhat"], dtype=float).transpose(axes),
+                                   np.asarray(broadcast["eta"], dtype=float)[None]))
+            local = const["A"] @ sent
         local -= const["degree"] * mine
         e[:c] += local
         # sig^a(e) = sgn(e) |e|^a of every block at once (a: gamma, beta, alpha, 1/2)
@@ -248,11 +312,76 @@ __all__ = ["STATE_KEYS", "LeaderEstimator", "order_major", "sgn", "sig"]
 # -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
 
 @jit
-def estimator_kernel(P, act, lead, dstate):
-    """d/dt (xhat, eta, xi, rho) of every follower into dstate (N, S) (the same offsets)."""
+def comm_interval(P, t):
+    """First entry of the comm-section row of the interval containing t (-1: fixed graph)."""
+    c = int(P[H_COMM])
+    if c == 0:
+        return -1
+    n = int(P[H_N])
+    row_width = INTERVAL_FIELDS + n + n * n
+    r = c + COMM_HEADER
+    for _ in range(int(P[c + C_NINT]) - 1):
+        if t < P[r + I_END]:
+            return r
+        r += row_width
+    return r
+
+
+@jit
+def refresh_broadcasts(P, t, act, ud):
+    """Stale broadcasts (sample-and-hold): at the first physics step at or after every
+    t_k = start + k tau of an active hold, copy follower j's (xhat, eta) from act; point
+    follower j's source at its held values (-1: live). Called at every control callback."""
+    c = int(P[H_COMM])
+    if c == 0 or P[c + C_NSTALE] == 0.0:
+        return
     n = int(P[H_N])
     agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
-    adj = int(P[H_ADJ])
+    u = int(P[H_UD_COMM])
+    dt = P[H_DT]
+    # a sample is the state at a step's start: on the dt grid and, for RK4, not a predicted
+    # stage (stages 2-4 follow a callback at an earlier time; a step's first stage, or a
+    # mj_forward, follows one at the same time: the previous step's last stage)
+    on_grid = abs(t - dt * math.floor(t / dt + 0.5)) < 0.25 * dt
+    if P[H_RK4] != 0.0:
+        on_grid = on_grid and ud[u + W_LAST] >= t - 0.25 * dt
+    ud[u + W_LAST] = t
+    for j in range(n):
+        ud[u + W_SOURCE + j] = -1.0
+    rows = c + COMM_HEADER + int(P[c + C_NINT]) * (INTERVAL_FIELDS + n + n * n)
+    for s in range(int(P[c + C_NSTALE])):
+        r = rows + s * STALE_WIDTH
+        start, period = P[r + B_START], P[r + B_PERIOD]
+        if not (start <= t < P[r + B_END]):
+            continue
+        slot = u + W_SOURCE + n + s * HELD_WIDTH
+        due = ud[slot] if ud[slot] > 0.0 else start
+        j = int(P[r + B_AGENT])
+        if on_grid and t >= due - 0.25 * dt:
+            base = int(P[agent0 + j * width + A_ACT])
+            for k in range(BROADCAST_SIZE):
+                ud[slot + 1 + k] = act[base + k]
+            ud[slot] = start + (math.floor((t - start + 0.25 * dt) / period) + 1.0) * period
+        if ud[slot] > 0.0:  # sampled at least once
+            ud[u + W_SOURCE + j] = slot + 1
+
+
+@jit
+def estimator_kernel(P, t, act, lead, dstate, ud):
+    """d/dt (xhat, eta, xi, rho) of every follower into dstate (N, S) (the same offsets), on
+    the graph of the interval containing t; neighbours' held broadcasts from ud."""
+    n = int(P[H_N])
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    r = comm_interval(P, t)
+    source = -1  # userdata index of the sources of the neighbours' broadcasts (-1: all live)
+    if r < 0:  # the fixed graph
+        adj = int(P[H_ADJ])
+        pin0, pin_step = agent0 + A_PINNING, width
+    else:  # a_ij(t), a_i0(t) of the interval
+        adj = r + INTERVAL_FIELDS + n
+        pin0, pin_step = r + INTERVAL_FIELDS, 1
+        if P[int(P[H_COMM]) + C_NSTALE] != 0.0:
+            source = int(P[H_UD_COMM]) + W_SOURCE
     est = int(P[H_EST])
     kappa1, kappa2 = P[est + E_KAPPA1], P[est + E_KAPPA2]
     kappa_eta, kappa_xi, kappa_rho = P[est + E_KAPPA_ETA], P[est + E_KAPPA_XI], P[est + E_KAPPA_RHO]
@@ -260,7 +389,7 @@ def estimator_kernel(P, act, lead, dstate):
     for i in range(n):
         row = agent0 + i * width
         base = int(P[row + A_ACT])
-        pinning = P[row + A_PINNING]
+        pinning = P[pin0 + i * pin_step]
         for d in range(2):
             own0 = act[base + X_XHAT + d]  # xhat_{i,1}
             own1 = act[base + X_XHAT + 2 + d]  # xhat_{i,2}
@@ -285,10 +414,16 @@ def estimator_kernel(P, act, lead, dstate):
             for j in range(n):
                 a = P[adj + i * n + j]
                 if a != 0.0:
-                    bj = int(P[agent0 + j * width + A_ACT])
-                    s0 += a * act[bj + X_XHAT + d]
-                    s1 += a * act[bj + X_XHAT + 2 + d]
-                    s2 += a * act[bj + X_ETA + d]
+                    held = int(ud[source + j]) if source >= 0 else -1
+                    if held >= 0:  # follower j's stale broadcast b_j
+                        s0 += a * ud[held + X_XHAT + d]
+                        s1 += a * ud[held + X_XHAT + 2 + d]
+                        s2 += a * ud[held + X_ETA + d]
+                    else:
+                        bj = int(P[agent0 + j * width + A_ACT])
+                        s0 += a * act[bj + X_XHAT + d]
+                        s1 += a * act[bj + X_XHAT + 2 + d]
+                        s2 += a * act[bj + X_ETA + d]
                     deg += a
             e0 += s0 - deg * own0
             e1 += s1 - deg * own1

@@ -24,14 +24,16 @@ arrays; ``ftf_mj.native.callbacks`` maps MuJoCo's raw pointers onto those arrays
 kernel is written for the paper's order m = 2 in the plane (n = 2), the case of both examples.
 
 Information pattern: follower i's law reads its own measurements, the leader only where
-a_i0 > 0 (``A_PINNING``), and its in-neighbours' estimates xhat_j (a_ij > 0).
+a_i0 > 0 (``A_PINNING``), and its in-neighbours' estimates xhat_j (a_ij > 0); with
+communication faults a_ij(t), a_i0(t) of the interval containing t (the block's comm section)
+and, for a stale neighbour, its held broadcast (``refresh_broadcasts``, docs/communication.md).
 """
 
 from __future__ import annotations
 
 import math
 
-from ftf_mj.controllers.estimator import estimator_kernel
+from ftf_mj.controllers.estimator import estimator_kernel, refresh_broadcasts
 from ftf_mj.controllers.formation import formation_kernel
 from ftf_mj.controllers.taskspace import taskspace_kernel
 from ftf_mj.native.common import diverge, jit, sign
@@ -54,6 +56,7 @@ from ftf_mj.native.layout import (
     A_THETA1,
     AGENTS,
     CONTINUOUS,
+    EXTERNAL,
     F_COEF_KIND,
     F_COEF_OFFSET,
     F_ENABLED,
@@ -362,7 +365,7 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
                 diverge(ud, status, t, i, Q_STATE, act[base + k])
     if ud[status + U_CODE] != 0.0:
         return False
-    estimator_kernel(P, act, lead, dstate)
+    estimator_kernel(P, t, act, lead, dstate, ud)
     if P[H_DOMAIN] == AGENTS:
         formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud)
     else:
@@ -427,6 +430,8 @@ def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl
         ud[out + 2], ud[out + 3] = lead[2, 0], lead[2, 1]
     markers(P, lead, mocap_pos)
     mode = P[H_MODE]
+    if mode != EXTERNAL:
+        refresh_broadcasts(P, t, act, ud)  # stale broadcasts' sample-and-hold (comm faults)
     if mode == CONTINUOUS:
         if not law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
             freeze(P, ctrl, ud)

@@ -39,6 +39,7 @@ H_UD_PLANT, H_UD_ZOH, H_UD_LEADER, H_NUSERDATA, H_NSIGNAL = range(22, 27)
 H_LEADER_ACT, H_LEADER_ACTUATOR, H_FIRST_LAW_ACTUATOR, H_DT = range(27, 31)
 H_NUSSBAUM, H_NUSSBAUM_SCALE, H_KAPPA_MAX, H_NUSSBAUM_OFFSET, H_MAX_CTRL = range(31, 36)
 H_NU, H_NQ, H_NV, H_NA, H_NSITE, H_NBODY, H_NMOCAP, H_UD_SCRATCH = range(36, 44)
+H_COMM, H_UD_COMM = 44, 45  # 0: no communication faults (the fixed graph: H_ADJ, A_PINNING)
 HEADER = 48
 
 # -- one row per follower ------------------------------------------------------------------------
@@ -69,6 +70,22 @@ FAULT_KINDS = {"paper": 1, "constant": 2, "step": 3, "ramp": 4, "sinusoid": 5,
                "sign_reversal": 6, "stuck": 7, "dead": 8, "intermittent": 9}
 COEFFICIENT_KINDS = {"none": 0, "constant": 1, "paper_agents": 2, "shifted_agents": 3,
                      "paper_arms": 4}
+
+# -- communication faults (ftf_mj.comm), only in a block whose graph has a schedule -----------
+# [n intervals, n stale], then one row per interval [start, end, a_i0 (N), a_ij (N x N,
+# row-major)], contiguous from t = 0 to inf, then one row per stale broadcast.
+C_NINT, C_NSTALE = 0, 1
+COMM_HEADER = 2
+I_START, I_END = 0, 1
+INTERVAL_FIELDS = 2  # then N pinning, then N * N adjacency
+B_AGENT, B_START, B_END, B_PERIOD = range(4)  # B_AGENT: the follower's 0-based row
+STALE_WIDTH = 4
+# userdata of a schedule with stale broadcasts: [time of the last control callback, source (N):
+# userdata index of follower j's held broadcast or -1 (live), then per stale row: next refresh
+# time (0: not sampled yet), held (xhat_1, xhat_2, eta) in the act layout (X_XHAT, X_ETA)]
+W_LAST, W_SOURCE = 0, 1
+BROADCAST_SIZE = 6
+HELD_WIDTH = 1 + BROADCAST_SIZE
 
 # -- plant ----------------------------------------------------------------------------------------
 P_ON1, P_ON2 = 0, 1  # agents: drift, disturbance; arms: friction, disturbance

@@ -62,11 +62,14 @@ def _law_kind(law) -> int:
                       f"{type(law).__name__}")
 
 
-def _userdata(n: int, nu: int, size: int, nsig: int) -> tuple[dict[str, int], int]:
+def _userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0
+              ) -> tuple[dict[str, int], int]:
     sections = (("status", L.STATUS_WIDTH), ("gain", nu), ("bias", nu), ("coef", nu),
                 ("dstate", n * size), ("signal", n * nsig), ("plant", 2 * n),
                 ("zoh", L.ZOH_WIDTH), ("leader", L.LEADER_SIZE),
                 ("scratch", 10 * n + 6))  # the kernels' working arrays (no allocation)
+    if n_stale:  # held broadcasts of stale followers (only then: no change to other scenes)
+        sections += (("comm", L.W_SOURCE + n + n_stale * L.HELD_WIDTH),)
     out, start = {}, 0
     for name, width in sections:
         out[name] = start
@@ -106,6 +109,21 @@ def _fault_section(scenario, index: SceneIndex) -> np.ndarray:
     return np.concatenate([np.asarray(head, float)] + rows)
 
 
+def _n_stale(graph) -> int:
+    return len(graph.schedule.stale) if graph.schedule is not None else 0
+
+
+def comm_section(schedule, n: int) -> np.ndarray:
+    """The schedule's intervals and stale broadcasts as the block's comm section (layout.py)."""
+    head = [len(schedule.intervals), len(schedule.stale)]
+    rows = []
+    for iv, A, b in zip(schedule.intervals, schedule.adjacency, schedule.pinning):
+        rows.append(np.concatenate([[iv.start, L.finite_or(iv.end, 1e300)], b, A.ravel()]))
+    for s in schedule.stale:
+        rows.append(np.array([s.agent - 1, s.start, L.finite_or(s.end, 1e300), s.period]))
+    return np.concatenate([np.asarray(head, float)] + rows)
+
+
 def _p(scenario, n: int) -> np.ndarray:
     p = scenario.faults.coefficient.p
     return np.asarray(p if p else paper_p(n), float)
@@ -118,7 +136,7 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
     arms = domain == L.ARMS
     n = scenario.n_followers
     size, nsig = L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain]
-    ud, nuserdata = _userdata(n, nu, size, nsig)
+    ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
     b = L.Block()
     h = b.header
     h[L.H_MAGIC], h[L.H_VERSION], h[L.H_DOMAIN], h[L.H_N] = L.MAGIC, L.VERSION, domain, n
@@ -131,8 +149,10 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
     for key, slot in (("status", L.H_UD_STATUS), ("gain", L.H_UD_GAIN), ("bias", L.H_UD_BIAS),
                       ("coef", L.H_UD_COEF), ("dstate", L.H_UD_DSTATE),
                       ("signal", L.H_UD_SIGNAL), ("plant", L.H_UD_PLANT), ("zoh", L.H_UD_ZOH),
-                      ("leader", L.H_UD_LEADER), ("scratch", L.H_UD_SCRATCH)):
-        h[slot] = ud[key]
+                      ("leader", L.H_UD_LEADER), ("scratch", L.H_UD_SCRATCH),
+                      ("comm", L.H_UD_COMM)):
+        if key in ud:
+            h[slot] = ud[key]
     h[L.H_NUSERDATA] = nuserdata
     h[L.H_LEADER_ACT] = h[L.H_LEADER_ACTUATOR] = h[L.H_FIRST_LAW_ACTUATOR] = -1
     act_adr = np.full(n, -1)
@@ -208,6 +228,8 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
         ref[L.R_MOCAP] = index.mocap[0] if index is not None else 0
     b.add(L.H_PLANT, plant)
     b.add(L.H_REF, ref)
+    if graph.schedule is not None:  # last, and only then: a fixed graph's block is unchanged
+        b.add(L.H_COMM, comm_section(graph.schedule, n))
     inputs = index.actuator_ids.copy() if index is not None else np.zeros((n, 2), int)
     return b.array(), NativeLayout(domain, mode, n, size, nsig, act_adr, int(leader_act), ud,
                                    inputs)
@@ -253,7 +275,7 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
                           gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
     nu = len(spec.actuators)
     block, _ = _block(scenario, graph, law, None, None, code, nu)
-    ud_size = _userdata(n, nu, L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain])[1]
+    ud_size = _userdata(n, nu, L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain], _n_stale(graph))[1]
     spec.nuserdata = ud_size
     if len(spec.numerics):
         raise ConfigError("the scene already has custom numerics; ftf_mj's must be the first")

@@ -190,6 +190,7 @@ class Simulation:
         self.reference = make_reference(scenario.reference)
         self._pinning = self.graph.pinning.copy()
         self._pinned_rows = np.flatnonzero(self._pinning > 0)
+        self._schedule = self.graph.schedule  # communication faults: a_i0(t) per interval
         m, d = self.model, self.data
         if self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
             el = self.domain.element
@@ -290,13 +291,17 @@ class Simulation:
         """What the followers measure at the current time (call after ``mj_forward``)."""
         q, qdot = self.joint_state()
         leader = self.leader_state()
+        pinning, rows = self._pinning, self._pinned_rows
+        if self._schedule is not None:  # the leader links of the interval containing t
+            pinning = self._schedule.pinning[self._schedule.index(self.t)]
+            rows = np.flatnonzero(pinning > 0)
         masked = np.zeros((self.n,) + leader.shape)  # exactly zero where a_i0 = 0
-        masked[self._pinned_rows] = leader
+        masked[rows] = leader
         if not self.is_arms:
-            return Observation(self.t, q, qdot, masked, self._pinning)
+            return Observation(self.t, q, qdot, masked, pinning)
         position, velocity = task_space(self.data.sensordata, self._tip_pos_xz,
                                         self._tip_vel_xz, self._base_xz, self._scale)
-        return Observation(self.t, position, velocity, masked, self._pinning, q=q, qdot=qdot)
+        return Observation(self.t, position, velocity, masked, pinning, q=q, qdot=qdot)
 
     def frame(self) -> StepFrame:
         """Gain, bias, coefficient and ctrl of the follower inputs and the plant force, as the
@@ -527,6 +532,8 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
     result.steps = int(round(sim.t / sim.dt))
     result.trajectory = rec.trajectory()
     result.extra["final_state"] = {k2: np.asarray(v).copy() for k2, v in state.items()}
+    if sim.graph.schedule is not None:  # communication faults: Assumption 4 per interval
+        result.extra["assumption4"] = sim.graph.schedule.report()
     return result
 
 
