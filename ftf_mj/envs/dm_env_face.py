@@ -1,6 +1,6 @@
 """dm_env face: a scenario as a ``dm_env.Environment``, on the Gymnasium env's core.
 
-``dm_environment("agents", seed=0, **kwargs)`` (kwargs as ``FormationTrackingEnv``). The
+``dm_environment(scenario, seed=0, **kwargs)`` (a preset name; kwargs as ``FtfEnvBase``). The
 observation is the Gymnasium env's (``observation_spec()`` mirrors its flat ``Box`` as a
 ``specs.BoundedArray``, or the ``Box`` es of ``observation="dict"`` as ``specs.Array``),
 the action spec is a ``BoundedArray`` (N, 2) float32 of the same bounds,
@@ -17,14 +17,15 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from ftf_mj.envs.gym_env import FormationTrackingEnv, make_env
+from ftf_mj.domains.agents import AGENTS
+from ftf_mj.envs.gym_env import FtfEnvBase, make_env
 
 
 class FtfDmEnv(dm_env.Environment):
-    """``dm_env.Environment`` around ``FormationTrackingEnv`` (see the module docstring)."""
+    """``dm_env.Environment`` around ``FtfEnvBase`` (see the module docstring)."""
 
-    def __init__(self, scenario: str = "agents", *, seed: int | None = None, **kwargs):
-        self.env: FormationTrackingEnv = make_env(scenario, **kwargs)
+    def __init__(self, scenario: str = AGENTS.name, *, seed: int | None = None, **kwargs):
+        self.env: FtfEnvBase = make_env(scenario, **kwargs)
         self._seed = seed
         self._seeded = False
         self._reset_next = True
@@ -69,7 +70,7 @@ class FtfDmEnv(dm_env.Environment):
         self.env.close()
 
 
-def dm_environment(scenario_name: str = "agents", **kwargs) -> FtfDmEnv:
+def dm_environment(scenario_name: str = AGENTS.name, **kwargs) -> FtfDmEnv:
     """The dm_env.Environment of a scenario (``seed=`` and the Gymnasium env's kwargs)."""
     return FtfDmEnv(scenario_name, **kwargs)
 

@@ -4,16 +4,17 @@
     par = formation_v1.parallel_env(max_cycles=300)   # ParallelEnv, one agent per follower
     aec = formation_v1.env()                          # AEC (order enforced)
 
-Every keyword argument of ``ftf_mj.envs.gym_env.FormationTrackingEnv`` is accepted, plus
+Every keyword argument of ``ftf_mj.envs.gym_env.FtfEnvBase`` is accepted, plus
 ``max_cycles`` (episode length in env steps) and ``render_mode`` (see
 ``ftf_mj.envs.parallel_env``).
 """
 
 from __future__ import annotations
 
+from ftf_mj.domains.agents import AGENTS
 from ftf_mj.envs.parallel_env import FtfParallelEnv, aec_env
 
-SCENARIO = "agents"
+SCENARIO = AGENTS.name  # the domain's base preset carries its name
 
 
 def parallel_env(**kwargs) -> FtfParallelEnv:

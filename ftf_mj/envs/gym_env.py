@@ -18,7 +18,7 @@ ftf_mj/Manipulators-v1              two-link arms, the paper's faults, 300 steps
 ftf_mj/ManipulatorsNoFaults-v1      ... no faults
 ftf_mj/ManipulatorsRandomFaults-v1  ... random faults
 ftf_mj/ManipulatorsRandomGraph-v1   ... random graph
-ftf_mj/Formation-v0                 legacy (see Version History of ``FormationTrackingEnv``)
+ftf_mj/Formation-v0                 legacy (see Version History of ``FtfEnvBase``)
 ftf_mj/Manipulators-v0              legacy
 ==================================  =============================================================
 
@@ -33,13 +33,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import sys
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
-
-if sys.platform.startswith("linux"):  # headless rendering: EGL unless MUJOCO_GL is set
-    os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym
 import mujoco
@@ -47,35 +42,25 @@ import numpy as np
 from gymnasium import spaces
 
 from ftf_mj.config import Scenario, override
+from ftf_mj.domains import Domain, domain_of
+from ftf_mj.domains.agents import AGENTS
+from ftf_mj.domains.manipulators import MANIPULATORS
+from ftf_mj.envs.tasks import ACTION_BOUND, TASK_DEFAULTS, agent_names, task_defaults
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.faults import FaultSpec
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.loop import Simulation
 
-#: Bound |u_ij| <= ACTION_BOUND[kind] of the action Box (N for point masses, N m for arms).
-#: The paper's Nussbaum law commands thousands of units in its transients because |g_i| can be
-#: as small as 0.02 (p_i = 0.1, cos t + 1.2 = 0.2), so the bounds leave it room.
-ACTION_BOUND = {"agents": 1000.0, "manipulators": 5000.0}
-#: Task defaults of the v1 ids per kind: episode length (s), tracking scale s of the reward
-#: (m, task-space units for arms) and the success tolerance on the final-window RMS error.
-TASK_DEFAULTS = {
-    "agents": {"duration": 5.0, "tracking_scale": 1.0, "success_tolerance": 0.25},
-    "manipulators": {"duration": 3.0, "tracking_scale": 0.1, "success_tolerance": 0.05},
-}
 PHYSICS_DT = 1e-3  # s, the v1 physics step
 FRAME_SKIP = 10  # physics steps per env step: a 10 ms control period
 OBS_BOUND = 100.0  # flat observations are clipped to [-OBS_BOUND, OBS_BOUND]
-#: Final window of the episode metrics: the last min(METRIC_WINDOW[kind], T / 2) seconds
+#: Final window of the episode metrics: the last min(domain.metric_window, T / 2) seconds
 #: (``ftf_mj.sim.metrics`` takes 5 s / 10 s of a 30 s run; a short episode its second half).
-METRIC_WINDOW = {"agents": 5.0, "manipulators": 10.0}
 #: What ``randomize`` may draw (``True`` = all of them).
 RANDOMIZE_PARTS = ("initial", "faults", "graph")
-#: Ranges of the randomised draws (uniform unless stated).
-INITIAL_POSITION_NOISE = 0.5  # agents: +- m added to each initial coordinate
-INITIAL_VELOCITY_NOISE = 0.2  # agents: +- m/s
-INITIAL_JOINT_NOISE = 0.15  # arms: +- rad added to q(0)
-INITIAL_JOINT_RATE_NOISE = 0.1  # arms: +- rad/s
+#: Ranges of the randomised draws (uniform unless stated); the initial-state noise is the
+#: domain's (``ftf_mj.envs.tasks.TaskDefaults``).
 COEFFICIENT_RANGE = (0.1, 0.6)  # |p_i| of g_i, sign drawn fair
 FAULT_GAIN_RANGE = (0.2, 1.0)  # extra step fault: phi multiplier on one follower
 FAULT_BIAS = 2.0  # extra step fault: psi offset in [-FAULT_BIAS, FAULT_BIAS] (input units)
@@ -176,27 +161,41 @@ def graph_from_observation(obs: Mapping[str, np.ndarray]) -> CommGraph:
     return CommGraph.from_edges(edges, n)
 
 
-def feature_names(kind: str, n: int) -> list[str]:
-    """Names of the F columns of one agent's row of the flat observation."""
+def feature_names(domain: Domain | str, n: int) -> list[str]:
+    """Names of the F columns of one agent's row of the flat observation (``domain``: a Domain,
+    a Scenario or a kind name)."""
+    domain = domain if isinstance(domain, Domain) else domain_of(domain)
     names = ["est_err_x", "est_err_y", "est_err_vx", "est_err_vy",
              "leader_err_x", "leader_err_y", "leader_err_vx", "leader_err_vy", "pinning"]
     for s in range(n - 1):
         names += [f"nb{s}_rel_x", f"nb{s}_rel_y", f"nb{s}_rel_vx", f"nb{s}_rel_vy"]
     names += [f"nb{s}_weight" for s in range(n - 1)]
     names += ["vel_x", "vel_y", "est_vx", "est_vy"]
-    if kind == "manipulators":
+    if domain.joint_observation:  # the output is a tip: the joints are extra features
         names += ["sin_q1", "sin_q2", "cos_q1", "cos_q2", "qdot1", "qdot2"]
     names += ["phase"]
     return names
 
 
-class FormationTrackingEnv(gym.Env):
-    """Fault-tolerant distributed formation tracking (Feng & Hu) as a Gymnasium task.
+@dataclasses.dataclass
+class PendingStep:
+    """One env step between its phases (``FtfEnvBase.begin_step`` .. ``finish_step``)."""
 
-    Registered as ``ftf_mj/Formation-v1`` (``FormationEnv``, point masses) and
-    ``ftf_mj/Manipulators-v1`` (``ManipulatorsEnv``, two-link arms) with the variants
-    ``*NoFaults-v1``, ``*RandomFaults-v1``, ``*RandomGraph-v1`` (``ftf_mj.ENV_IDS``); this base
-    class accepts a scenario of either kind.
+    u: np.ndarray | None  # (N, 2) designed input (or the native law's ctrl)
+    frame: Any  # ``StepFrame`` at the step's start (None if the input diverged)
+    leader: np.ndarray  # (N, 2, 2) the pinned leader rows at the step's start (broadcasts)
+    divergence: dict | None = None
+
+
+class FtfEnvBase(gym.Env):
+    """Fault-tolerant distributed formation tracking (Feng & Hu) as a Gymnasium task: the
+    shared base of the two tasks.
+
+    Registered as ``ftf_mj/Formation-v1`` (``FormationEnv``, the point-mass formation task)
+    and ``ftf_mj/Manipulators-v1`` (``ManipulatorsEnv``, the two-link arm task) with the
+    variants ``*NoFaults-v1``, ``*RandomFaults-v1``, ``*RandomGraph-v1`` (``ftf_mj.ENV_IDS``);
+    this base class accepts a scenario of any domain (``ftf_mj.domains``).
+    ``FormationTrackingEnv`` is its former name, kept as an alias.
 
     ## Description
 
@@ -319,8 +318,8 @@ class FormationTrackingEnv(gym.Env):
     ``gym.make("ftf_mj/Formation-v1", **kwargs)``; all but ``scenario`` are keyword-only:
 
     ======================  ===================  ================================================
-    scenario                "agents" /           scenario preset name (``ftf_mj.scenarios``),
-                            "manipulators"       e.g. "agents-paper"; must match the env's kind
+    scenario                the task's preset    scenario preset name (``ftf_mj.scenarios``),
+                                                 e.g. "agents-paper"; must match the env's domain
     overrides               None                 dict of dotted scenario keys, validated, e.g.
                                                  {"gains.k2": 40}
     duration                None                 episode length in s (None: 5.0 for agents,
@@ -350,8 +349,8 @@ class FormationTrackingEnv(gym.Env):
     observation_dtype       "float32"            dtype of the dict observation ("float64")
     render_mode             None                 None or "rgb_array" ("human" would abort
                                                  headless runs)
-    camera                  None                 None: a camera that frames the team;
-                                                 "overview"/"follow" (agents): the scene's
+    camera                  None                 None: a camera that frames the team; or a
+                                                 scene camera: "overview", "follow" (agents)
     width                   320                  rgb_array width, 1..1920 (1280 for 720p)
     height                  240                  rgb_array height, 1..1080 (720 for 720p)
     ======================  ===================  ================================================
@@ -373,7 +372,7 @@ class FormationTrackingEnv(gym.Env):
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 100}
-    KIND: str | None = None
+    DOMAIN: Domain | None = None  # the domain a subclass's scenarios must belong to
     DEFAULT_SCENARIO: str | None = None
 
     def __init__(self, scenario: str | Scenario | None = None, *,
@@ -394,12 +393,14 @@ class FormationTrackingEnv(gym.Env):
         if scenario is None:
             raise ConfigError("scenario is required (a preset name such as 'agents')")
         sc = resolve_env_scenario(scenario, overrides, duration, dt)
+        domain = domain_of(sc)
+        task = task_defaults(domain)
         if duration is None and not self._legacy_duration() \
                 and "sim.duration" not in (overrides or {}):
-            sc = override(sc, "sim.duration", TASK_DEFAULTS[sc.kind]["duration"])
-        if self.KIND is not None and sc.kind != self.KIND:
+            sc = override(sc, "sim.duration", task.duration)
+        if self.DOMAIN is not None and domain != self.DOMAIN:
             raise ConfigError(f"scenario {sc.name!r} is of kind {sc.kind!r}, but "
-                              f"{type(self).__name__} needs kind {self.KIND!r}")
+                              f"{type(self).__name__} needs kind {self.DOMAIN.name!r}")
         if not isinstance(frame_skip, (int, np.integer)) or isinstance(frame_skip, bool) \
                 or frame_skip < 1:
             raise ConfigError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
@@ -428,7 +429,7 @@ class FormationTrackingEnv(gym.Env):
                                           and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be a finite positive number or None, got "
                                   f"{value!r}")
-        bound = ACTION_BOUND[sc.kind] if action_bound is None else action_bound
+        bound = task.action_bound if action_bound is None else action_bound
         if not isinstance(bound, (int, float)) or not (math.isfinite(bound) and bound > 0):
             raise ConfigError(f"action_bound must be a finite positive number, got "
                               f"{action_bound!r}")
@@ -438,20 +439,19 @@ class FormationTrackingEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode must be None or one of "
                               f"{self.metadata['render_modes']}, got {render_mode!r}")
-        cameras = (None, "overview", "follow") if sc.kind == "agents" else (None, "overview")
-        if camera not in cameras:
-            raise ConfigError(f"camera must be one of {', '.join(map(str, cameras))} for "
-                              f"{sc.kind}, got {camera!r}")
+        if camera is not None and not isinstance(camera, str):
+            raise ConfigError(f"camera must be None or a camera name, got {camera!r}")
         for name, value, limit in (("width", width, 1920), ("height", height, 1080)):
             if not isinstance(value, (int, np.integer)) or not 1 <= value <= limit:
                 raise ConfigError(f"{name} must be an integer in 1..{limit}, got {value!r}")
         if faults == "off":
             sc = faults_off(sc)
-        task = TASK_DEFAULTS[sc.kind]
         self.randomize = _as_parts(randomize, "randomize")
         self.scenario = sc  # the resolved scenario of the current episode
         self.base_scenario = sc  # before any per-episode randomisation
         self.kind = sc.kind
+        self.domain = domain
+        self.task = task
         self.n_agents = n = sc.n_followers
         self.frame_skip = int(frame_skip)
         self.control_period = sc.sim.dt * self.frame_skip
@@ -460,8 +460,8 @@ class FormationTrackingEnv(gym.Env):
         self.controller = controller
         self.observation_mode = observation
         self.reward_mode = reward
-        self.tracking_scale = float(tracking_scale or task["tracking_scale"])
-        self.success_tolerance = float(success_tolerance or task["success_tolerance"])
+        self.tracking_scale = float(tracking_scale or task.tracking_scale)
+        self.success_tolerance = float(success_tolerance or task.success_tolerance)
         self.effort_weight = float(effort_weight)
         self.worst_reward = -(1.0 + self.effort_weight)
         self.weights = {"tracking": float(tracking_weight), "velocity": float(velocity_weight),
@@ -476,14 +476,18 @@ class FormationTrackingEnv(gym.Env):
         self.width, self.height = int(width), int(height)
         self.metadata = {**type(self).metadata,
                          "render_fps": round(min(1.0 / self.control_period, 1000.0))}
-        self.possible_agent_names = [f"{'arm' if self.kind == 'manipulators' else 'agent'}_{i}"
-                                     for i in range(1, n + 1)]
-        self.feature_names = feature_names(self.kind, n)
+        self.possible_agent_names = agent_names(domain, n)
+        self.feature_names = feature_names(domain, n)
         self.n_features = len(self.feature_names)
         self._renderer = None
         self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int)
         self.simulation = self._make_simulation(sc)
         self._set_graph(self.simulation.graph)
+        model = self.simulation.model
+        cameras = [model.camera(i).name for i in range(model.ncam)]
+        if camera is not None and camera not in cameras:
+            raise ConfigError(f"camera must be None (frames the team) or one of the scene's "
+                              f"cameras {', '.join(cameras)}, got {camera!r}")
         high = 1.0 if self.normalize_actions else self.action_bound
         self.action_space = spaces.Box(-high, high, (n, 2), np.float32)
         self.dict_space = spaces.Dict(
@@ -498,6 +502,7 @@ class FormationTrackingEnv(gym.Env):
         self._phase = "new"  # new | running | ended | closed
         self._last_obs = None
         self._last_dict: dict | None = None
+        self._last_o = None  # the Observation behind the last observation
         self._est_state: dict | None = None
         self._log: dict = {}
 
@@ -534,18 +539,17 @@ class FormationTrackingEnv(gym.Env):
         """Shapes of the dictionary observation's fields."""
         n = self.n_agents
         shapes = {"time": (1,), "position": (n, 2), "velocity": (n, 2)}
-        if self.kind == "manipulators":
+        if self.domain.joint_observation:
             shapes.update({"q": (n, 2), "qdot": (n, 2)})
         shapes.update({"leader": (n, 2, 2), "leader_mask": (n,), "neighbour_position": (n, n, 2),
                        "neighbour_velocity": (n, n, 2), "adjacency": (n, n), "pinning": (n,)})
-        if self.kind == "agents":
+        if self.task.offset_field:
             shapes["offset"] = (n, 2)
         return shapes
 
     def _offsets(self, sc: Scenario) -> np.ndarray:
-        if self.kind == "agents":
-            return np.asarray(sc.plant.offsets, dtype=float)
-        return np.zeros((self.n_agents, 2))
+        """(N, 2) formation offsets Delta_i (zeros where the domain has none)."""
+        return np.asarray(self.domain.offsets(sc), dtype=float)
 
     def _set_graph(self, graph: CommGraph) -> None:
         self.graph = graph
@@ -562,7 +566,7 @@ class FormationTrackingEnv(gym.Env):
         self._static = {"leader_mask": self._pinned.astype(self.dtype),
                         "adjacency": adjacency.astype(self.dtype),
                         "pinning": pinning.astype(self.dtype)}
-        if self.kind == "agents":
+        if self.task.offset_field:
             self._static["offset"] = self._offset_arr.astype(self.dtype)
         self._act_ids = self.simulation.index.actuator_ids  # (N, 2): actuator ids
 
@@ -572,7 +576,7 @@ class FormationTrackingEnv(gym.Env):
         pos, vel = np.asarray(o.position), np.asarray(o.velocity)
         obs = {"time": np.array([o.t], dtype=dt), "position": pos.astype(dt),
                "velocity": vel.astype(dt)}
-        if self.kind == "manipulators":
+        if self.domain.joint_observation:
             obs["q"] = np.asarray(o.q).astype(dt)
             obs["qdot"] = np.asarray(o.qdot).astype(dt)
         obs["leader"] = np.asarray(o.leader).astype(dt)
@@ -596,7 +600,7 @@ class FormationTrackingEnv(gym.Env):
         rel = np.where(self._slot_mask, rel, 0.0)
         parts = [est_err, lead_err, self._pinning[:, None], rel.reshape(self.n_agents, -1),
                  self._slot_weight, v, xhat[:, 1]]
-        if self.kind == "manipulators":
+        if self.domain.joint_observation:
             q, qdot = np.asarray(o.q), np.asarray(o.qdot)
             parts += [np.sin(q), np.cos(q), qdot]
         parts.append(np.full((self.n_agents, 1), o.t / (self.episode_steps
@@ -604,7 +608,9 @@ class FormationTrackingEnv(gym.Env):
         return np.concatenate(parts, axis=1)
 
     def _observe(self, o):
-        self._last_dict = self._dict_observation(o)
+        # the dictionary of the flat mode is built when asked for (``dict_observation``)
+        self._last_o = o
+        self._last_dict = self._dict_observation(o) if self.observation_mode == "dict" else None
         if self.observation_mode == "dict":
             return self._last_dict
         rows = self._flat_rows(o)
@@ -613,7 +619,9 @@ class FormationTrackingEnv(gym.Env):
     def dict_observation(self) -> dict[str, np.ndarray]:
         """The dictionary observation of the current time (whatever ``observation`` is)."""
         if self._last_dict is None:
-            raise RuntimeError("call reset() first")
+            if getattr(self, "_last_o", None) is None:
+                raise RuntimeError("call reset() first")
+            self._last_dict = self._dict_observation(self._last_o)
         return {k: v.copy() for k, v in self._last_dict.items()}
 
     def agent_rows(self, obs: np.ndarray) -> np.ndarray:
@@ -694,13 +702,13 @@ class FormationTrackingEnv(gym.Env):
         if "faults" in parts:
             p = rng.uniform(*COEFFICIENT_RANGE, n) * rng.choice([-1.0, 1.0], n)
             who = int(rng.integers(1, n + 1))
-            prefix = f"{'arm' if self.kind == 'manipulators' else 'agent'}{who}"
+            prefix = f"{self.domain.prefix}{who}"
             step = FaultSpec(kind="step", actuators=(prefix,),
                              start=float(rng.uniform(0.0, sc.sim.duration)),
                              gain=float(rng.uniform(*FAULT_GAIN_RANGE)),
                              bias=float(rng.uniform(-FAULT_BIAS, FAULT_BIAS)))
             coefficient = sc.faults.coefficient
-            if coefficient.kind == "none":  # faults="off": random constant coefficients
+            if coefficient.kind in ("none",):  # faults="off": random constant coefficients
                 coefficient = dataclasses.replace(coefficient, kind="constant")
             coefficient = dataclasses.replace(coefficient, p=tuple(p.tolist()))
             sc = dataclasses.replace(sc, faults=dataclasses.replace(
@@ -719,18 +727,14 @@ class FormationTrackingEnv(gym.Env):
         q0, v0 = self.simulation.initial_state()
         q0, v0 = np.array(q0, dtype=float), np.array(v0, dtype=float)
         if "initial" in parts:
-            rng = self.np_random
-            if self.kind == "agents":
-                q0 = q0 + rng.uniform(-INITIAL_POSITION_NOISE, INITIAL_POSITION_NOISE, (n, 2))
-                v0 = v0 + rng.uniform(-INITIAL_VELOCITY_NOISE, INITIAL_VELOCITY_NOISE, (n, 2))
-            else:
-                base = q0
-                for _ in range(100):  # keep away from the singular stretched/folded arm
-                    q0 = base + rng.uniform(-INITIAL_JOINT_NOISE, INITIAL_JOINT_NOISE, (n, 2))
-                    if np.all(np.abs(np.sin(q0[:, 1])) > 0.05):
-                        break
-                v0 = v0 + rng.uniform(-INITIAL_JOINT_RATE_NOISE, INITIAL_JOINT_RATE_NOISE,
-                                      (n, 2))
+            rng, task = self.np_random, self.task
+            dq, dv = task.position_noise, task.velocity_noise
+            base = q0
+            for _ in range(100):  # keep away from the singular stretched/folded arm
+                q0 = base + rng.uniform(-dq, dq, (n, 2))
+                if not task.avoid_singular or np.all(np.abs(np.sin(q0[:, 1])) > 0.05):
+                    break
+            v0 = v0 + rng.uniform(-dv, dv, (n, 2))
         for key, default in (("qpos", q0), ("qvel", v0)):
             if key in options:
                 value = np.asarray(options[key], dtype=float)
@@ -769,23 +773,58 @@ class FormationTrackingEnv(gym.Env):
         raise RuntimeError(f"{name}.step() before reset(); call reset() first")
 
     def step(self, action):
+        step = self.begin_step(action)
+        if step.divergence is None:
+            mujoco.mj_step(self.simulation.model, self.simulation.data, nstep=self.frame_skip)
+            self.end_physics(step)
+        if step.divergence is None:
+            self._advance_estimator(step.leader)
+        return self.finish_step(step)
+
+    # The step in phases, so that a vector env (``ftf_mj.envs.vector_env``) can run the physics
+    # of K members in one call and their estimators in one batch, with the same arithmetic:
+    # ``begin_step`` (the input, checked, and the frame at the step's start), the physics
+    # (``mj_step(nstep=frame_skip)``), ``end_physics`` (the checks and ``mj_forward``), the
+    # estimator over the period, ``finish_step`` (observation, reward, info). ``step`` is
+    # ``Simulation.step`` / ``Simulation.advance`` taken apart, operation for operation.
+    def begin_step(self, action) -> PendingStep:
+        """Phase 1 of ``step``: the designed input u (or the native law's ctrl) and the frame
+        applied at the step's start; a Divergence of the input is recorded, not raised."""
         self._check_can_step()
         sim = self.simulation
         native = sim.law is not None
         u = None if native else self.input_from_action(action)
-        o0 = sim.observe()
-        divergence = None
-        frame = None
+        step = PendingStep(u=u, frame=None, leader=np.asarray(sim.observe().leader))
         try:
             if native:
-                frame = sim.frame()  # the law's ctrl at the step's start (after mj_forward)
-                u = np.asarray(frame.ctrl)[self._act_ids]
-                sim.advance(self.frame_skip)
+                step.frame = sim.frame()  # the law's ctrl at the step's start (after mj_forward)
+                step.u = np.asarray(step.frame.ctrl)[self._act_ids]
             else:
-                frame = sim.step(u, nstep=self.frame_skip)
+                sim.set_input(u)
+                mujoco.mj_forward(sim.model, sim.data)
+                step.frame = sim.frame()
         except Divergence as exc:
-            divergence = {"cause": exc.cause, "t": exc.t if exc.t is not None else sim.t,
-                          "agent": exc.agent, "quantity": exc.quantity}
+            step.divergence = self._divergence_info(exc)
+        return step
+
+    def end_physics(self, step: PendingStep) -> None:
+        """Phase 3 of ``step``, after ``frame_skip`` physics steps: the divergence checks and
+        ``mj_forward`` (kinematics, sensors and callbacks at the new time)."""
+        sim = self.simulation
+        try:
+            sim.check()
+            mujoco.mj_forward(sim.model, sim.data)
+        except Divergence as exc:
+            step.divergence = self._divergence_info(exc)
+
+    def _divergence_info(self, exc: Divergence) -> dict:
+        return {"cause": exc.cause, "t": exc.t if exc.t is not None else self.simulation.t,
+                "agent": exc.agent, "quantity": exc.quantity}
+
+    def finish_step(self, step: PendingStep):
+        """Phase 5 of ``step`` (after the estimator): observation, reward, termination, info."""
+        sim = self.simulation
+        u, frame, divergence = step.u, step.frame, step.divergence
         self._steps += 1
         truncated = self._steps >= self.episode_steps
         info: dict[str, Any] = {"time": sim.t, "leader": sim.leader_state().copy()}
@@ -810,7 +849,6 @@ class FormationTrackingEnv(gym.Env):
             self._log["return"] += reward
             info["metrics"] = self._episode_metrics(divergence)
             return obs, float(reward), True, bool(truncated), info
-        self._advance_estimator(np.asarray(o0.leader))
         o = sim.observe()
         obs = self._observe(o)
         self._last_obs = obs
@@ -850,7 +888,7 @@ class FormationTrackingEnv(gym.Env):
         t = np.asarray(log["t"], dtype=float)
         e = np.asarray(log["e"], dtype=float)  # (K, N)
         t_end = float(t[-1])
-        window = min(METRIC_WINDOW[self.kind], t_end / 2) if t_end > 0 else 0.0
+        window = min(self.domain.metric_window, t_end / 2) if t_end > 0 else 0.0
         last = t >= t_end - window
         rms = np.sqrt(np.mean(e[last] ** 2, axis=0))
         worst = float(rms.max())
@@ -875,7 +913,9 @@ class FormationTrackingEnv(gym.Env):
         physics = np.empty(mujoco.mj_stateSize(sim.model, spec))
         mujoco.mj_getState(sim.model, sim.data, physics, spec)
         copy = {"scenario": self.scenario, "physics": physics, "steps": self._steps,
-                "phase": self._phase, "last_obs": self._last_obs, "last_dict": self._last_dict,
+                "phase": self._phase, "last_obs": self._last_obs,
+                "last_dict": (self._last_dict if self._last_o is None
+                              else self.dict_observation()),
                 "est_state": self._est_state, "log": self._log,
                 "np_random": self._np_random, "np_random_seed": self._np_random_seed,
                 "spec": self.spec, "render_mode": self.render_mode, "init": self._init_args}
@@ -896,6 +936,7 @@ class FormationTrackingEnv(gym.Env):
         self._phase = state["phase"]
         self._last_obs = state["last_obs"]
         self._last_dict = state["last_dict"]
+        self._last_o = None
         self._est_state = state["est_state"]
         self._log = state["log"]
         self._np_random = state["np_random"]
@@ -933,25 +974,29 @@ def _deep(value):
     return copy.deepcopy(value)
 
 
-class FormationEnv(FormationTrackingEnv):
+#: The former name of ``FtfEnvBase`` (tests, docs and users' code import it).
+FormationTrackingEnv = FtfEnvBase
+
+
+class FormationEnv(FtfEnvBase):
     """``ftf_mj/Formation-v1``: six point masses in a hexagon around the nonlinear leader
-    (Example A, scenario ``agents`` or ``agents-paper``). Documentation: ``FormationTrackingEnv``
+    (Example A, scenario ``agents`` or ``agents-paper``). Documentation: ``FtfEnvBase``
     (dict observation ``offset`` = Delta_i; no ``q``/``qdot``; cameras "overview", "follow")."""
 
-    KIND = "agents"
-    DEFAULT_SCENARIO = "agents"
+    DOMAIN = AGENTS
+    DEFAULT_SCENARIO = AGENTS.name  # the domain's base preset carries its name
 
 
-class ManipulatorsEnv(FormationTrackingEnv):
+class ManipulatorsEnv(FtfEnvBase):
     """``ftf_mj/Manipulators-v1``: six Table I two-link arms track the circle in task space
     (Example B, scenario ``manipulators`` or ``manipulators-paper``). Documentation:
-    ``FormationTrackingEnv`` (adds joint features; actions are joint torques)."""
+    ``FtfEnvBase`` (adds joint features; actions are joint torques)."""
 
-    KIND = "manipulators"
-    DEFAULT_SCENARIO = "manipulators"
+    DOMAIN = MANIPULATORS
+    DEFAULT_SCENARIO = MANIPULATORS.name
 
 
-#: The v0 defaults (``FormationTrackingEnv`` Version History).
+#: The v0 defaults (``FtfEnvBase`` Version History).
 V0_DEFAULTS = {"dt": None, "frame_skip": 1, "randomize": False, "observation": "dict",
                "reward": "cost", "normalize_actions": False, "camera": "overview"}
 
@@ -977,16 +1022,23 @@ class ManipulatorsEnvV0(_V0, ManipulatorsEnv):
     """``ftf_mj/Manipulators-v0`` (legacy defaults, see Version History)."""
 
 
-ENV_CLASSES = {"agents": FormationEnv, "manipulators": ManipulatorsEnv}
+#: The v1 task class of each domain (by ``Domain.name``).
+ENV_CLASSES = {cls.DOMAIN.name: cls for cls in (FormationEnv, ManipulatorsEnv)}
 
 
-def make_env(scenario: str | Scenario = "agents", **kwargs) -> FormationTrackingEnv:
-    """The v1 Gymnasium env for a scenario of either kind (without ``gym.make``'s wrappers)."""
-    kind = (get_scenario(scenario) if isinstance(scenario, str) else scenario).kind
-    return ENV_CLASSES[kind](scenario, **kwargs)
+def make_env(scenario: str | Scenario = AGENTS.name, **kwargs) -> FtfEnvBase:
+    """The v1 Gymnasium env for a scenario of any domain (without ``gym.make``'s wrappers)."""
+    domain = domain_of(get_scenario(scenario) if isinstance(scenario, str) else scenario)
+    try:
+        cls = ENV_CLASSES[domain.name]
+    except KeyError:
+        raise ConfigError(f"no v1 task for domain {domain.name!r}; tasks: "
+                          f"{', '.join(ENV_CLASSES)}") from None
+    return cls(scenario, **kwargs)
 
 
 __all__ = ["ACTION_BOUND", "OBS_BOUND", "RANDOMIZE_PARTS", "TASK_DEFAULTS", "FormationEnv",
-           "FormationEnvV0", "FormationTrackingEnv", "ManipulatorsEnv", "ManipulatorsEnvV0",
+           "FormationEnvV0", "FormationTrackingEnv", "FtfEnvBase", "ManipulatorsEnv",
+           "ManipulatorsEnvV0",
            "agent_view", "faults_off", "feature_names", "graph_from_observation", "make_env",
            "resolve_env_scenario"]

@@ -1,7 +1,7 @@
 """PettingZoo ParallelEnv face: one agent per follower, on the same core as the Gymnasium env.
 
-``parallel_env("manipulators", **kwargs)`` wraps the v1 Gymnasium env of that scenario (every
-keyword argument of ``FormationTrackingEnv`` is accepted and validated there; ``max_cycles``
+``parallel_env(scenario, **kwargs)`` (a preset name) wraps the v1 Gymnasium env of that
+scenario (every keyword argument of ``FtfEnvBase`` is accepted and validated there; ``max_cycles``
 sets the episode length in env steps, PettingZoo's convention). Agents are ``agent_1`` ..
 ``agent_N`` (point masses) or ``arm_1`` .. ``arm_N`` (arms), the paper's followers 1..N; all
 of them act at every step, and they share one team reward. The modules
@@ -41,7 +41,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ftf_mj.envs.gym_env import OBS_BOUND, RESET_OPTIONS, FormationTrackingEnv, agent_view, make_env
+from ftf_mj.domains.agents import AGENTS
+from ftf_mj.envs.gym_env import OBS_BOUND, RESET_OPTIONS, FtfEnvBase, agent_view, make_env
 from ftf_mj.errors import ConfigError
 
 _TEAM_INFO = ("reward_tracking", "reward_effort", "reward_velocity", "reward_control",
@@ -54,7 +55,7 @@ class FtfParallelEnv(ParallelEnv):
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "name": "ftf_mj_v1",
                                 "is_parallelizable": True}
 
-    def __init__(self, scenario: str = "agents", *, max_cycles: int | None = None,
+    def __init__(self, scenario: str = AGENTS.name, *, max_cycles: int | None = None,
                  render_mode: str | None = None, **kwargs):
         if max_cycles is not None:
             if not isinstance(max_cycles, int) or isinstance(max_cycles, bool) or max_cycles < 1:
@@ -69,7 +70,7 @@ class FtfParallelEnv(ParallelEnv):
         if render_mode not in (None, "rgb_array", "human"):
             raise ConfigError(f"render_mode must be None, 'rgb_array' or 'human', got "
                               f"{render_mode!r}")
-        self.env: FormationTrackingEnv = make_env(
+        self.env: FtfEnvBase = make_env(
             scenario, render_mode="rgb_array" if render_mode else None, **kwargs)
         self.render_mode = render_mode
         self.max_cycles = self.env.episode_steps
@@ -92,7 +93,8 @@ class FtfParallelEnv(ParallelEnv):
         self._dtype = dtype
         high = self.env.action_space.high.reshape(n, 2)[0]
         self._action_high = high
-        size = 4 * n + (4 * n if self.env.kind == "manipulators" else 0) + 4 + 1
+        joints = 4 * n if self.env.domain.joint_observation else 0  # q, qdot of the arms
+        size = 4 * n + joints + 4 + 1
         self.state_space = spaces.Box(-np.inf, np.inf, (size,), np.float32)
 
     # PettingZoo needs the same space object per agent (parallel_api_test); one env, few agents
@@ -198,12 +200,12 @@ class FtfParallelEnv(ParallelEnv):
         self.env.close()
 
 
-def parallel_env(scenario_name: str = "agents", **kwargs) -> FtfParallelEnv:
-    """The PettingZoo ParallelEnv of a scenario (``"agents"``, ``"manipulators-paper"``, ...)."""
+def parallel_env(scenario_name: str = AGENTS.name, **kwargs) -> FtfParallelEnv:
+    """The PettingZoo ParallelEnv of a scenario preset (e.g. ``"manipulators-paper"``)."""
     return FtfParallelEnv(scenario_name, **kwargs)
 
 
-def aec_env(scenario_name: str = "agents", **kwargs):
+def aec_env(scenario_name: str = AGENTS.name, **kwargs):
     """The AEC form (``parallel_to_aec``, order enforced) of ``parallel_env``."""
     from pettingzoo.utils.conversions import parallel_to_aec
 

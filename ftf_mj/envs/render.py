@@ -7,11 +7,23 @@ sizes, the offscreen buffer) and the extra geometry that the scene lacks is adde
 ``mjvScene`` at every frame (``SceneRenderer``): joint and base geoms and pedestals of the
 arms, each follower's desired slot, the leader's trail. The camera is a free camera aimed
 at the team's bounding box unless a named scene camera is asked for.
+
+What to draw follows the scenario's domain (``ftf_mj.domains``): a domain whose output is a
+tip (``joint_observation``, the arms) is drawn as solid links on pedestals, framed from the
+side; one whose output is its joints (the point masses) as coloured spheres with their
+desired slots around the leader and its trail, framed from above.
+
+Headless: ``headless_gl()`` (called before the first renderer is made, never at import)
+selects EGL when ``MUJOCO_GL`` is unset and there is no display; set ``MUJOCO_GL`` yourself
+(egl, osmesa, glfw) to choose.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
+import os
+import sys
 
 import mujoco
 import numpy as np
@@ -29,6 +41,21 @@ AGENT_RADIUS = 0.18  # sphere radius of a point mass (m; the MJCF's is 0.12)
 TRAIL = 400  # leader positions kept for the trail
 
 
+def headless_gl() -> None:
+    """On Linux without a display and with ``MUJOCO_GL`` unset: select EGL for MuJoCo's
+    renderer (``MUJOCO_GL=egl``, MuJoCo's GL-context module reloaded to pick it up). Called
+    when a renderer is about to be made, so importing the envs changes no environment."""
+    if (not sys.platform.startswith("linux") or os.environ.get("MUJOCO_GL")
+            or os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return
+    os.environ["MUJOCO_GL"] = "egl"
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # another MuJoCo layout: it reads MUJOCO_GL itself
+        return
+    importlib.reload(gl_context)
+
+
 def colour(i: int, alpha: float = 1.0) -> np.ndarray:
     """RGBA of follower i (0-based)."""
     return np.append(PALETTE[i % len(PALETTE)], alpha)
@@ -41,11 +68,14 @@ def _geom_id(model: mujoco.MjModel, name: str) -> int:
 def style_model(model: mujoco.MjModel, scenario, *, offscreen=(1920, 1080)) -> None:
     """Visual properties of a compiled scene, by name: a colour per follower, solid links,
     the leader and targets visible, the offscreen buffer large enough for 1080p."""
+    from ftf_mj.domains import domain_of
+
     n = scenario.n_followers
-    if scenario.kind == "manipulators":
+    domain = domain_of(scenario)
+    if domain.joint_observation:  # links ending in a tip
         for i in range(n):
             for k, link in enumerate(("link1_geom", "link2_geom")):
-                g = _geom_id(model, f"arm{i + 1}/{link}")
+                g = _geom_id(model, domain.element(i, link))
                 if g < 0:
                     continue
                 rgba = colour(i)
@@ -64,7 +94,7 @@ def style_model(model: mujoco.MjModel, scenario, *, offscreen=(1920, 1080)) -> N
                 model.site_rgba[s] = (0.98, 0.85, 0.15, 0.55)
     else:
         for i in range(n):
-            g = _geom_id(model, f"agent{i + 1}/geom")
+            g = _geom_id(model, domain.element(i, "geom"))
             if g >= 0:
                 model.geom_rgba[g] = colour(i)
                 model.geom_size[g, 0] = AGENT_RADIUS
@@ -107,7 +137,9 @@ class SceneRenderer:
         self.width, self.height = int(width), int(height)
         self.camera_name = camera
         model = simulation.model
-        self.kind = simulation.scenario.kind
+        domain = simulation.domain
+        self.articulated = domain.joint_observation  # links ending in a tip (the arms)
+        headless_gl()
         try:
             self.renderer = mujoco.Renderer(model, self.height, self.width)
         except Exception as exc:  # no GL platform: say how to get one
@@ -120,10 +152,10 @@ class SceneRenderer:
         self.option.sitegroup[:] = 1
         self.trail: list[np.ndarray] = []
         self._last_t = -1.0
-        if self.kind == "manipulators":
-            sim = simulation
-            self._links = [(model.body(f"arm{i}/link1").id, model.body(f"arm{i}/link2").id,
-                            model.site(f"arm{i}/tip").id) for i in range(1, sim.n + 1)]
+        if self.articulated:
+            el = domain.element
+            self._links = [(model.body(el(i, "link1")).id, model.body(el(i, "link2")).id,
+                            model.site(el(i, "tip")).id) for i in range(simulation.n)]
             self._floor = -4.5
             g = _geom_id(model, "floor")
             if g >= 0:
@@ -135,7 +167,7 @@ class SceneRenderer:
         cam = self.camera
         aspect = self.width / self.height
         fovy = math.radians(45.0)
-        if self.kind == "manipulators":
+        if self.articulated:
             ids = [b for link in self._links for b in link[:2]]
             pts = np.concatenate([d.xpos[ids], d.site_xpos[[s for *_, s in self._links]]])
             lo, hi = pts.min(0) - 1.2, pts.max(0) + 1.2
@@ -162,7 +194,7 @@ class SceneRenderer:
     def _decorate(self, scene: mujoco.MjvScene) -> None:
         sim = self.simulation
         d = sim.data
-        if self.kind == "manipulators":
+        if self.articulated:
             for i, (b1, b2, tip) in enumerate(self._links):
                 base, elbow, end = d.xpos[b1], d.xpos[b2], d.site_xpos[tip]
                 dark = np.append(0.45 * PALETTE[i % len(PALETTE)], 1.0)
@@ -179,7 +211,7 @@ class SceneRenderer:
             return
         q, _ = sim.joint_state()
         leader = sim.leader_state()[0]
-        offsets = np.asarray(sim.scenario.plant.offsets, float)
+        offsets = np.asarray(sim.domain.offsets(sim.scenario), float)
         p0 = np.array([leader[0], leader[1], 0.0])
         if sim.t < self._last_t:  # a new episode
             self.trail.clear()
@@ -225,4 +257,4 @@ class SceneRenderer:
         self.renderer.close()
 
 
-__all__ = ["PALETTE", "SceneRenderer", "colour", "style_model"]
+__all__ = ["PALETTE", "SceneRenderer", "colour", "headless_gl", "style_model"]

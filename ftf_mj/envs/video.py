@@ -1,4 +1,5 @@
-"""Headless videos and stills of a run (MUJOCO_GL=egl; imageio writes the file).
+"""Headless videos and stills of a run (imageio writes the file; EGL unless MUJOCO_GL says
+otherwise, ``ftf_mj.envs.render.headless_gl``).
 
 ``write_video(scenario, path)`` runs the v1 env of ``scenario`` (a preset name or a
 ``Scenario``) with a policy (default: the paper's law, natively inside the physics) and writes
@@ -10,14 +11,15 @@ SCENARIO --video run.mp4`` calls ``write_video``.
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-if sys.platform.startswith("linux"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
 import numpy as np
+
+from ftf_mj.domains.manipulators import MANIPULATORS
+
+#: The default scene of the videos: Example B's preset (named after its domain).
+DEFAULT_SCENARIO = MANIPULATORS.name
 
 
 def _policy_env(scenario, policy: str, width: int, height: int, camera, seed,
@@ -39,7 +41,7 @@ def _policy_env(scenario, policy: str, width: int, height: int, camera, seed,
     return env, pol, obs
 
 
-def iter_frames(scenario="manipulators", *, policy: str = "paper", fps: int = 25,
+def iter_frames(scenario=DEFAULT_SCENARIO, *, policy: str = "paper", fps: int = 25,
                 width: int = 1280, height: int = 720, camera: str | None = None,
                 seed: int | None = 0, env_kwargs: Mapping | None = None,
                 times: Sequence[float] | None = None):
@@ -75,7 +77,7 @@ def iter_frames(scenario="manipulators", *, policy: str = "paper", fps: int = 25
         env.close()
 
 
-def write_video(scenario="manipulators", path: str | os.PathLike = "run.mp4", *,
+def write_video(scenario=DEFAULT_SCENARIO, path: str | os.PathLike = "run.mp4", *,
                 policy: str = "paper", duration: float | None = None, fps: int = 25,
                 width: int = 1280, height: int = 720, camera: str | None = None,
                 seed: int | None = 0, env_kwargs: Mapping | None = None) -> Path:
@@ -108,7 +110,7 @@ def write_video(scenario="manipulators", path: str | os.PathLike = "run.mp4", *,
     return path
 
 
-def write_frames(scenario="manipulators", times: Sequence[float] = (0.0,), prefix="frame", *,
+def write_frames(scenario=DEFAULT_SCENARIO, times: Sequence[float] = (0.0,), prefix="frame", *,
                  policy: str = "paper", width: int = 1280, height: int = 720,
                  camera: str | None = None, seed: int | None = 0,
                  env_kwargs: Mapping | None = None) -> list[Path]:
