@@ -7,12 +7,14 @@
 ``formation_v1``, ``manipulators_v1``   PettingZoo modules (``env``, ``raw_env``,
                                         ``parallel_env``)
 ``dm_environment(name, **kw)``          dm_env.Environment face
+``FtfVectorEnv`` (``make_vec``)         K simulations stepped natively together
+                                        (``vectorization_mode="vector_entry_point"``)
 ``video.write_video(scenario, path)``   a headless video of a run
 ======================================  =====================================================
 
 All of them step ``ftf_mj.sim.loop.Simulation``; ``make_env(name, **kw)`` builds the v1
 Gymnasium env of a scenario of either kind without ``gym.make``'s wrappers. The task ids,
-variants and defaults: ``ftf_mj.envs.gym_env`` and ``help(FormationTrackingEnv)``.
+variants and defaults: ``ftf_mj.envs.gym_env`` and ``help(FtfEnvBase)``.
 """
 
 from ftf_mj.controllers import consensus as _consensus  # noqa: F401  (registers "consensus")
@@ -25,6 +27,7 @@ from ftf_mj.envs.gym_env import (
                                  FormationEnv,
                                  FormationEnvV0,
                                  FormationTrackingEnv,
+                                 FtfEnvBase,
                                  ManipulatorsEnv,
                                  ManipulatorsEnvV0,
                                  agent_view,
@@ -36,8 +39,12 @@ from ftf_mj.envs.gym_env import (
 # The factory shadows its module's name on purpose (``ftf_mj.envs.parallel_env(...)``, issue
 # #5): importing it here, after the submodule, binds the name to the function.
 from ftf_mj.envs.parallel_env import FtfParallelEnv, aec_env, parallel_env
+from ftf_mj.envs.vector_env import FtfVectorEnv, register_vector_entry_points
+
+register_vector_entry_points()  # make_vec(..., vectorization_mode="vector_entry_point")
 
 __all__ = ["ACTION_BOUND", "OBS_BOUND", "RANDOMIZE_PARTS", "TASK_DEFAULTS", "FormationEnv",
-           "FormationEnvV0", "FormationTrackingEnv", "FtfDmEnv", "FtfParallelEnv",
+           "FormationEnvV0", "FormationTrackingEnv", "FtfDmEnv", "FtfEnvBase", "FtfParallelEnv",
+           "FtfVectorEnv",
            "ManipulatorsEnv", "ManipulatorsEnvV0", "aec_env", "agent_view", "dm_environment",
            "feature_names", "graph_from_observation", "make_env", "parallel_env"]
