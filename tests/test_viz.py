@@ -16,19 +16,14 @@ import pytest
 from rerun import chunk as rr_chunk
 
 from ftf_mj.config import apply_overrides
+from ftf_mj.domains import domain_of
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.io import save_run
 from ftf_mj.sim.loop import rollout
 from ftf_mj.sim.metrics import compute_metrics, tracking_errors
+from ftf_mj.sim.trajectory import fault_active, frames, link_points
 from ftf_mj.viz import figures, replay
-from ftf_mj.viz.rerun_recorder import (
-    _FAULT_RGBA,
-    RerunRecorder,
-    arm_bases,
-    arm_geometry,
-    fault_active,
-    record_run,
-)
+from ftf_mj.viz.rerun_recorder import _FAULT_RGBA, RerunRecorder, record_run
 
 # Short runs keep the suite fast: 1 s simulated, one recorded row every 50 steps (200 rows).
 DURATION = 1.0
@@ -157,9 +152,11 @@ def test_arm_links_reach_the_measured_tip(runs):
     """Oracle: links drawn from q and Table I end where MuJoCo's site says the tip is."""
     result = runs["manipulators"]["result"]
     sc, tr = result.scenario, result.trajectory
-    _, _, tip = arm_geometry(sc, tr["q"])
-    task = (tip - arm_bases(sc))[..., [0, 2]] * np.asarray(sc.plant.scale)
+    tip = link_points(sc, tr["q"])[..., -1, :]  # (K, N, 3): the last point of the links
+    plane = list(domain_of(sc).task_plane)
+    task = (tip - frames(sc)[1:])[..., plane] * np.asarray(sc.plant.scale)
     np.testing.assert_allclose(task, tr["position"], atol=1e-9)  # metres; round-off only
+    assert link_points(runs["agents"]["result"].scenario, tr["q"]) is None  # point masses
 
 
 def test_faulty_actuators_are_highlighted(runs, tmp_path):

@@ -1,16 +1,17 @@
 """The paper's Section V figures as PNGs, from a Trajectory (matplotlib, Agg).
 
 ``write_figures(scenario, trajectory, out_dir)`` writes one PNG per figure of the paper
-(Fig. 1 is missing from the paper; ours draws the graph actually used):
+(Fig. 1 is missing from the paper; ours draws the graph actually used), then the figure set
+the scenario's domain names (``Domain.figure_set``, a key of ``FIGURE_SETS``):
 
 ==========================  ====================================================================
-agents (Section V-A)
+``formation`` (agents, Section V-A)
 ``fig1_topology.png``       the communication digraph (leader 0, followers 1..N)
 ``fig2_leader_estimates``   x̂_{i,1}, x̂_{i,2} against x_{0,1}, x_{0,2}, and ‖x̃_{i,k}‖ (log)
 ``fig3_formation``          paths y_i with start circles, final hexagon and the leader's path
 ``fig4_tracking_errors``    e_{i,1} = y_i − y_0 − Δ_i, e_{i,2}, and their norms (log)
 ``fig5_adaptive``           ε̂_i, κ_i, N(κ_i) (symlog) and θ̂_i
-manipulators (Section V-B)
+``taskspace`` (manipulators, Section V-B)
 ``fig1_topology.png``       as above
 ``fig6_task_estimates``     χ_i against x_d, χ̃_i = χ_i − x_d, ‖χ̃_i‖ and ‖χ̂̇_i − ẋ_d‖ (log)
 ``fig7_end_effectors``      x_i against x_d, x̃_i = x_i − x_d, ‖x̃_i‖ and ‖ẋ_i − ẋ_d‖ (log)
@@ -18,10 +19,11 @@ manipulators (Section V-B)
 ``fig9_parameters``         â_i, θ̂_i, ε̂_i, κ_i
 ==========================  ====================================================================
 
-Colours identify agents (legend i = 1..N, shared with the Rerun recording through
-``AGENT_COLORS``), line styles identify vector components. Non-finite samples are gaps, so a
-diverged or one-row trajectory still plots. matplotlib is imported inside ``write_figures``
-(the recorder imports only the palette), and figures are built on ``matplotlib.figure.Figure``
+The errors plotted are ``ftf_mj.sim.trajectory``'s (the metrics' own). Colours identify
+agents (legend i = 1..N, shared with the Rerun recording through ``AGENT_COLORS``), line
+styles identify vector components. Non-finite samples are gaps, so a diverged or one-row
+trajectory still plots. matplotlib is imported inside the functions that draw (the recorder
+imports only the palette), and figures are built on ``matplotlib.figure.Figure``
 directly: no pyplot, no global backend switch, PNG output through Agg. PNG metadata carries no
 version, so the same trajectory gives the same bytes.
 """
@@ -29,9 +31,15 @@ version, so the same trajectory gives the same bytes.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
+
+from ftf_mj.domains import domain_of
+from ftf_mj.graph import build_graph
+from ftf_mj.sim import trajectory as trj
 
 #: One colour per follower (matplotlib's tab10 without its red, which marks faults / the leader).
 AGENT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
@@ -179,10 +187,6 @@ def _focus_view(ax, focus: np.ndarray, data: np.ndarray, factor: float = 20.0) -
 
 def figure_topology(scenario, out: Path) -> Path:
     """Fig. 1: the digraph, leader on the left, followers placed by hop depth."""
-    import networkx as nx
-
-    from ftf_mj.graph import build_graph
-
     graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
     depth = nx.single_source_shortest_path_length(graph.digraph, 0)
     layers: dict[int, list[int]] = {}
@@ -232,7 +236,8 @@ def _last_finite(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def agents_figures(scenario, tr: dict, out: Path) -> list[Path]:
+def formation_figures(scenario, tr: dict, out: Path) -> list[Path]:
+    """Figs. 2-5 (Example A): leader estimates, formation paths, tracking errors, adaptation."""
     t = _finite(tr["t"])
     n = scenario.n_followers
     lead = tr["leader"]
@@ -241,6 +246,7 @@ def agents_figures(scenario, tr: dict, out: Path) -> list[Path]:
     # Fig. 2: leader estimates and their errors
     fig, ax = _new_figure(2, 2, (10.0, 6.2))
     xhat = tr.get("state/xhat")
+    xtilde = trj.estimation_error(tr)
     for k in range(2):
         sub = f"_{{i,{k + 1}}}"
         unit = "m" if k == 0 else "m/s"
@@ -250,7 +256,7 @@ def agents_figures(scenario, tr: dict, out: Path) -> list[Path]:
             _missing(b, "x̂")
         else:
             _components(a, t, xhat[:, :, k], lead[:, k])
-            _norms(b, t, xhat[:, :, k] - lead[:, None, k])
+            _norms(b, t, xtilde[:, :, k])
         _title(a, 2 * k, f"Agents' estimates $\\hat{{x}}{sub}$")
         _style(a, f"$\\hat{{x}}{sub}$ ({unit})")
         _title(b, 2 * k + 1, f"Estimation errors $\\|\\tilde{{x}}{sub}\\|$")
@@ -265,7 +271,7 @@ def agents_figures(scenario, tr: dict, out: Path) -> list[Path]:
     fig, axes = _new_figure(1, 1, (8.0, 6.0))
     a = axes[0, 0]
     pos = _finite(tr["position"])
-    offsets = np.asarray(scenario.plant.offsets, dtype=float)
+    offsets = np.asarray(domain_of(scenario).offsets(scenario), dtype=float)
     for i in range(n):
         a.plot(pos[:, i, 0], pos[:, i, 1], color=agent_color(i), lw=1.0)
         a.plot(pos[0, i, 0], pos[0, i, 1], "o", mfc="none", mec=agent_color(i), ms=8, mew=1.5)
@@ -296,8 +302,7 @@ def agents_figures(scenario, tr: dict, out: Path) -> list[Path]:
 
     # Fig. 4: formation tracking and velocity errors
     fig, ax = _new_figure(2, 2, (10.0, 6.2))
-    e1 = tr["position"] - lead[:, None, 0] - offsets[None]
-    e2 = tr["velocity"] - lead[:, None, 1]
+    e1, e2 = trj.position_error(scenario, tr), trj.velocity_error(tr)
     for k, (e, unit) in enumerate(((e1, "m"), (e2, "m/s"))):
         sym = f"e_{{i,{k + 1}}}"
         _components(ax[0, k], t, e)
@@ -347,7 +352,8 @@ def _nussbaum_panel(a, k: int, t, tr: dict) -> None:
 # -- Section V-B -------------------------------------------------------------------------------
 
 
-def manipulators_figures(scenario, tr: dict, out: Path) -> list[Path]:
+def taskspace_figures(scenario, tr: dict, out: Path) -> list[Path]:
+    """Figs. 6-9 (Example B): task-space estimates, end effectors, paths, parameters."""
     t = _finite(tr["t"])
     n = scenario.n_followers
     xd = tr["leader"]  # (K, 2, 2): x_d, x_d'
@@ -360,10 +366,11 @@ def manipulators_figures(scenario, tr: dict, out: Path) -> list[Path]:
         for a in ax.ravel():
             _missing(a, "χ")
     else:
+        chi_tilde = trj.estimation_error(tr)  # (K, N, 2, 2): chi - x_d, its rate - x_d'
         _components(ax[0, 0], t, xhat[:, :, 0], xd[:, 0])
-        _components(ax[0, 1], t, xhat[:, :, 0] - xd[:, None, 0])
-        _norms(ax[1, 0], t, xhat[:, :, 0] - xd[:, None, 0])
-        _norms(ax[1, 1], t, xhat[:, :, 1] - xd[:, None, 1])
+        _components(ax[0, 1], t, chi_tilde[:, :, 0])
+        _norms(ax[1, 0], t, chi_tilde[:, :, 0])
+        _norms(ax[1, 1], t, chi_tilde[:, :, 1])
     _title(ax[0, 0], 0, "Estimated position $\\chi_i$")
     _style(ax[0, 0], "$\\chi_i$ (m)")
     _title(ax[0, 1], 1, "Estimated position error $\\tilde{\\chi}_i$")
@@ -378,11 +385,12 @@ def manipulators_figures(scenario, tr: dict, out: Path) -> list[Path]:
 
     # Fig. 7: end-effector positions and errors
     fig, ax = _new_figure(2, 2, (10.0, 6.6))
-    x, xdot = tr["position"], tr["velocity"]
+    x = tr["position"]
+    x_tilde, xdot_tilde = trj.position_error(scenario, tr), trj.velocity_error(tr)
     _components(ax[0, 0], t, x, xd[:, 0])
-    _components(ax[0, 1], t, x - xd[:, None, 0])
-    _norms(ax[1, 0], t, x - xd[:, None, 0])
-    _norms(ax[1, 1], t, xdot - xd[:, None, 1])
+    _components(ax[0, 1], t, x_tilde)
+    _norms(ax[1, 0], t, x_tilde)
+    _norms(ax[1, 1], t, xdot_tilde)
     _title(ax[0, 0], 0, "Position $x_i$")
     _style(ax[0, 0], "$x_i$ (m)")
     _title(ax[0, 1], 1, "Position tracking error $\\tilde{x}_i$")
@@ -435,9 +443,27 @@ def manipulators_figures(scenario, tr: dict, out: Path) -> list[Path]:
     return paths
 
 
+#: The figure sets a domain may name (``Domain.figure_set``): (scenario, trajectory, out) ->
+#: the PNG paths. A new domain names one of these, or adds its own with ``figure_set``.
+FIGURE_SETS: dict[str, Callable[[object, dict, Path], list[Path]]] = {
+    "formation": formation_figures, "taskspace": taskspace_figures}
+
+
+def figure_set(name: str):
+    """Decorator: register ``fn(scenario, trajectory, out) -> [paths]`` as figure set
+    ``name``."""
+    def deco(fn):
+        FIGURE_SETS[name] = fn
+        return fn
+
+    return deco
+
+
 def write_figures(scenario, trajectory: dict[str, np.ndarray], out_dir: str | Path
                   ) -> list[Path]:
-    """Write the scenario kind's Section V figures into ``out_dir``; returns the PNG paths."""
+    """Write Fig. 1 and the scenario domain's figure set into ``out_dir``; returns the PNG
+    paths."""
+    draw = FIGURE_SETS[domain_of(scenario).figure_set]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tr = {k: np.asarray(v) for k, v in trajectory.items()}
@@ -445,11 +471,9 @@ def write_figures(scenario, trajectory: dict[str, np.ndarray], out_dir: str | Pa
     if "t" not in tr or tr["t"].size == 0:
         return paths  # nothing was recorded (a run that stopped before its first step)
     with np.errstate(invalid="ignore", over="ignore"):
-        if scenario.kind == "manipulators":
-            paths += manipulators_figures(scenario, tr, out)
-        else:
-            paths += agents_figures(scenario, tr, out)
+        paths += draw(scenario, tr, out)
     return paths
 
 
-__all__ = ["AGENT_COLORS", "LEADER_COLOR", "agent_color", "write_figures"]
+__all__ = ["AGENT_COLORS", "FIGURE_SETS", "LEADER_COLOR", "agent_color", "figure_set",
+           "write_figures"]

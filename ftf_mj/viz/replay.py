@@ -24,15 +24,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
+from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.run import EXIT_CODES, OneLineParser, path_arg
+from ftf_mj.scenarios import scenario_from_dict
+from ftf_mj.sim.io import RUN_FILES, atomic_path, check_link_free_dir, check_output_file, load_run
+from ftf_mj.viz.figures import write_figures
 
 RECORDING_NAME = "recording.rrd"
 FIGURES_DIR = "figures"
 #: More followers than this is not a run of this benchmark (the presets have 6).
 MAX_FOLLOWERS = 256
-#: Columns every saved run has, (K, N, 2) unless listed in ``_SHAPES``.
+#: Columns every saved run has, (K, N, 2) unless listed in ``_SHAPES``; a domain whose output
+#: is not its joints (``Domain.joint_observation``) also records ``JOINT_COLUMNS``.
 REQUIRED = ("t", "position", "velocity", "leader")
+JOINT_COLUMNS = ("q", "qdot")
 
 
 def parser() -> OneLineParser:
@@ -71,7 +78,7 @@ def check_trajectory(scenario, trajectory: dict[str, np.ndarray]) -> None:
     every column numeric with one row per entry of ``t``, ``t`` finite and non-decreasing,
     followers' columns with ``scenario.n_followers`` rows."""
     n = scenario.n_followers
-    required = REQUIRED + (("q", "qdot") if scenario.kind == "manipulators" else ())
+    required = REQUIRED + (JOINT_COLUMNS if domain_of(scenario).joint_observation else ())
     missing = [name for name in required if name not in trajectory]
     if missing:
         raise ConfigError(f"trajectory.npz lacks the column(s) {', '.join(missing)}")
@@ -96,8 +103,6 @@ def check_trajectory(scenario, trajectory: dict[str, np.ndarray]) -> None:
 
 def _graph(scenario, resolved):
     """The graph the run used: ``resolved_graph`` when saved, else rebuilt from the config."""
-    from ftf_mj.graph import CommGraph, build_graph
-
     if not resolved:
         return build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
     if not isinstance(resolved, dict) or not isinstance(resolved.get("edges"), list):
@@ -116,9 +121,6 @@ def _graph(scenario, resolved):
 
 def load(run_dir: Path):
     """(scenario, graph, config, metrics, trajectory) of a saved run, each checked."""
-    from ftf_mj.scenarios import scenario_from_dict
-    from ftf_mj.sim.io import RUN_FILES, load_run
-
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ConfigError(f"{run_dir} is not a run directory (not a directory)")
@@ -150,8 +152,7 @@ def write_recording(source, metrics: dict | None, path: str | Path | None, spawn
     """``record_run`` into ``path`` through a temporary file renamed onto it (a symbolic link at
     ``path`` is replaced, not followed); with ``spawn``, then open a viewer. Returns the path
     written, or None."""
-    from ftf_mj.sim.io import atomic_path
-    from ftf_mj.viz.rerun_recorder import record_run
+    from ftf_mj.viz.rerun_recorder import record_run  # rerun: only when a recording is asked
 
     written = None
     if path is not None:
@@ -165,8 +166,6 @@ def write_recording(source, metrics: dict | None, path: str | Path | None, spawn
 
 def _outputs(args, out: Path) -> tuple[Path | None, bool]:
     """(recording path or None, whether to write figures), checked before anything runs."""
-    from ftf_mj.sim.io import check_link_free_dir, check_output_file
-
     both = args.rerun is None and not args.plots
     recording = None
     if args.rerun is not None or both:
@@ -189,8 +188,6 @@ def _replay(args) -> int:
             if written:
                 print(f"rerun recording: {written}")
         if plots:
-            from ftf_mj.viz.figures import write_figures
-
             for fig in write_figures(scenario, trajectory, Path(out) / FIGURES_DIR):
                 print(f"figure: {fig}")
     except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:

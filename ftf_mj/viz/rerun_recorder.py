@@ -3,7 +3,10 @@
 The only module that imports ``rerun``. Recording happens *after* a run, from the Trajectory's
 numpy columns, with one columnar ``send_columns`` call per entity (a per-step ``log`` costs
 100-400 us), so it adds little to the run's cost
-(``benchmarks/bench_rerun.py``).
+(``benchmarks/bench_rerun.py``). The errors, world positions, links and fault flags are
+``ftf_mj.sim.trajectory``'s (the metrics' and the figures' own); what differs between the
+teams (frames, links, marker size, labels, viewpoint) is the scenario's domain's
+(``ftf_mj.domains``).
 
 Entity tree (timeline ``sim``: simulated time, a duration)
 ---------------------------------------------------------
@@ -14,10 +17,11 @@ Entity tree (timeline ``sim``: simulated time, a duration)
                                    left of arm 1 (arms, the "virtual" node 0)
 ``/world/followers/points``        agent positions / end-effector tips, labelled 1..N
 ``/world/followers/targets``       y_0 + Delta_i (agents) / x_d(t) in each arm's frame (arms)
-``/world/followers/links``         arms: base -> elbow -> tip strips from q and Table I
+``/world/followers/links``         followers with links (arms): base -> elbow -> tip strips
+                                   from q (the domain's kinematics, ``Domain.links``)
 ``/world/followers/actuators``     one marker per actuator, red while its fault is active:
-                                   arms the shoulder / elbow joints, agents an arrow per axis
-                                   pointing along sign(g phi) (the true control direction)
+                                   with links the joints (shoulder, elbow), else an arrow per
+                                   axis pointing along sign(g phi) (the true control direction)
 ``/world/trails``                  last ``trail_seconds`` of every node's path (leader first)
 ``/world/graph``                   one strip per in-edge j -> i between node positions
 ``/topology``                      the digraph as GraphNodes / GraphEdges, static
@@ -41,22 +45,28 @@ healthy gain g (``coefficient``) or its bias is non-zero.
 from __future__ import annotations
 
 import json
-import math
 import os
+import subprocess
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
+import networkx as nx
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from ftf_mj.domains import domain_of
+from ftf_mj.graph import build_graph
+from ftf_mj.sim import trajectory as trj
+from ftf_mj.sim.io import _clean, scenario_config
+from ftf_mj.sim.io import recording_id as resolved_id
+from ftf_mj.sim.metrics import format_table
+from ftf_mj.sim.trajectory import by_agent, fault_active, fault_events, node_positions
 from ftf_mj.viz.figures import AGENT_COLORS, LEADER_COLOR
 
 APPLICATION_ID = "ftf_mj"
 SCENE_RATE = 25.0  # Hz of simulated time for 3D poses (smooth to look at, small files)
 TRAIL_SECONDS = 2.0
-FAULT_TOL = 1e-9  # |g phi - g| or |g psi| above this (relative to max(1, |g|)) = faulty
 ARROW_LENGTH = 0.35  # m, agents' actuator arrows
 
 _FAULT_RGBA = (230, 20, 60, 255)
@@ -77,97 +87,10 @@ def agent_rgba(i: int, component: int = 0, alpha: int = 255) -> tuple[int, int, 
     return _rgba(AGENT_COLORS[i % len(AGENT_COLORS)], alpha, lighten=min(0.6, 0.3 * component))
 
 
-def _finite(a: np.ndarray) -> np.ndarray:
-    """Non-finite -> NaN (a gap in a plot, never an infinite axis)."""
-    a = np.asarray(a, dtype=float)
-    return np.where(np.isfinite(a), a, np.nan)
+_finite = trj.finite
 
 
-# -- derived quantities (numpy only) ----------------------------------------------------------
-
-
-def actuator_layout(nu: int, kind: str) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """(agent (nu,), dim (nu,), per-dim names): actuator k drives agent k // 2, input k % 2."""
-    k = np.arange(nu)
-    names = ["τ1", "τ2"] if kind == "manipulators" else ["x", "y"]
-    return k // 2, k % 2, names
-
-
-def by_agent(values: np.ndarray, n: int) -> np.ndarray:
-    """(K, nu) actuator columns -> (K, N, 2) in (agent, input) order."""
-    return np.asarray(values).reshape(values.shape[0], n, -1)
-
-
-def fault_active(traj: dict) -> np.ndarray | None:
-    """(K, nu) bool: gain != healthy gain g or bias != 0."""
-    if not {"gain", "bias", "coefficient"} <= traj.keys():
-        return None
-    g, gain, bias = traj["coefficient"], traj["gain"], traj["bias"]
-    scale = np.maximum(1.0, np.abs(g))
-    with np.errstate(invalid="ignore"):
-        return (np.abs(gain - g) > FAULT_TOL * scale) | (np.abs(bias) > FAULT_TOL * scale)
-
-
-def error_norms(scenario, traj: dict) -> dict[str, np.ndarray]:
-    """Estimation (per order) and tracking error norms, (K, N) each."""
-    from ftf_mj.sim.metrics import tracking_errors
-
-    out = {}
-    if "leader" in traj and "position" in traj:
-        pos, vel = tracking_errors(SimpleNamespace(trajectory=traj, scenario=scenario))
-        out["tracking/position"], out["tracking/velocity"] = pos, vel
-    if "state/xhat" in traj and "leader" in traj:
-        diff = traj["state/xhat"] - traj["leader"][:, None]
-        norms = np.linalg.norm(diff, axis=-1)  # (K, N, m)
-        for k in range(norms.shape[-1]):
-            out[f"estimation/error_{k + 1}"] = norms[..., k]
-    return out
-
-
-def arm_geometry(scenario, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """World (base, elbow, tip) positions (..., N, 3) of the arms from q (..., N, 2) and Table
-    I; arm i (0-based) has its base at (ARM_SPACING i, 0, 0) and moves in the world x-z plane."""
-    from ftf_mj.dynamics import link_lengths
-
-    base = arm_bases(scenario)
-    lengths = link_lengths(scenario.arms)  # (N, 2)
-    q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
-    zero = np.zeros_like(q1)
-    elbow = base + lengths[:, 0, None] * np.stack([np.cos(q1), zero, np.sin(q1)], -1)
-    tip = elbow + lengths[:, 1, None] * np.stack([np.cos(q12), zero, np.sin(q12)], -1)
-    return np.broadcast_to(base, tip.shape), elbow, tip
-
-
-def arm_bases(scenario) -> np.ndarray:
-    from ftf_mj.domains.manipulators import ARM_SPACING
-
-    n = scenario.n_followers
-    return np.stack([ARM_SPACING * np.arange(n), np.zeros(n), np.zeros(n)], -1)
-
-
-def task_to_world(scenario, x: np.ndarray, base: np.ndarray) -> np.ndarray:
-    """Task-space points x (..., 2) (scaled by v1, v2) -> world points (..., 3) about ``base``."""
-    v = np.asarray(scenario.plant.scale, dtype=float)
-    p = np.asarray(x, dtype=float) / v
-    return base + np.stack([p[..., 0], np.zeros(p.shape[:-1]), p[..., 1]], -1)
-
-
-def node_positions(scenario, traj: dict) -> np.ndarray:
-    """(K, N + 1, 3) world positions of the graph's nodes: leader (node 0), then followers."""
-    from ftf_mj.domains.manipulators import ARM_SPACING
-
-    lead = traj["leader"][:, 0]
-    if scenario.kind == "manipulators":
-        leader = task_to_world(scenario, lead, np.array([-ARM_SPACING, 0.0, 0.0]))
-        if "q" in traj:
-            followers = arm_geometry(scenario, traj["q"])[2]
-        else:
-            followers = task_to_world(scenario, traj["position"], arm_bases(scenario))
-    else:
-        leader = np.concatenate([lead, np.zeros((lead.shape[0], 1))], -1)
-        p = traj["position"]
-        followers = np.concatenate([p, np.zeros(p.shape[:-1] + (1,))], -1)
-    return np.concatenate([leader[:, None], followers], 1)
+# -- drawing helpers (numpy only; the derived quantities are ftf_mj.sim.trajectory's) ----------
 
 
 def trail_windows(n_frames: int, length: int) -> np.ndarray:
@@ -190,23 +113,6 @@ def edge_strips(nodes: np.ndarray, edges: list[tuple[int, int]], bulge: np.ndarr
     return strips.reshape(-1, strips.shape[2], 3)
 
 
-def fault_events(t: np.ndarray, active: np.ndarray, labels: list[str]) -> list[tuple[float, str]]:
-    """(time, text) at each change of the set of faulty actuators."""
-    events = []
-    prev = np.zeros(active.shape[1], dtype=bool)
-    for k in range(active.shape[0]):
-        on = active[k] & ~prev
-        off = prev & ~active[k]
-        if on.any():
-            events.append((float(t[k]), "fault active: " + ", ".join(
-                labels[a] for a in np.flatnonzero(on))))
-        if off.any():
-            events.append((float(t[k]), "fault cleared: " + ", ".join(
-                labels[a] for a in np.flatnonzero(off))))
-        prev = active[k]
-    return events
-
-
 # -- the recorder -----------------------------------------------------------------------------
 
 
@@ -225,17 +131,15 @@ class RerunRecorder:
     def __init__(self, scenario, graph=None, *, controller: str | None = None,
                  recording_id: str | None = None, application_id: str = APPLICATION_ID,
                  scene_rate: float = SCENE_RATE, trail_seconds: float = TRAIL_SECONDS):
-        from ftf_mj.graph import build_graph
-
         self.scenario = scenario
+        self.domain = domain_of(scenario)
         self.graph = graph if graph is not None else build_graph(
             scenario.graph, scenario.n_followers, scenario.sim.seed)
         self.controller = controller or scenario.controller
         self.n = scenario.n_followers
-        self.is_arms = scenario.kind == "manipulators"
         self.scene_rate = float(scene_rate)
         self.trail_seconds = float(trail_seconds)
-        from ftf_mj.sim.io import recording_id as resolved_id  # a hash of the resolved config
+        # default: the scenario, the controller and a hash of the resolved config
         self.recording_id = recording_id or resolved_id(scenario, self.controller, self.graph)
         self.rec = rr.RecordingStream(application_id, recording_id=self.recording_id,
                                       send_properties=False)
@@ -254,14 +158,14 @@ class RerunRecorder:
         labels = [str(i) for i in range(1, n + 1)]
         colors = [agent_rgba(i) for i in range(n)]
         rec.log("world/followers/points", rr.Points3D.from_fields(
-            radii=[0.12 if not self.is_arms else 0.1] * n, colors=colors, labels=labels,
+            radii=[self.domain.marker_radius] * n, colors=colors, labels=labels,
             show_labels=True), static=True)
         rec.log("world/followers/targets", rr.Points3D.from_fields(
             radii=[0.05] * n, colors=[agent_rgba(i, alpha=130) for i in range(n)]), static=True)
         rec.log("world/leader", rr.Points3D.from_fields(
             radii=[0.15], colors=[_rgba(LEADER_COLOR)], labels=["leader"], show_labels=True),
             static=True)
-        if self.is_arms:
+        if self.domain.links is not None:
             rec.log("world/followers/links", rr.LineStrips3D.from_fields(
                 radii=[0.06] * n, colors=colors), static=True)
         edges = [(j, i) for j, i, _ in self.graph.edges]
@@ -274,13 +178,12 @@ class RerunRecorder:
         rec.log("world/trails", rr.LineStrips3D.from_fields(
             radii=[0.025] * (n + 1), colors=trail_colors), static=True)
         self._log_topology()
-        if self.is_arms:
-            self._log_circles()
+        path, closed = trj.reference_path(self.scenario)
+        if closed:  # a fixed curve (the circle x_d): drawn now; a leader's path with the run
+            self._log_reference(path, closed)
 
     def _log_topology(self) -> None:
         """The digraph in a 2D graph view: node 0 on the left, followers by hop depth."""
-        import networkx as nx
-
         depth = nx.single_source_shortest_path_length(self.graph.digraph, 0)
         layers: dict[int, list[int]] = {}
         for node in sorted(depth):
@@ -297,16 +200,19 @@ class RerunRecorder:
         self.rec.log("topology", rr.GraphEdges([(str(j), str(i)) for j, i in self._edges],
                                                graph_type="directed"), static=True)
 
-    def _log_circles(self) -> None:
-        from ftf_mj.domains.manipulators import ARM_SPACING
-
-        ref = self.scenario.reference
-        a = np.linspace(0.0, 2 * math.pi, 73)
-        circle = np.asarray(ref.center) + ref.radius * np.stack([np.sin(a), np.cos(a)], -1)
-        bases = np.concatenate([[[-ARM_SPACING, 0.0, 0.0]], arm_bases(self.scenario)])
-        strips = [task_to_world(self.scenario, circle, b) for b in bases]
-        self.rec.log("world/reference", rr.LineStrips3D(
-            strips, radii=0.015, colors=[(40, 160, 70, 200)] * len(strips)), static=True)
+    def _log_reference(self, path: np.ndarray, closed: bool) -> None:
+        """The reference path (task space) in every distinct frame: the circle x_d in the
+        virtual leader's frame and in each arm's; the leader's path once, in the world."""
+        if path.shape[0] < 2:
+            return
+        strips = [trj.to_world(self.scenario, path, origin)
+                  for origin in trj.distinct_frames(self.scenario)]
+        if closed:
+            radii, colors = 0.015, [(40, 160, 70, 200)] * len(strips)
+        else:
+            radii, colors = 0.012, [_rgba(LEADER_COLOR, 110)] * len(strips)
+        self.rec.log("world/reference", rr.LineStrips3D(strips, radii=radii, colors=colors),
+                     static=True)
 
     # -- the trajectory ---------------------------------------------------------------------
     def log_trajectory(self, trajectory: dict[str, np.ndarray]) -> None:
@@ -348,17 +254,17 @@ class RerunRecorder:
     def _log_series(self, traj: dict) -> None:
         t = traj["t"]
         n = self.n
-        for name, values in error_norms(self.scenario, traj).items():
+        for name, values in trj.error_norms(self.scenario, traj).items():
             self._per_agent(f"series/{name}", t, values)
         if "state/kappa" in traj:
             self._per_agent("series/nussbaum/kappa", t, traj["state/kappa"])
         if "signal/nussbaum" in traj:
             self._per_agent("series/nussbaum/N", t, traj["signal/nussbaum"])
-        for key in ("eps_hat", "theta_hat", "a_hat"):
+        for key, _ in self.domain.adaptive_labels:
             if f"state/{key}" in traj:
                 v = traj[f"state/{key}"]
                 self._per_agent(f"series/adaptive/{key}", t, v.reshape(v.shape[0], n, -1))
-        _, _, dim_names = actuator_layout(2 * n, self.scenario.kind)
+        dim_names = list(self.domain.input_labels)
         if "u" in traj:
             self._per_agent("series/inputs/commanded", t, traj["u"], dim_names)
         if "applied" in traj:
@@ -396,44 +302,18 @@ class RerunRecorder:
         self._send("world/leader", t, rr.Points3D.columns(positions=nodes[:, 0]))
         self._send("world/followers/points", t, rr.Points3D.columns(
             positions=nodes[:, 1:].reshape(-1, 3)).partition([n] * f))
-        lead = sub["leader"][:, 0]
         active = fault_active(sub)
-        if self.is_arms:
-            bases = arm_bases(self.scenario)
-            targets = task_to_world(self.scenario, lead[:, None], bases[None])
+        if self.domain.links is not None:
             if "q" in sub:
-                base, elbow, tip = arm_geometry(self.scenario, sub["q"])
-                strips = _finite(np.stack([base, elbow, tip], 2)).reshape(-1, 3, 3)
-                self._send("world/followers/links", t, rr.LineStrips3D.columns(
-                    strips=strips).partition([n] * f))
-                joints = _finite(np.stack([base, elbow], 2)).reshape(-1, 3)  # (agent, joint)
-                if active is not None:
-                    colors = np.where(active.reshape(-1, 1), np.array(_FAULT_RGBA),
-                                      np.array(_HEALTHY_RGBA)).astype(np.uint8)
-                    self._send("world/followers/actuators", t, rr.Points3D.columns(
-                        positions=joints, colors=colors,
-                        radii=np.full(joints.shape[0], 0.11, np.float32)).partition([2 * n] * f))
-            bulge = np.array([[0.0, -0.5 * abs(i - j), 0.35 + 0.3 * (abs(i - j) - 1)]
-                              for j, i in self._edges])
-        else:
-            offsets = np.asarray(self.scenario.plant.offsets, dtype=float)
-            targets = np.concatenate([lead[:, None] + offsets[None],
-                                      np.zeros((f, n, 1))], -1)
-            self._log_static_path(traj)
-            if active is not None and "gain" in sub:
-                sign = np.sign(by_agent(sub["gain"], n))  # (F, N, 2)
-                sign = np.where(sign == 0, 1.0, sign)
-                vectors = np.zeros((f, n, 2, 3))
-                vectors[..., 0, 0] = ARROW_LENGTH * sign[..., 0]
-                vectors[..., 1, 1] = ARROW_LENGTH * sign[..., 1]
-                origins = np.repeat(nodes[:, 1:, None], 2, axis=2)
-                colors = np.where(active.reshape(-1, 1), np.array(_FAULT_RGBA),
-                                  np.array(_HEALTHY_RGBA)).astype(np.uint8)
-                self._send("world/followers/actuators", t, rr.Arrows3D.columns(
-                    vectors=vectors.reshape(-1, 3), origins=origins.reshape(-1, 3),
-                    colors=colors, radii=np.full(2 * n * f, 0.025, np.float32)
-                ).partition([2 * n] * f))
-            bulge = None
+                self._log_links(t, trj.link_points(self.scenario, sub["q"]), active)
+        elif active is not None:
+            self._log_arrows(t, nodes, sub["gain"], active)
+        path, closed = trj.reference_path(self.scenario, traj)
+        if not closed:  # the leader's path: as far as the run went, then continued
+            self._log_reference(path, closed)
+        targets = trj.target_positions(self.scenario, sub)
+        bulge = (np.array([[0.0, -0.5 * abs(i - j), 0.35 + 0.3 * (abs(i - j) - 1)]
+                           for j, i in self._edges]) if self.domain.graph_arcs else None)
         self._send("world/followers/targets", t, rr.Points3D.columns(
             positions=_finite(targets).reshape(-1, 3)).partition([n] * f))
         length = max(2, round(self.trail_seconds * self.scene_rate) + 1)
@@ -447,39 +327,44 @@ class RerunRecorder:
             self._send("world/graph", t, rr.LineStrips3D.columns(strips=strips).partition(
                 [len(self._edges)] * f))
 
-    def _log_static_path(self, traj: dict) -> None:
-        """Agents: the leader's whole path as a static strip (the 'desired trajectory'). A run
-        that stopped early (diverged) gets the rest of the leader's path up to the scenario's
-        duration, integrated from its last recorded state (RK4, 10 ms steps: a drawing)."""
-        from ftf_mj.reference import make_reference
+    def _log_links(self, t: np.ndarray, links: np.ndarray, active: np.ndarray | None) -> None:
+        """Each follower's links (F, N, P, 3) as a strip; its actuators at the first two link
+        points (shoulder and elbow joints), red while faulty."""
+        n, f = self.n, t.size
+        strips = _finite(links).reshape(-1, links.shape[-2], 3)
+        self._send("world/followers/links", t, rr.LineStrips3D.columns(
+            strips=strips).partition([n] * f))
+        if active is None:
+            return
+        joints = _finite(links[..., :2, :]).reshape(-1, 3)  # (follower, actuator) order
+        colors = np.where(active.reshape(-1, 1), np.array(_FAULT_RGBA),
+                          np.array(_HEALTHY_RGBA)).astype(np.uint8)
+        self._send("world/followers/actuators", t, rr.Points3D.columns(
+            positions=joints, colors=colors,
+            radii=np.full(joints.shape[0], 0.11, np.float32)).partition([2 * n] * f))
 
-        lead = _finite(traj["leader"][:, 0])
-        rows = np.flatnonzero(np.isfinite(traj["leader"]).all((1, 2)))
-        if rows.size:
-            k = rows[-1]
-            t, state = float(traj["t"][k]), np.array(traj["leader"][k], dtype=float)
-            ref, h = make_reference(self.scenario.reference), 0.01
-            extra = []
-            while t < self.scenario.sim.duration - 1e-9:
-                state = ref.step(t, state, h)
-                t += h
-                extra.append(state[0].copy())
-            if extra:
-                lead = np.concatenate([lead, np.array(extra)])
-        path = np.concatenate([lead, np.zeros((lead.shape[0], 1))], -1)
-        path = path[np.isfinite(path).all(-1)]
-        if path.shape[0] >= 2:
-            self.rec.log("world/reference", rr.LineStrips3D(
-                [path], radii=0.012, colors=[_rgba(LEADER_COLOR, 110)]), static=True)
+    def _log_arrows(self, t: np.ndarray, nodes: np.ndarray, gain: np.ndarray,
+                    active: np.ndarray) -> None:
+        """Followers without links: an arrow per input along its task axis, pointing along
+        sign(g phi) (the true control direction), red while faulty."""
+        n, f = self.n, t.size
+        sign = np.sign(by_agent(gain, n))  # (F, N, 2)
+        sign = np.where(sign == 0, 1.0, sign)
+        vectors = np.zeros((f, n, 2, 3))
+        for c, axis in enumerate(self.domain.task_plane):
+            vectors[..., c, axis] = ARROW_LENGTH * sign[..., c]
+        origins = np.repeat(nodes[:, 1:, None], 2, axis=2)
+        colors = np.where(active.reshape(-1, 1), np.array(_FAULT_RGBA),
+                          np.array(_HEALTHY_RGBA)).astype(np.uint8)
+        self._send("world/followers/actuators", t, rr.Arrows3D.columns(
+            vectors=vectors.reshape(-1, 3), origins=origins.reshape(-1, 3),
+            colors=colors, radii=np.full(2 * n * f, 0.025, np.float32)).partition([2 * n] * f))
 
     def _log_events(self, traj: dict) -> None:
         active = fault_active(traj)
         if active is None:
             return
-        agent, dim, names = actuator_layout(active.shape[1], self.scenario.kind)
-        prefix = "arm" if self.is_arms else "agent"
-        labels = [f"{prefix}{a + 1}/{names[d]}" for a, d in zip(agent, dim)]
-        events = fault_events(traj["t"], active, labels)
+        events = fault_events(traj["t"], active, trj.actuator_labels(self.scenario))
         if events:
             self._send("events", np.array([e[0] for e in events]), rr.TextLog.columns(
                 text=[e[1] for e in events], level=["WARN"] * len(events)))
@@ -488,11 +373,7 @@ class RerunRecorder:
     def log_config(self, config: dict | None = None) -> None:
         """The resolved configuration (``config.json``'s content) as a markdown document."""
         if config is None:
-            from ftf_mj.sim.io import scenario_config
-
             config = scenario_config(self.scenario, self.graph, self.controller)
-        from ftf_mj.sim.io import _clean
-
         text = (f"# {self.scenario.name}: resolved configuration\n\n"
                 f"```json\n{json.dumps(_clean(config), indent=2)}\n```\n")
         self.rec.log("docs/config", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN),
@@ -503,11 +384,7 @@ class RerunRecorder:
         event at its time."""
         if not metrics:
             return
-        from ftf_mj.sim.io import _clean
-
         try:
-            from ftf_mj.sim.metrics import format_table
-
             table = f"```\n{format_table(metrics)}\n```\n\n"
         except (KeyError, TypeError, ValueError):
             table = ""
@@ -525,28 +402,20 @@ class RerunRecorder:
     # -- blueprint and sinks ----------------------------------------------------------------
     def blueprint(self) -> rrb.Blueprint:
         """3D scene + documents on the left, grouped time series tabs on the right."""
-        sym = ({"e1": "‖x̃_i‖ = ‖x_i − x_d‖ (m)", "e2": "‖ẋ_i − ẋ_d‖ (m/s)",
-                "x1": "‖χ̃_i‖ = ‖χ_i − x_d‖ (m)",
-                "x2": "velocity estimate error ‖x̂_{i,2} − ẋ_d‖ (m/s)"}
-               if self.is_arms else
-               {"e1": "‖e_{i,1}‖ formation error (m)", "e2": "‖e_{i,2}‖ velocity error (m/s)",
-                "x1": "‖x̃_{i,1}‖ = ‖x̂_{i,1} − x_{0,1}‖ (m)",
-                "x2": "‖x̃_{i,2}‖ = ‖x̂_{i,2} − x_{0,2}‖ (m/s)"})
+        e1, e2, x1, x2 = self.domain.error_labels
+        unit = self.domain.input_unit
 
         def ts(origin: str, name: str) -> rrb.TimeSeriesView:
             return rrb.TimeSeriesView(origin=origin, name=name,
                                       plot_legend=rrb.PlotLegend(visible=True))
 
-        errors = rrb.Vertical(ts("/series/estimation/error_1", sym["x1"]),
-                              ts("/series/estimation/error_2", sym["x2"]),
-                              ts("/series/tracking/position", sym["e1"]),
-                              ts("/series/tracking/velocity", sym["e2"]), name="errors")
-        adaptive = [ts("/series/nussbaum/kappa", "κ_i"), ts("/series/nussbaum/N", "N(κ_i)"),
-                    ts("/series/adaptive/eps_hat", "ε̂_i")]
-        adaptive.append(ts("/series/adaptive/theta_hat", "θ̂_i"))
-        if self.is_arms:
-            adaptive.append(ts("/series/adaptive/a_hat", "â_i (m)"))
-        unit = "N m" if self.is_arms else "N"
+        errors = rrb.Vertical(ts("/series/estimation/error_1", x1),
+                              ts("/series/estimation/error_2", x2),
+                              ts("/series/tracking/position", e1),
+                              ts("/series/tracking/velocity", e2), name="errors")
+        adaptive = [ts("/series/nussbaum/kappa", "κ_i"), ts("/series/nussbaum/N", "N(κ_i)")]
+        adaptive += [ts(f"/series/adaptive/{key}", label)
+                     for key, label in self.domain.adaptive_labels]
         inputs = rrb.Vertical(ts("/series/inputs/commanded", f"commanded u_i ({unit})"),
                               ts("/series/inputs/applied", f"applied g φ u + g ψ ({unit})"),
                               name="inputs")
@@ -571,15 +440,11 @@ class RerunRecorder:
             collapse_panels=True)
 
     def _eye(self) -> rrb.EyeControls3D:
-        from ftf_mj.domains.manipulators import ARM_SPACING
-
-        if self.is_arms:
-            cx = ARM_SPACING * (self.n - 2) / 2
-            return rrb.EyeControls3D(position=[cx, -3.0 * ARM_SPACING * self.n / 2, 6.0],
-                                     look_target=[cx, 0.0, 0.5], eye_up=[0, 0, 1])
-        # agents: the formation travels with the leader, so the camera follows it
-        return rrb.EyeControls3D(position=[0.0, -12.0, 14.0], look_target=[0.0, 0.0, 0.0],
-                                 eye_up=[0, 0, 1], tracking_entity="/world/leader")
+        """The domain's viewpoint; one that follows the leader tracks ``/world/leader``."""
+        position, target, follow = self.domain.viewpoint(self.n)
+        extra = {"tracking_entity": "/world/leader"} if follow else {}
+        return rrb.EyeControls3D(position=list(position), look_target=list(target),
+                                 eye_up=[0, 0, 1], **extra)
 
     @property
     def entities(self) -> list[str]:
@@ -607,8 +472,6 @@ class RerunRecorder:
             return False
         try:
             if self.path is not None:
-                import subprocess
-
                 self.rec.flush()
                 subprocess.Popen([sys.executable, "-m", "rerun", str(self.path)],
                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -666,14 +529,5 @@ def record_run(result_or_columns, metrics: dict | None, path: str | Path | None,
     return written
 
 
-__all__ = [
-    "APPLICATION_ID",
-    "SCENE_RATE",
-    "TRAIL_SECONDS",
-    "RerunRecorder",
-    "arm_geometry",
-    "error_norms",
-    "fault_active",
-    "node_positions",
-    "record_run",
-]
+__all__ = ["APPLICATION_ID", "SCENE_RATE", "TRAIL_SECONDS", "RerunRecorder", "agent_rgba",
+           "edge_strips", "record_run", "trail_windows"]
