@@ -363,7 +363,7 @@ class Scenario:
     """Everything a run needs. Built by a preset in ``ftf_mj/scenarios.py``."""
 
     name: str
-    kind: str  # "agents" | "manipulators"
+    kind: str  # "agents" | "manipulators" | "mixed"
     description: str
     sim: SimConfig
     graph: GraphConfig
@@ -377,14 +377,16 @@ class Scenario:
     controller: str = "paper"
 
     def __post_init__(self) -> None:
-        if self.kind not in ("agents", "manipulators"):
-            raise ConfigError(f"Scenario.kind must be 'agents' or 'manipulators', got "
+        if self.kind not in ("agents", "manipulators", "mixed"):
+            raise ConfigError(f"Scenario.kind must be 'agents', 'manipulators' or 'mixed', got "
                               f"{self.kind!r}")
         object.__setattr__(self, "arms", tuple(
             a if isinstance(a, ArmParams) else ArmParams(**a) for a in self.arms))
 
     @property
     def n_followers(self) -> int:
+        if self.kind == "mixed":  # the arms, then the point masses (ftf_mj.mixed)
+            return len(self.arms) + self.plant.n
         return len(self.arms) if self.kind == "manipulators" else self.plant.n
 
 

@@ -10,6 +10,7 @@ agents-paper           Example A exactly as printed (diverges, see docs/results.
 manipulators           Example B (Section V-B), all printed values, omitted ones chosen
 manipulators-no-prior  Example B from no model knowledge (theta_hat(0) = 0, a_hat(0) perturbed)
 manipulators-paper     Example B as close to print as it runs (paper's N(kappa))
+mixed                  three arms and three point masses, one leader x_d(t), one estimator
 =====================  ======================================================================
 """
 
@@ -41,6 +42,7 @@ from ftf_mj.config import (
 from ftf_mj.domains import domain_of
 from ftf_mj.dynamics import TABLE_I
 from ftf_mj.errors import ConfigError
+from ftf_mj.mixed import MixedGains, MixedInitial, MixedPlant
 
 SCENARIOS: dict[str, Callable[[], Scenario]] = {}
 
@@ -179,6 +181,54 @@ def manipulators_paper() -> Scenario:
     )
 
 
+# -- a heterogeneous team (docs/mixed.md) -----------------------------------------------------
+
+#: Three of Example A's hexagon offsets (every other vertex, radius 1): the point masses'
+#: triangle around x_d(t).
+MIXED_OFFSETS = AgentsPlant().offsets[0::2]
+
+
+@register("mixed")
+def mixed() -> Scenario:
+    """Three Table I arms and three point masses, one leader (x_d(t)), one estimator."""
+    arms, agents_ = manipulators(), agents()
+    return Scenario(
+        name="mixed",
+        kind="mixed",
+        description="A heterogeneous team: three Table I arms (task-space law) and three point "
+                    "masses (formation law) track Example B's x_d(t) with one distributed "
+                    "estimator, under the paper's faults",
+        # the arms set the step: Example B's dt = 2e-4 (the point masses' 1e-3 is not enough
+        # for the arms' Nussbaum loop, docs/scenarios.md); one sample every 10 ms
+        sim=arms.sim,
+        # a spanning tree whose every edge joins an arm and a point mass: the arms' estimates
+        # reach them through point masses and the other way round; arm 1 alone is pinned
+        graph=GraphConfig(preset="custom", edges=((0, 1), (1, 4), (4, 2), (1, 5), (5, 3),
+                                                  (3, 6))),
+        # the arms' g_i = p_i (cos t + 1.2) (Example B); the paper's phi, psi on every input
+        faults=arms.faults,
+        # followers 4..6 keep Example A's theta_i of followers 4..6 (and p_i, d_i of their
+        # index); the point masses' g_i = p_i (cos(|x|^2) + 1.2) (Example A's preset)
+        plant=MixedPlant(arms=arms.plant,
+                         agents=AgentsPlant(theta=AgentsPlant().theta[3:], offsets=MIXED_OFFSETS),
+                         agents_coefficient=agents_.faults.coefficient),
+        reference=arms.reference,
+        # one estimator for both: Example B's exponents 0.6 (the arms' chi, vartheta settle
+        # in < 0.5 s; Example A found 0.6 and 0.7 equal); the kappa's are the same in both
+        estimator=MANIPULATORS_ESTIMATOR,
+        # each kind's preset gains, unchanged
+        gains=MixedGains(taskspace=arms.gains, formation=agents_.gains),
+        # the arms as in Example B (tips 7 cm from x_d(0)); the point masses start 0.3-0.4 m
+        # from x_d(0) + Delta_i at rest, their estimate at their own (position - Delta_i,
+        # velocity): the arms' chi(0) = own tip needs neighbours whose estimates start near
+        # x_d(0) too, not at 0 (docs/mixed.md)
+        initial=MixedInitial(arms=arms.initial, agents=dataclasses.replace(
+            agents_.initial, positions=((-0.1, 1.2), (2.0, 2.6), (1.4, 0.3)),
+            velocities=((0.0, 0.0),) * 3, estimate="own")),
+        arms=TABLE_I[:3],
+    )
+
+
 # -- initial state -----------------------------------------------------------------------------
 
 
@@ -192,8 +242,10 @@ def scenario_from_dict(data: dict) -> Scenario:
     data = dict(data)
     data.pop("resolved_graph", None)  # written by save_run for readers; rebuilt from `graph`
     kind = data.get("kind")
-    if kind not in ("agents", "manipulators"):
+    if kind not in ("agents", "manipulators", "mixed"):
         raise ConfigError(f"config has unknown kind {kind!r}")
+    if kind == "mixed":
+        return _mixed_from_dict(data)
     agents_kind = kind == "agents"
     parts = {
         "sim": SimConfig, "graph": GraphConfig, "faults": FaultConfig,
@@ -203,6 +255,19 @@ def scenario_from_dict(data: dict) -> Scenario:
         "gains": FormationGains if agents_kind else TaskSpaceGains,
         "initial": AgentsInitial if agents_kind else ArmsInitial,
     }
+    for key, cls in parts.items():
+        if key in data:
+            data[key] = from_dict(cls, data[key])
+    from ftf_mj.dynamics import ArmParams
+
+    data["arms"] = tuple(ArmParams(**a) for a in data.get("arms", ()))
+    return Scenario(**data)
+
+
+def _mixed_from_dict(data: dict) -> Scenario:
+    parts = {"sim": SimConfig, "graph": GraphConfig, "faults": FaultConfig,
+             "plant": MixedPlant, "reference": CircleConfig, "estimator": EstimatorGains,
+             "gains": MixedGains, "initial": MixedInitial}
     for key, cls in parts.items():
         if key in data:
             data[key] = from_dict(cls, data[key])

@@ -8,6 +8,7 @@
 ``paper``          alias: the law the scenario's domain declares (``Domain.law``)
 ``paper-formation``  Example A's finite-time estimator + Nussbaum formation law (agents)
 ``paper-taskspace``  Example B's task-space estimator + adaptive Nussbaum law (manipulators)
+``paper-mixed``    one estimator over a team of both; each follower its kind's law (mixed)
 ``pd``             PD + the leader estimator, nominal control direction (every domain)
 ``consensus``      leader-following PD consensus, no estimator (every domain)
 =================  ============================================================================
@@ -30,6 +31,7 @@ from ftf_mj.controllers.base import Controller, Observation, State
 from ftf_mj.controllers.baselines import FormationPD, TaskSpacePD
 from ftf_mj.controllers.consensus import FormationConsensus, TaskSpaceConsensus
 from ftf_mj.controllers.formation import FormationController
+from ftf_mj.controllers.mixed import KindRows, MixedController
 from ftf_mj.controllers.registry import (
     CONTROLLERS,
     PAPER,
@@ -43,7 +45,9 @@ from ftf_mj.controllers.registry import (
 from ftf_mj.controllers.taskspace import TaskSpaceController
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
+from ftf_mj.domains.mixed import MIXED
 from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
+from ftf_mj.mixed import team_rows, team_scenarios
 from ftf_mj.plant import regressor_agents
 
 # -- the paper's laws ----------------------------------------------------------------------------
@@ -90,6 +94,18 @@ def _paper_taskspace(scenario, graph):
                                a_hat0=a0, kappa0=scenario.initial.kappa,
                                eps_hat0=scenario.initial.eps_hat,
                                estimate_from_tip=scenario.initial.chi == "tip")
+
+
+@register_controller(MIXED.law, domains=(MIXED,))
+def _paper_mixed(scenario, graph):
+    """Heterogeneous team: one estimator; Example B's law on the arms, Example A's on the
+    point masses."""
+    arms, agents = team_scenarios(scenario)
+    arm_rows, agent_rows = team_rows(scenario)
+    return MixedController(graph, scenario.estimator,
+                           _paper_taskspace(arms, KindRows(len(arm_rows))),
+                           _paper_formation(agents, KindRows(len(agent_rows))),
+                           arm_rows, agent_rows)
 
 
 # -- baselines ---------------------------------------------------------------------------------

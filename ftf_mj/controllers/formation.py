@@ -131,10 +131,15 @@ class FormationController:
         return state
 
     def __call__(self, obs: Observation, state: State) -> tuple[np.ndarray, State, State]:
+        return self.control(obs, state, self.estimator.derivative(state, obs.leader))
+
+    def control(self, obs: Observation, state: State, dstate: State
+                ) -> tuple[np.ndarray, State, State]:
+        """The law on the estimator's derivative ``dstate`` (of these rows; a mixed team's
+        estimator runs over its whole graph, ``ftf_mj.controllers.mixed``)."""
         g, k = self.gains, self._k
         y = np.asarray(obs.position, dtype=float)
         v = np.asarray(obs.velocity, dtype=float)
-        dstate = self.estimator.derivative(state, obs.leader)
         xhat, dxhat = state["xhat"], dstate["xhat"]
         kappa, eps_hat, theta_hat = state["kappa"], state["eps_hat"], state["theta_hat"]
 

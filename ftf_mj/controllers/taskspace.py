@@ -198,6 +198,13 @@ class TaskSpaceController:
         return state
 
     def __call__(self, obs: Observation, state: State) -> tuple[np.ndarray, State, State]:
+        est = {"xhat": state["xhat"], "eta": state["eta"], "xi": state["xi"], "rho": state["rho"]}
+        return self.control(obs, state, self.estimator.derivative(est, obs.leader))  # (EEstimator)
+
+    def control(self, obs: Observation, state: State, dest: State
+                ) -> tuple[np.ndarray, State, State]:
+        """The law on the estimator's derivative ``dest`` (of these rows; a mixed team's
+        estimator runs over its whole graph, ``ftf_mj.controllers.mixed``)."""
         # Written out in components (arrays (..., N)) rather than with dynamics.regressor /
         # jacobian_from_params and einsum: the law runs once per physics step, and small-array
         # numpy calls dominate its cost. tests/test_taskspace.py checks it against a reference
@@ -206,8 +213,6 @@ class TaskSpaceController:
         ax, ar, grav = gn.alpha_x, gn.alpha_r, self.g
         x, xdot = obs.position, obs.velocity
         q, qd = obs.q, obs.qdot
-        est = {"xhat": state["xhat"], "eta": state["eta"], "xi": state["xi"], "rho": state["rho"]}
-        dest = self.estimator.derivative(est, obs.leader)  # (EEstimator)
         xhat, dxhat = state["xhat"], dest["xhat"]
         int_sx = state["int_sx"]
 

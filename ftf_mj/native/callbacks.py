@@ -11,6 +11,9 @@ and MuJoCo's viewer) runs the paper's world with no Python inside:
 * ``mjcb_act_gain`` / ``mjcb_act_bias``: the follower inputs' user gain and bias;
 * ``mjcb_act_dyn``: the controller states' and the leader's derivatives into ``act_dot``.
 
+A mixed team's block (``H_DOMAIN = MIXED``) runs ``ftf_mj.native.mixed_kernels`` instead of
+``kernels.control`` and ``kernels.plant_force``.
+
 Callbacks are global to the process. Each one first reads the model's parameter block
 (``ftf_mj.native.layout``): a model without one (any other MuJoCo model, e.g. Gymnasium's
 ``Reacher-v5``) gets exactly what MuJoCo does without a callback (gain 1, bias 0, act_dot 0,
@@ -37,8 +40,9 @@ import mujoco
 import numba
 from numba import types
 
-from ftf_mj.native import kernels
+from ftf_mj.native import kernels, mixed_kernels
 from ftf_mj.native.layout import (
+    H_DOMAIN,
     H_NA,
     H_NBODY,
     H_NMOCAP,
@@ -51,6 +55,7 @@ from ftf_mj.native.layout import (
     H_UD_GAIN,
     HEADER,
     MAGIC,
+    MIXED,
     O_ACT,
     O_ACT_DOT,
     O_CTRL,
@@ -102,13 +107,16 @@ def control_callback(m, d, off):
     if P.size == 0:
         return
     nq, nv, na, nu = int(P[H_NQ]), int(P[H_NV]), int(P[H_NA]), int(P[H_NU])
-    kernels.control(
-        P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq), _data(d, off, O_QVEL, nv),
-        _data(d, off, O_ACT, na), _data(d, off, O_SITE_XPOS, 3 * int(P[H_NSITE])),
-        _data(d, off, O_CVEL, 6 * int(P[H_NBODY])),
-        _data(d, off, O_SUBTREE_COM, 3 * int(P[H_NBODY])),
-        _data(d, off, O_MOCAP_POS, 3 * int(P[H_NMOCAP])), _data(d, off, O_CTRL, nu),
-        _data(d, off, O_USERDATA, int(P[H_NUSERDATA])))
+    args = (P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq), _data(d, off, O_QVEL, nv),
+            _data(d, off, O_ACT, na), _data(d, off, O_SITE_XPOS, 3 * int(P[H_NSITE])),
+            _data(d, off, O_CVEL, 6 * int(P[H_NBODY])),
+            _data(d, off, O_SUBTREE_COM, 3 * int(P[H_NBODY])),
+            _data(d, off, O_MOCAP_POS, 3 * int(P[H_NMOCAP])), _data(d, off, O_CTRL, nu),
+            _data(d, off, O_USERDATA, int(P[H_NUSERDATA])))
+    if P[H_DOMAIN] == MIXED:  # a team of two kinds: the per-kind dispatch
+        mixed_kernels.control(*args)
+    else:
+        kernels.control(*args)
 
 
 @jit
@@ -117,9 +125,12 @@ def passive_callback(m, d, off):
     if P.size == 0:
         return
     nq, nv = int(P[H_NQ]), int(P[H_NV])
-    kernels.plant_force(P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq),
-                        _data(d, off, O_QVEL, nv), _data(d, off, O_QFRC_PASSIVE, nv),
-                        _data(d, off, O_USERDATA, int(P[H_NUSERDATA])))
+    args = (P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq), _data(d, off, O_QVEL, nv),
+            _data(d, off, O_QFRC_PASSIVE, nv), _data(d, off, O_USERDATA, int(P[H_NUSERDATA])))
+    if P[H_DOMAIN] == MIXED:
+        mixed_kernels.plant_force(*args)
+    else:
+        kernels.plant_force(*args)
 
 
 @jit
@@ -261,13 +272,26 @@ def act_dyn(m, d, i):
 '''
 
 
+def _sources_digest() -> str:
+    """A digest of the compiled code's sources (ftf_mj.native, ftf_mj.controllers): numba's
+    cache of a cfunc does not notice a change in the kernels it calls, so the generated
+    module's name carries this digest."""
+    h = hashlib.sha256()
+    pkg = Path(__file__).parent.parent
+    for folder in ("native", "controllers"):
+        for path in sorted((pkg / folder).glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
 def _cached_trampolines(off: tuple[int, ...]) -> dict[str, object] | None:
     """The trampolines from a generated module with the offsets as literals, so that numba
     can cache them on disk (the file name carries a hash of the offsets); None if the cache
     directory is not writable."""
     import importlib.util
 
-    key = hashlib.sha256(repr(off).encode()).hexdigest()[:16]
+    key = hashlib.sha256((repr(off) + _sources_digest()).encode()).hexdigest()[:16]
     root = Path(os.environ.get("FTF_MJ_CACHE_DIR", Path.home() / ".cache" / "ftf_mj"))
     path = root / f"callbacks_{key}.py"
     try:

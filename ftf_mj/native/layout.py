@@ -27,8 +27,8 @@ MAGIC = 7.3190271e17  # first word of an ftf_mj parameter block
 MAX_CTRL = 1e10  # MuJoCo's mjMAXVAL: larger ctrl is silently zeroed (mjWARN_BADCTRL)
 VERSION = 1.0
 
-# domains and modes
-AGENTS, ARMS = 1, 2
+# domains and modes (MIXED: a team of both, ftf_mj.native.mixed_scene)
+AGENTS, ARMS, MIXED = 1, 2, 3
 EXTERNAL, CONTINUOUS, ZOH = 0, 1, 2
 
 # -- header (indices into the parameter block) --------------------------------------------------
@@ -137,8 +137,12 @@ LEADER_SIZE = 4  # Example A's leader in act: position (2), velocity (2)
 X_XHAT, X_ETA, X_XI, X_RHO = 0, 4, 6, 8
 
 
-def unpack_state(block: np.ndarray, domain: int) -> dict[str, np.ndarray]:
-    """(..., N, S) act blocks -> the law's state dict (copies), shapes (..., N, *shape)."""
+def unpack_state(block: np.ndarray, domain) -> dict[str, np.ndarray]:
+    """(..., N, S) act blocks -> the law's state dict (copies), shapes (..., N, *shape).
+    ``domain``: a domain code, or one per follower row (a mixed team)."""
+    if isinstance(domain, tuple):
+        from ftf_mj.native.mixed_layout import unpack_rows
+        return unpack_rows(block, domain)
     out = {}
     for name, (offset, shape) in STATE_FIELDS[domain].items():
         size = int(np.prod(shape)) if shape else 1
@@ -147,8 +151,11 @@ def unpack_state(block: np.ndarray, domain: int) -> dict[str, np.ndarray]:
     return out
 
 
-def pack_state(state: dict[str, np.ndarray], domain: int) -> np.ndarray:
+def pack_state(state: dict[str, np.ndarray], domain) -> np.ndarray:
     """The inverse of ``unpack_state``: (..., N, S)."""
+    if isinstance(domain, tuple):
+        from ftf_mj.native.mixed_layout import pack_rows
+        return pack_rows(state, domain)
     fields = STATE_FIELDS[domain]
     lead = np.shape(state["kappa"])  # (..., N)
     block = np.zeros(lead + (STATE_SIZE[domain],))
@@ -158,8 +165,11 @@ def pack_state(state: dict[str, np.ndarray], domain: int) -> np.ndarray:
     return block
 
 
-def unpack_signals(block: np.ndarray, domain: int) -> dict[str, np.ndarray]:
+def unpack_signals(block: np.ndarray, domain) -> dict[str, np.ndarray]:
     """(..., N, nsignal) signal rows -> dict of (..., N, *shape) arrays."""
+    if isinstance(domain, tuple):
+        from ftf_mj.native.mixed_layout import unpack_signal_rows
+        return unpack_signal_rows(block, domain)
     out = {}
     for name, (offset, shape) in SIGNAL_FIELDS[domain].items():
         size = int(np.prod(shape)) if shape else 1

@@ -39,7 +39,7 @@ MODES = {"external": L.EXTERNAL, "continuous": L.CONTINUOUS, "zoh": L.ZOH}
 class NativeLayout:
     """Where a compiled scene keeps things (for the Python side: runner, recorder, tests)."""
 
-    domain: int
+    domain: int | tuple[int, ...]  # a domain code, or one per follower row (a mixed team)
     mode: int
     n: int
     state_size: int
@@ -247,6 +247,9 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
     "continuous" or "zoh" (the native ``law``, a FormationController / TaskSpaceController
     whose gains and Nussbaum function are compiled into the block).
     """
+    if domain_of(scenario).native_code == L.MIXED:  # one team of two kinds
+        from ftf_mj.native.mixed_scene import compile_mixed_scene
+        return compile_mixed_scene(scenario, graph, spec, mode, law)
     code = MODES[mode]
     if code != L.EXTERNAL:
         if law is None:

@@ -159,10 +159,11 @@ class StepFrame:
 def native_law(scenario: Scenario, controller) -> bool:
     """Whether ``controller`` runs compiled inside MuJoCo for this scenario."""
     from ftf_mj.controllers.formation import FormationController
+    from ftf_mj.controllers.mixed import MixedController
     from ftf_mj.controllers.taskspace import TaskSpaceController
 
     return scenario.sim.law == "native" and isinstance(
-        controller, (FormationController, TaskSpaceController))
+        controller, (FormationController, TaskSpaceController, MixedController))
 
 
 class Simulation:
@@ -192,7 +193,10 @@ class Simulation:
         self._pinned_rows = np.flatnonzero(self._pinning > 0)
         self._schedule = self.graph.schedule  # communication faults: a_i0(t) per interval
         m, d = self.model, self.data
-        if self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
+        if self.is_arms and self.domain.task_sensors is not None:  # followers that differ
+            (self._tip_pos_xz, self._tip_vel_xz, self._base_xz,
+             self._scale) = self.domain.task_sensors(m, scenario)
+        elif self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
             el = self.domain.element
             self._tip_pos_xz = np.array([m.sensor(el(i, "tip_pos")).adr[0] + np.array([0, 2])
                                          for i in range(n)])
@@ -366,6 +370,8 @@ class Simulation:
         t, agent, quantity, value = float(s[L.U_TIME]), int(s[L.U_AGENT]), int(
             s[L.U_QUANTITY]), float(s[L.U_VALUE])
         law = self.law
+        if hasattr(law, "law_of"):  # a mixed team: the law of the follower that diverged
+            law = law.law_of(agent)
         if quantity == L.Q_KAPPA:
             fn = law.nussbaum
             cause = (f"|kappa| = {abs(value):.4g} is beyond kappa_max = {fn.kappa_max:g} of "
