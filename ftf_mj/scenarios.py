@@ -216,8 +216,12 @@ def mixed() -> Scenario:
         # one estimator for both: Example B's exponents 0.6 (the arms' chi, vartheta settle
         # in < 0.5 s; Example A found 0.6 and 0.7 equal); the kappa's are the same in both
         estimator=MANIPULATORS_ESTIMATOR,
-        # each kind's preset gains, unchanged
-        gains=MixedGains(taskspace=arms.gains, formation=agents_.gains),
+        # the arms: Example B's gains, unchanged. The point masses: Example A's with k1 0.8 ->
+        # 4 and k2 80 -> 240: at this dt (5x Example A's) RK4 admits a 5x stiffer loop, and
+        # the follower with p_i < 0 (agent2, p_5 = -0.5) sits on the flat first lobe of the
+        # paper's N (|N| <= 2), where Example A's gains leave 0.053 (docs/mixed.md)
+        gains=MixedGains(taskspace=arms.gains,
+                         formation=dataclasses.replace(agents_.gains, k1=4.0, k2=240.0)),
         # the arms as in Example B (tips 7 cm from x_d(0)); the point masses start 0.3-0.4 m
         # from x_d(0) + Delta_i at rest, their estimate at their own (position - Delta_i,
         # velocity): the arms' chi(0) = own tip needs neighbours whose estimates start near

@@ -10,7 +10,9 @@ from ftf_mj.sim.loop import Simulation, build_model, build_spec
 # Golden counts: 6 followers x 2 DOF; arms have 2 bodies each + 6 target mocaps, agents 1 body
 # each + the leader mocap; nbody includes the world body.
 GOLDEN = {"agents": dict(nq=12, nv=12, nu=12, nbody=8, nmocap=1),
-          "manipulators": dict(nq=12, nv=12, nu=12, nbody=19, nmocap=6)}
+          "manipulators": dict(nq=12, nv=12, nu=12, nbody=19, nmocap=6),
+          # 3 arms (2 bodies, a target each) + 3 point masses + the leader mocap
+          "mixed": dict(nq=12, nv=12, nu=12, nbody=14, nmocap=4)}
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
