@@ -208,7 +208,7 @@ def test_config_round_trip_and_bad_input():
     sc = get_scenario("mixed")
     assert scenario_from_dict(to_dict(sc)) == sc
     with pytest.raises(ConfigError, match="3 arms"):
-        Simulation(override(sc, "arms", sc.arms[:2], text=False))
+        team_scenarios(override(sc, "arms", sc.arms[:2], text=False))
     with pytest.raises(ConfigError, match="arm1"):
         team_scenarios(override(sc, "faults.faults[0].actuators", ("robot1",), text=False))
     with pytest.raises(ConfigError, match="arms' g_i"):

@@ -25,7 +25,6 @@ from ftf_mj.mixed import team_rows, team_scenarios
 from ftf_mj.native import layout as L
 from ftf_mj.native import mixed_layout as X
 from ftf_mj.native.layout import MAX_CTRL
-from ftf_mj.reference import LeaderConfig
 from ftf_mj.native.scene import (
     MODES,
     NativeLayout,
@@ -35,6 +34,7 @@ from ftf_mj.native.scene import (
     _userdata,
     comm_section,
 )
+from ftf_mj.reference import LeaderConfig
 from ftf_mj.sim.scene import SceneIndex, index_scene
 
 #: userdata slots a sub-block shares with the team's block (H_UD_PLANT: the kind's rows)

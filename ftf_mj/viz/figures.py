@@ -477,3 +477,6 @@ def write_figures(scenario, trajectory: dict[str, np.ndarray], out_dir: str | Pa
 
 __all__ = ["AGENT_COLORS", "FIGURE_SETS", "LEADER_COLOR", "agent_color", "figure_set",
            "write_figures"]
+
+
+from ftf_mj.viz import mixed_figures  # noqa: E402,F401  (registers the "mixed" figure set)
