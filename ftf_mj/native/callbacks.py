@@ -20,7 +20,11 @@ previous ones are returned by ``install`` for the record.
 
 The heavy kernels are compiled once and cached on disk (numba ``cache=True``); the trampolines,
 which carry this process's struct offsets (``ftf_mj.native.mjstruct``) as constants, are
-compiled at ``install``.
+compiled at ``install``. Numba invalidates a cached function only when its own file changes,
+not when a kernel it calls (in another file) does, so this module keys the caches on a hash of
+every compiled source (``kernel_sources_key``): when it changes, the stale caches of
+``ftf_mj/native`` and ``ftf_mj/controllers`` are removed at import, before anything compiles,
+and the trampolines' generated module gets a new name.
 """
 
 from __future__ import annotations
@@ -74,6 +78,42 @@ from ftf_mj.native.pointers import f64, i32, load_f64, load_i32, load_i64
 
 jit = numba.njit(cache=True, error_model="numpy")
 _EMPTY_ADDRESS = 0
+_PACKAGE = Path(__file__).resolve().parent.parent  # ftf_mj/
+_COMPILED_DIRS = ("native", "controllers")  # where the numba kernels live
+
+
+def kernel_sources_key() -> str:
+    """A hash of every source file in ftf_mj/native and ftf_mj/controllers that uses numba."""
+    digest = hashlib.sha256()
+    for folder in _COMPILED_DIRS:
+        for path in sorted((_PACKAGE / folder).glob("*.py")):
+            text = path.read_bytes()
+            if b"jit" in text or b"numba" in text:
+                digest.update(path.name.encode() + b"\0" + text)
+    return digest.hexdigest()[:16]
+
+
+def _drop_stale_caches(key: str) -> None:
+    """Remove numba's cache files of the compiled folders when the sources' key changed (a
+    kernel edited in one file would otherwise stay inlined, stale, in its callers' caches)."""
+    marker = _PACKAGE / "native" / "__pycache__" / "kernel-sources.key"
+    try:
+        if marker.exists() and marker.read_text() == key:
+            return
+        for folder in _COMPILED_DIRS:
+            for pattern in ("*.nbi", "*.nbc"):
+                for path in (_PACKAGE / folder / "__pycache__").glob(pattern):
+                    path.unlink(missing_ok=True)
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        tmp = marker.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(key)
+        os.replace(tmp, marker)
+    except OSError:  # a read-only install: its sources do not change either
+        pass
+
+
+_SOURCES_KEY = kernel_sources_key()
+_drop_stale_caches(_SOURCES_KEY)
 
 
 @jit
@@ -267,7 +307,7 @@ def _cached_trampolines(off: tuple[int, ...]) -> dict[str, object] | None:
     directory is not writable."""
     import importlib.util
 
-    key = hashlib.sha256(repr(off).encode()).hexdigest()[:16]
+    key = hashlib.sha256((repr(off) + _SOURCES_KEY).encode()).hexdigest()[:16]
     root = Path(os.environ.get("FTF_MJ_CACHE_DIR", Path.home() / ".cache" / "ftf_mj"))
     path = root / f"callbacks_{key}.py"
     try:
