@@ -1,12 +1,13 @@
 """Benchmark suite: named scenario families (domains x tasks x difficulty levels), seeded.
 
-A *family* is a seeded generator of scenarios for a domain (``agents`` = Example A,
-``manipulators`` = Example B), in the spirit of dm_control's domains x tasks. Each family
-draws, per run, a few *parameters* from documented distributions (one table per difficulty
-level, ``easy`` / ``medium`` / ``hard``) and turns them into overrides of the domain's preset
-(``ftf_mj.scenarios.get_scenario(domain)``, whatever its current gains and dt). Every family
-also draws a shift of the initial condition (``ic_dx``, ``ic_dy``) so that no two runs of one
-family are the same simulation.
+A *family* is a seeded generator of scenarios for a domain (any registered in
+``ftf_mj.domains``: ``agents`` = Example A, ``manipulators`` = Example B), in the spirit of
+dm_control's domains x tasks. Each family draws, per run, a few *parameters* from documented
+distributions (one table per difficulty level, ``easy`` / ``medium`` / ``hard``) and turns
+them into overrides of the domain's preset (``ftf_mj.scenarios.get_scenario(domain)``,
+whatever its current gains and dt). Every family also draws a shift of the initial condition
+(``ic_dx``, ``ic_dy``; the domain's ``Domain.initial_shift`` and ``shift_initial``) so that no
+two runs of one family are the same simulation.
 
 Determinism: run ``index`` of ``(family, domain, level, seed)`` draws from
 ``numpy.random.default_rng([seed, index, crc32(family/domain/level)])``: it does not depend on
@@ -14,7 +15,7 @@ Determinism: run ``index`` of ``(family, domain, level, seed)`` draws from
 the baselines see the very same scenarios).
 
 Families (ranges per level ``easy | medium | hard``; U = uniform, U{a..b} = uniform integer,
-"agents" = a random subset of the followers of that size, every actuator of each):
+``agents`` = a random subset of the followers of that size, every actuator of each):
 
 ======================  ==========================================================================
 nominal                 faults off (``faults.enabled=false``; the signed coefficient g stays)
@@ -46,9 +47,9 @@ A+B                     any two families combined (their fault lists concatenate
                         loss+random-graph, sign-flip+random-graph, loss+float
 ======================  ==========================================================================
 
-Initial shift (every family): Example B ``initial.start_offset`` = preset + (ic_dx, ic_dy), each
-U(-0.02,0.02) | U(-0.05,0.05) | U(-0.1,0.1) m; Example A every follower's initial position
-+ (ic_dx, ic_dy), each U(-0.25,0.25) | U(-0.5,0.5) | U(-1,1).
+Initial shift (every family, ``Domain.initial_shift``): Example B ``initial.start_offset`` =
+preset + (ic_dx, ic_dy), each U(-0.02,0.02) | U(-0.05,0.05) | U(-0.1,0.1) m; Example A every
+follower's initial position + (ic_dx, ic_dy), each U(-0.25,0.25) | U(-0.5,0.5) | U(-1,1).
 
 Derived columns (computed from the built scenario): ``depth`` (graph depth of the deepest
 faulty follower, leader = 0; for families without targeted agents, the graph's depth) and
@@ -74,15 +75,25 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
 
 from ftf_mj.config import Scenario, apply_overrides, override
+from ftf_mj.controllers import PAPER
+from ftf_mj.domains import Domain, domain_names, domain_of
+from ftf_mj.domains.manipulators import MANIPULATORS
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultSpec
+from ftf_mj.graph import build_graph
+from ftf_mj.scenarios import get_scenario
+from ftf_mj.sim.batch import batch_rollout
+from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
 
 LEVELS = ("easy", "medium", "hard")
-DOMAIN_NAMES = ("agents", "manipulators")
-CONTROLLERS = ("paper", "pd", "consensus")
+#: The suite's default domain (Example B, the atlas's main one); any of ``domain_names()``.
+DEFAULT_DOMAIN = MANIPULATORS.name
+#: The controllers the atlas reports, in its order ("paper": each domain's own law).
+CONTROLLERS = (PAPER, "pd", "consensus")
 N_FOLLOWERS = 6
 SEED_MAX = 2 ** 31 - 1
 
@@ -148,10 +159,6 @@ class Const:
 
 Dist = Uniform | Integers | Sign | Const
 
-#: The initial shift every family draws (ic_dx, ic_dy), per domain and level.
-IC_SCALE = {"manipulators": {"easy": 0.02, "medium": 0.05, "hard": 0.1},
-            "agents": {"easy": 0.25, "medium": 0.5, "hard": 1.0}}
-
 
 # -- families ----------------------------------------------------------------------------------
 
@@ -166,7 +173,7 @@ class Draw:
     faulty: list[int] = field(default_factory=list)  # 1-based followers the faults target
 
 
-Builder = Callable[[dict, np.random.Generator, str], Draw]
+Builder = Callable[[dict, np.random.Generator, Domain], Draw]
 
 
 @dataclass(frozen=True)
@@ -175,8 +182,8 @@ class Family:
 
     ``levels[level]`` maps parameter name -> distribution (documented ranges; the tests
     check every draw against them); ``build(params, rng, domain)`` turns drawn parameters into
-    faults and overrides (``rng`` only for discrete choices such as which agents). ``faults``
-    False: ``faults.enabled=false``.
+    faults and overrides (``rng`` only for discrete choices such as which agents; ``domain``
+    the ``Domain``, for its actuator names). ``faults`` False: ``faults.enabled=false``.
     """
 
     name: str
@@ -202,7 +209,7 @@ class Family:
         return "\n".join(lines)
 
     def scenarios(self, domain: str, n_runs: int, seed: int = 0, level: str = "medium", *,
-                  controller: str = "paper", overrides: Sequence[str] = (),
+                  controller: str = PAPER, overrides: Sequence[str] = (),
                   start: int = 0) -> list[SuiteRun]:
         """Runs ``start .. start + n_runs - 1`` of this family (deterministic, see module doc)."""
         return [make_run(self, domain, level, seed, i, controller, overrides)
@@ -233,14 +240,6 @@ def _agents(rng: np.random.Generator, k: int) -> list[int]:
     return sorted(int(a) for a in rng.choice(np.arange(1, N_FOLLOWERS + 1), size=k, replace=False))
 
 
-def _prefix(domain: str) -> str:
-    return "arm" if domain == "manipulators" else "agent"
-
-
-def _inputs(domain: str) -> tuple[str, str]:
-    return ("tau1", "tau2") if domain == "manipulators" else ("fx", "fy")
-
-
 def _build_none(params, rng, domain) -> Draw:
     return Draw()
 
@@ -251,14 +250,14 @@ def _build_paper(params, rng, domain) -> Draw:
 
 def _build_loss(params, rng, domain) -> Draw:
     who = _agents(rng, params["n_agents"])
-    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    acts = tuple(domain.follower(a - 1) for a in who)
     return Draw(faults=[FaultSpec(kind="step", actuators=acts, start=params["onset"],
                                   gain=params["phi"])], faulty=who)
 
 
 def _build_float(params, rng, domain) -> Draw:
     who = _agents(rng, params["n_agents"])
-    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    acts = tuple(domain.follower(a - 1) for a in who)
     psi = params["psi"] * params["psi_sign"]
     return Draw(faults=[FaultSpec(kind="step", actuators=acts, start=params["onset"], bias=psi)],
                 faulty=who)
@@ -272,8 +271,8 @@ def _build_stuck(params, rng, domain) -> Draw:
     for k in sorted(int(p) for p in picks):
         agent, j = k // 2 + 1, k % 2
         bias = params["bias"] * float(rng.choice([-1.0, 1.0]))
-        faults.append(FaultSpec(kind="stuck", actuators=(f"{_prefix(domain)}{agent}/"
-                                                         f"{_inputs(domain)[j]}",),
+        faults.append(FaultSpec(kind="stuck", actuators=(domain.element(agent - 1,
+                                                                        domain.inputs[j]),),
                                 start=params["onset"], end=end, bias=bias))
         who.append(agent)
     return Draw(faults=faults, faulty=sorted(set(who)))
@@ -281,7 +280,7 @@ def _build_stuck(params, rng, domain) -> Draw:
 
 def _build_intermittent(params, rng, domain) -> Draw:
     who = _agents(rng, params["n_agents"])
-    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    acts = tuple(domain.follower(a - 1) for a in who)
     return Draw(faults=[FaultSpec(kind="intermittent", actuators=acts, start=params["onset"],
                                   gain=params["phi_on"], period=params["period"],
                                   duty=params["duty"])], faulty=who)
@@ -289,14 +288,14 @@ def _build_intermittent(params, rng, domain) -> Draw:
 
 def _build_sign_flip(params, rng, domain) -> Draw:
     who = _agents(rng, params["n_agents"])
-    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    acts = tuple(domain.follower(a - 1) for a in who)
     return Draw(faults=[FaultSpec(kind="sign_reversal", actuators=acts,
                                   start=params["t_flip"])], faulty=who)
 
 
 def _build_tv_direction(params, rng, domain) -> Draw:
     who = _agents(rng, params["n_agents"])
-    acts = tuple(f"{_prefix(domain)}{a}" for a in who)
+    acts = tuple(domain.follower(a - 1) for a in who)
     c = params["center"]
     return Draw(faults=[FaultSpec(kind="sinusoid", actuators=acts, gain=c,
                                   amplitude=c * params["ratio"], frequency=params["frequency"],
@@ -438,13 +437,15 @@ def get_family(name: str) -> Family:
 def list_families() -> str:
     """The text of ``suite --list``: every family with its distributions per level."""
     lines = [f"families ({len(FAMILIES)}; levels {', '.join(LEVELS)}; domains "
-             f"{', '.join(DOMAIN_NAMES)}; any A+B of base families):"]
+             f"{', '.join(domain_names())}; any A+B of base families):"]
     for fam in FAMILIES.values():
         lines.append(fam.describe())
-    ic = {d: ", ".join(f"{lv} U(-{s:g},{s:g})" for lv, s in IC_SCALE[d].items())
-          for d in DOMAIN_NAMES}
-    lines.append(f"every family also draws ic_dx, ic_dy (initial shift): manipulators "
-                 f"{ic['manipulators']} m; agents {ic['agents']}")
+    ic = []
+    for name in domain_names():
+        domain = domain_of(name)
+        ranges = ", ".join(f"{lv} U(-{s:g},{s:g})" for lv, s in domain.initial_shift)
+        ic.append(f"{name} {ranges}{domain.error_unit}")
+    lines.append(f"every family also draws ic_dx, ic_dy (initial shift): {'; '.join(ic)}")
     return "\n".join(lines)
 
 
@@ -458,17 +459,13 @@ def run_rng(family: str, domain: str, level: str, seed: int, index: int) -> np.r
 
 def graph_depths(scenario: Scenario) -> dict[int, int]:
     """Follower -> depth in the scenario's graph (shortest path length from the leader)."""
-    import networkx as nx
-
-    from ftf_mj.graph import build_graph
-
     g = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
     lengths = nx.single_source_shortest_path_length(g.digraph, 0)
     return {i: int(lengths[i]) for i in range(1, scenario.n_followers + 1)}
 
 
 def draw_params(family: Family, domain: str, level: str, rng: np.random.Generator) -> dict:
-    s = IC_SCALE[domain][level]
+    s = domain_of(domain).shift_scale(level)
     params = {"ic_dx": float(rng.uniform(-s, s)), "ic_dy": float(rng.uniform(-s, s))}
     for k, dist in family.levels[level].items():
         params[k] = dist.draw(rng)
@@ -476,27 +473,20 @@ def draw_params(family: Family, domain: str, level: str, rng: np.random.Generato
 
 
 def make_run(family: Family | str, domain: str, level: str, seed: int, index: int,
-             controller: str = "paper", overrides: Sequence[str] = ()) -> SuiteRun:
+             controller: str = PAPER, overrides: Sequence[str] = ()) -> SuiteRun:
     """Run ``index`` of a family: draw, build, apply to the domain's preset."""
-    from ftf_mj.scenarios import get_scenario
-
     fam = get_family(family) if isinstance(family, str) else family
-    if domain not in DOMAIN_NAMES:
-        raise ConfigError(f"unknown domain {domain!r}; domains: {', '.join(DOMAIN_NAMES)}")
+    if domain not in domain_names():
+        raise ConfigError(f"unknown domain {domain!r}; domains: {', '.join(domain_names())}")
     if level not in LEVELS:
         raise ConfigError(f"unknown level {level!r}; levels: {', '.join(LEVELS)}")
+    dom = domain_of(domain)
     rng = run_rng(fam.name, domain, level, seed, index)
     params = draw_params(fam, domain, level, rng)
-    built = fam.build(params, rng, domain)
+    built = fam.build(params, rng, dom)
     sc = get_scenario(domain)
     sc = override(sc, "sim.duration", fam.duration, text=False)
-    if domain == "manipulators":
-        x0 = sc.initial.start_offset
-        sc = override(sc, "initial.start_offset",
-                      (x0[0] + params["ic_dx"], x0[1] + params["ic_dy"]), text=False)
-    else:
-        pos = tuple((x + params["ic_dx"], y + params["ic_dy"]) for x, y in sc.initial.positions)
-        sc = override(sc, "initial.positions", pos, text=False)
+    sc = dom.shift_initial(sc, params["ic_dx"], params["ic_dy"])
     if fam.faults:
         sc = dataclasses.replace(sc, faults=dataclasses.replace(
             sc.faults, enabled=True, faults=tuple(built.faults)))
@@ -545,8 +535,6 @@ def cause_class(status: str, quantity: str | None, success: bool) -> str:
 
 def result_row(run: SuiteRun, result) -> dict:
     """One CSV row for a finished run (metrics from ``ftf_mj.sim.metrics``)."""
-    from ftf_mj.sim.metrics import TRACKING_TOL, compute_metrics, settling_time, tracking_errors
-
     row = {"key": run.key, "family": run.family, "domain": run.domain, "level": run.level,
            "controller": run.controller, "seed": run.seed, "index": run.index, **run.params}
     if result.status == "error":
@@ -554,7 +542,7 @@ def result_row(run: SuiteRun, result) -> dict:
         return row
     m = compute_metrics(result)
     per = m.get("per_agent", [])
-    tol = TRACKING_TOL[run.domain]
+    tol = domain_of(run.domain).tracking_tol
     rms = [a["rms_tracking_error"] for a in per if a["rms_tracking_error"] is not None]
     tr = result.trajectory
     t = tr.get("t", np.zeros(0))
@@ -609,16 +597,14 @@ def _fmt(v):
     return v
 
 
-def run_family(family: str | Family, domain: str = "manipulators", n_runs: int = 10,
-               seed: int = 0, level: str = "medium", *, controller: str = "paper",
+def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int = 10,
+               seed: int = 0, level: str = "medium", *, controller: str = PAPER,
                out: str | Path | None = None, nthread: int = 2, chunk: int | None = None,
                overrides: Sequence[str] = (), progress: Callable[[str], None] | None = print,
                resume: bool = True) -> list[dict]:
     """Run ``n_runs`` runs of a family through ``batch_rollout`` in chunks; with ``out``, append
     each chunk's rows to ``csv_path(out, ...)`` (rows whose key is already there are skipped when
     ``resume``). Returns the rows of all ``n_runs`` runs (read back ones included)."""
-    from ftf_mj.sim.batch import batch_rollout
-
     fam = get_family(family) if isinstance(family, str) else family
     runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
     tag = ";".join(overrides)
@@ -812,7 +798,7 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
 
     atlas = {name(k): summarize(v) for k, v in groups.items()}
     lines = []
-    for domain in DOMAIN_NAMES:
+    for domain in domain_names():
         keys = sorted(k for k in groups if k[0] == domain)
         if not keys:
             continue
@@ -841,7 +827,7 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
     if figures is not None:
         merged: dict[tuple, list[dict]] = {}
         for (domain, family, level, controller, tag), rows in groups.items():
-            if controller != "paper" or family in ("nominal", "paper"):
+            if controller != PAPER or family in ("nominal", "paper"):
                 continue
             merged.setdefault((domain, family, "all", tag), []).extend(rows)
             merged[(domain, family, level, tag)] = rows
@@ -869,11 +855,11 @@ def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
     p.add_argument("family", nargs="?", help="family name (see --list), or 'report'")
     p.add_argument("results", nargs="?", help="for 'report': the folder of suite_*.csv")
     p.add_argument("--list", action="store_true", help="list the families and exit")
-    p.add_argument("--domain", default="manipulators", choices=DOMAIN_NAMES)
+    p.add_argument("--domain", default=DEFAULT_DOMAIN, choices=domain_names())
     p.add_argument("--level", default="medium", choices=LEVELS)
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--controller", default="paper",
+    p.add_argument("--controller", default=PAPER,
                    help="comma-separated controllers (paper, pd, consensus)")
     p.add_argument("--out", default=None, help="folder for suite_<family>_<domain>_<level>_"
                    "<controller>.csv (resumable) and its .json summary")

@@ -9,6 +9,7 @@ import math
 import pytest
 
 from ftf_mj import suite
+from ftf_mj.domains import domain_names, domain_of
 from ftf_mj.errors import ConfigError
 
 N = 3
@@ -18,7 +19,7 @@ def _check_ranges(fam, run):
     spec = fam.levels[run.level]
     for k, dist in spec.items():
         assert dist.contains(run.params[k]), (fam.name, run.level, k, run.params[k], str(dist))
-    s = suite.IC_SCALE[run.domain][run.level]
+    s = domain_of(run.domain).shift_scale(run.level)
     assert -s <= run.params["ic_dx"] <= s and -s <= run.params["ic_dy"] <= s
     assert run.scenario.sim.duration == fam.duration
     assert run.scenario.controller == run.controller
@@ -26,7 +27,7 @@ def _check_ranges(fam, run):
 
 
 @pytest.mark.parametrize("name", list(suite.FAMILIES))
-@pytest.mark.parametrize("domain", suite.DOMAIN_NAMES)
+@pytest.mark.parametrize("domain", domain_names())
 def test_family_seeded_deterministic_in_range(name, domain):
     fam = suite.FAMILIES[name]
     for level in suite.LEVELS:
@@ -90,6 +91,20 @@ def test_builders_reflect_parameters():
     x0 = run.scenario.initial.positions[0]
     base = suite.make_run("nominal", "agents", "medium", 0, 0)
     assert x0 != base.scenario.initial.positions[0] or run.params == base.params
+
+
+@pytest.mark.parametrize("domain", domain_names())
+def test_initial_shift_is_the_domains(domain):
+    """The suite shifts the start through the domain (``Domain.shift_initial``), nothing else."""
+    from ftf_mj.scenarios import get_scenario
+
+    preset = get_scenario(domain)
+    run = suite.make_run("nominal", domain, "hard", 0, 0)
+    shifted = domain_of(domain).shift_initial(preset, run.params["ic_dx"], run.params["ic_dy"])
+    assert run.scenario.initial == shifted.initial != preset.initial
+    with pytest.raises(ConfigError, match="unknown domain 'nope'; domains: " + ", ".join(
+            domain_names())):
+        suite.make_run("nominal", "nope", "hard", 0, 0)
 
 
 def test_registry_and_list():
