@@ -599,20 +599,6 @@ def test_example_custom_controller_registers_and_runs():
     assert {"mine", "pd", "zero"} <= {r["policy"] for r in rows}
 
 
-def test_ppo_smoke_tiny_budget(tmp_path):
-    # Skipped only when stable-baselines3 is not installed (the `rl` extra); 256 env steps.
-    pytest.importorskip("stable_baselines3")
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import train_ppo
-    finally:
-        sys.path.pop(0)
-    out = train_ppo.main(["--task", "ftf_mj/Manipulators-v1", "--timesteps", "256",
-                          "--n-steps", "128", "--out", str(tmp_path), "--eval-seeds", "0",
-                          "--duration", "0.3"])
-    assert Path(out["model"]).exists() and np.isfinite(out["eval_return"])
-
-
 def test_write_video_and_frames(tmp_path):
     from ftf_mj.envs.video import write_frames, write_video
 

@@ -283,15 +283,16 @@ class FtfEnvBase(gym.Env):
     -(1 + effort_weight) for itself and every remaining step of the episode, so diverging never
     pays better than tracking badly. ``reward="cost"`` is the v0 reward (see Version History).
     ``info`` holds ``reward_tracking``, ``reward_effort``, ``tracking_error`` and
-    ``velocity_error`` (N,), ``u`` (N, 2), the true fault state per actuator ``fault_gain`` =
-    g phi, ``fault_bias`` = g psi, ``fault_sign`` (each (N, 2)), the true ``leader`` (2, 2)
-    and ``time``. At the episode's end ``info["metrics"]`` holds ``return``, ``steps``,
-    ``diverged``, ``rms_tracking_error`` (max over followers of the RMS error over the final
-    window, the last min(5 s | 10 s, T/2) as ``ftf_mj.sim.metrics``), ``mean_rms_tracking_error``,
-    ``settling_time`` (first time after which every error stays below the success tolerance,
-    ``ftf_mj.sim.metrics.settling_time``; None if never), ``effort`` (mean ||u_i / b||^2),
-    ``max_abs_input`` and ``success`` (no divergence and rms_tracking_error <
-    ``success_tolerance``).
+    ``velocity_error`` (N,), ``u`` (N, 2), the true fault state per actuator ``fault_gain`` = g
+    phi, ``fault_bias`` = g psi, ``fault_sign`` (each (N, 2)), the true ``leader`` (2, 2) and
+    ``time``; the reset's ``info`` also the episode's graph, ``graph_adjacency`` (N, N) a_ij and
+    ``graph_pinning`` (N,) a_i0. At the episode's end ``info["metrics"]`` holds ``return``,
+    ``steps``, ``diverged``, ``rms_tracking_error`` (max over followers of the RMS error over
+    the final window, the last min(5 s | 10 s, T/2) as ``ftf_mj.sim.metrics``),
+    ``mean_rms_tracking_error``, ``settling_time`` (first time after which every error stays
+    below the success tolerance, ``ftf_mj.sim.metrics.settling_time``; None if never),
+    ``effort`` (mean ||u_i / b||^2), ``max_abs_input`` and ``success`` (no divergence and
+    rms_tracking_error < ``success_tolerance``).
 
     ## Starting State
 
@@ -679,7 +680,9 @@ class FtfEnvBase(gym.Env):
                      "leader": [sim.leader_state()[0]]}
         info = {"time": sim.t, "tracking_error": e, "velocity_error": ev,
                 "leader": sim.leader_state().copy(),
-                "graph_edges": np.array(self.graph.edges, dtype=float)}
+                # the episode's graph in fixed shapes (a random graph's edge count varies, and
+                # Gymnasium's vector envs batch infos by shape)
+                "graph_adjacency": self._adjacency.copy(), "graph_pinning": self._pinning.copy()}
         return obs, info
 
     def _reset_law_state(self) -> None:
