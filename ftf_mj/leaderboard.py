@@ -104,18 +104,32 @@ def ppo_policy(env):
     model = PPO.load(path, device="cpu")
     stats = path.with_suffix(".norm.npz")
     norm = np.load(stats) if stats.exists() else None
+    meta = path.with_suffix(".json")
+    settings = json.loads(meta.read_text()) if meta.exists() else {}
+    base = env.unwrapped
+    n, f = base.n_agents, base.n_features
+    scale = float(settings.get("action_scale", 1.0))
+    ids = np.eye(n, dtype=np.float32)
 
     class _PPO:
+        """The trained policy: per follower (its row of the flat observation + a one-hot of
+        its index -> its 2 inputs) when trained shared, else on the joint observation; the
+        output times the stored action scale."""
+
         def reset(self):
             pass
 
         def act(self, obs):
             x = np.asarray(obs, dtype=np.float32)
+            if settings.get("per_agent"):
+                x = x.reshape(n, f)
+                if settings.get("agent_id"):
+                    x = np.concatenate([x, ids], axis=1)
             if norm is not None:
                 x = np.clip((x - norm["mean"]) / np.sqrt(norm["var"] + 1e-8),
                             -float(norm["clip"]), float(norm["clip"])).astype(np.float32)
             action, _ = model.predict(x, deterministic=True)
-            return action
+            return (np.clip(action, -1.0, 1.0) * scale).reshape(n, 2).astype(np.float32)
 
     return _PPO()
 
