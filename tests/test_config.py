@@ -42,3 +42,15 @@ def test_override_types():
 def test_override_errors(pair, match):
     with pytest.raises(ConfigError, match=match):
         apply_overrides(get_scenario("agents"), [pair])
+
+
+def test_graph_faults_override():
+    sc = apply_overrides(get_scenario("agents"), [
+        'graph.faults=[{"kind":"link_loss","edge":[1,2],"start":5,"end":8}]',
+        "graph.faults[0].start=4"])
+    (fault,) = sc.graph.faults
+    assert (fault.kind, fault.edge, fault.start, fault.end) == ("link_loss", (1, 2), 4.0, 8.0)
+    with pytest.raises(ConfigError, match="GraphConfig.faults: unknown kind"):
+        apply_overrides(sc, ['graph.faults=[{"kind":"jam"}]'])
+    with pytest.raises(ConfigError, match="expected a list of tables of LinkFault"):
+        apply_overrides(sc, ["graph.faults=3"])

@@ -97,3 +97,25 @@ def test_matrices_are_read_only():
     graph = build_graph(GraphConfig(), 6, seed=0)
     with pytest.raises(ValueError):
         graph.adjacency[0, 0] = 1.0
+
+
+def test_a_graph_without_spanning_tree_when_allowed():
+    """A communication-fault interval may break Assumption 4: built on request, its cut-off
+    followers named, pi undefined (H singular)."""
+    with pytest.raises(ConfigError, match="Assumption 4"):
+        CommGraph.from_edges([(0, 1), (2, 3)], 3)
+    graph = CommGraph.from_edges([(0, 1), (2, 3)], 3, require_spanning_tree=False)
+    assert graph.cut_off() == [2, 3]
+    assert np.isnan(graph.pi).all()
+    assert build_graph(GraphConfig(), 6, seed=0).cut_off() == []
+
+
+def test_faults_attach_a_schedule_and_keep_the_nominal_matrices():
+    from ftf_mj.config import LinkFault
+
+    nominal = build_graph(GraphConfig(), 6, seed=0)
+    graph = build_graph(GraphConfig(faults=(LinkFault(edge=(0, 1), start=1.0, end=2.0),)), 6, 0)
+    np.testing.assert_array_equal(graph.adjacency, nominal.adjacency)
+    np.testing.assert_array_equal(graph.pinning, nominal.pinning)
+    np.testing.assert_array_equal(graph.schedule.pinning[:, 0], [1.0, 0.0, 1.0])
+    assert graph.to_dict()["schedule"]["intervals"][1]["cut_off"] == [1, 2, 3, 4, 5, 6]
