@@ -177,3 +177,49 @@ def test_ray_backend_gives_the_local_rows(tmp_path):
     finally:
         ray.shutdown()
     assert remote.rows == local.rows
+
+
+def test_controllers_by_registry_name_and_alias(tmp_path):
+    """``paper`` and the domain's law name plan the same runs; a law of another domain is
+    refused before anything runs."""
+    from ftf_mj.domains import domain_of
+
+    law = domain_of("agents").law
+    alias = plan_campaign(tiny(grid__controller=["paper"]))
+    named = plan_campaign(tiny(grid__controller=[law]))
+    assert [r.scenario.controller for r in named.runs] == [law] * 2
+    assert [r.params["sim.seed"] for r in alias.runs] == [r.params["sim.seed"]
+                                                           for r in named.runs]
+    other = domain_of("manipulators").law
+    with pytest.raises(ConfigError, match=f"unknown controller '{other}' for agents"):
+        plan_campaign(tiny(grid__controller=[other]))
+
+
+def test_batches_follow_the_scene():
+    """Runs are cut into batches along ``scene_key`` (``ftf_mj.sim.batch.plan_batches``): one
+    batch never mixes time steps, members keep their order, no batch is larger than asked."""
+    from ftf_mj.sim.batch import plan_batches
+
+    plan = plan_campaign(tiny(grid__sim__dt=[5e-4, 1e-3], grid__controller=None))
+    scenarios = [r.scenario for r in plan.runs]
+    batches = plan_batches(scenarios, 1)
+    assert batches == [[0], [1], [2], [3]]
+    batches = plan_batches(scenarios, 4)
+    assert batches == [[0, 1], [2, 3]]  # the grid's dt is the slow axis: two scenes
+    assert all(len({scenarios[k].sim.dt for k in b}) == 1 for b in batches)
+
+
+def test_module_entry_point(tmp_path):
+    """``python -m ftf_mj.campaign`` is ``python -m ftf_mj.run sweep``."""
+    import subprocess
+    import sys
+
+    good = tmp_path / "good.toml"
+    good.write_text('[campaign]\nscenario = "agents"\n[grid]\ncontroller = ["pd", "paper"]\n')
+    proc = subprocess.run([sys.executable, "-m", "ftf_mj.campaign", str(good), "--dry-run"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert len(proc.stdout.splitlines()) == 2 and "2 runs" in proc.stderr
+    bad = subprocess.run([sys.executable, "-m", "ftf_mj.campaign", str(tmp_path / "no.toml")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1

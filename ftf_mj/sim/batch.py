@@ -8,8 +8,9 @@ exactly: the same code runs it, and a thread changes no arithmetic (``tests/test
 checks equality with ``==``). Python controllers (baselines, the numpy law) run the same way;
 they hold the GIL between their steps, so they gain little from threads.
 
-``scene_key`` groups scenarios that compile to the same scene (campaigns cut their batches
-along it, so that one batch shares one scene layout).
+``scene_key`` groups scenarios that compile to the same scene; ``plan_batches`` cuts a list
+of scenarios into batches along it (campaigns run one batch per task, so that one batch
+shares one scene layout).
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 from ftf_mj.config import Scenario
+from ftf_mj.controllers import make_controller
 from ftf_mj.domains import domain_of
-from ftf_mj.graph import CommGraph
+from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.sim.loop import STOP, RunResult, rollout
 
 #: Fields that shape the compiled scene (members that share them share one scene layout),
@@ -42,10 +44,18 @@ def scene_key(scenario: Scenario) -> tuple:
     return tuple((f, _get(scenario, f)) for f in fields)
 
 
-def _one(scenario: Scenario, graph: CommGraph | None) -> RunResult:
-    from ftf_mj.controllers import make_controller
-    from ftf_mj.graph import build_graph
+def plan_batches(scenarios: Sequence[Scenario], size: int) -> list[list[int]]:
+    """Indices into ``scenarios`` grouped by ``scene_key`` (groups in order of first
+    appearance, members in order) and cut into batches of at most ``size``."""
+    groups: dict[tuple, list[int]] = {}
+    for k, scenario in enumerate(scenarios):
+        key = tuple((name, str(value)) for name, value in scene_key(scenario))
+        groups.setdefault(key, []).append(k)
+    return [members[i:i + size] for members in groups.values()
+            for i in range(0, len(members), size)]
 
+
+def _one(scenario: Scenario, graph: CommGraph | None) -> RunResult:
     try:
         graph = graph if graph is not None else build_graph(
             scenario.graph, scenario.n_followers, scenario.sim.seed)
@@ -99,4 +109,4 @@ def batch_rollout(scenarios: Sequence[Scenario], *, graphs: Sequence[CommGraph] 
     return results
 
 
-__all__ = ["SCENE_FIELDS", "batch_rollout", "scene_key"]
+__all__ = ["SCENE_FIELDS", "batch_rollout", "plan_batches", "scene_key"]
