@@ -65,6 +65,8 @@ def make_model(scenario="manipulators", overrides=()):
     compiled inside, at the keyframe ``initial`` (t = 0). ``overrides``: ``key=value`` strings
     as the CLI's ``--set``. The native callbacks are installed process-wide; they leave every
     other MuJoCo model alone."""
+    # Imported here, not at the top: ``import ftf_mj`` (which every submodule import runs
+    # first) stays light, and the simulation modules import this package.
     from ftf_mj.config import apply_overrides
     from ftf_mj.controllers import make_controller
     from ftf_mj.errors import ConfigError

@@ -34,11 +34,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Protocol
 
+import gymnasium as gym
 import numpy as np
 
 from ftf_mj.config import Scenario
 from ftf_mj.controllers import make_controller
 from ftf_mj.controllers.base import Observation, State
+from ftf_mj.envs.gym_env import graph_from_observation
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
 
@@ -138,8 +140,6 @@ class ControllerPolicy:
         obs = _dict_obs(obs, self.env)
         o = observation_from_env(obs)
         if self.controller is None:  # first observation of the episode
-            from ftf_mj.envs.gym_env import graph_from_observation
-
             self.graph = graph_from_observation(obs)
             self.controller = make_controller(self.scenario, self.graph, self.name)
             self.state = self.controller.initial_state(o)
@@ -183,8 +183,6 @@ class PaperPolicy:
     @classmethod
     def make_env(cls, env_id: str, **kwargs):
         """``gym.make(env_id, controller="paper", **kwargs)``."""
-        import gymnasium as gym
-
         return gym.make(env_id, **{**cls.env_kwargs, **kwargs})
 
     def reset(self) -> None:

@@ -56,14 +56,16 @@ def register_controller(name: str, domains: Sequence[Domain | str], description:
     if not domains:
         raise ConfigError(f"controller {name!r} declares no domain")
 
+    keys = [_domain_name(d) for d in domains]  # unknown domains fail before anything changes
+
     def deco(fn: Callable) -> Callable:
         doc = (fn.__doc__ or "").strip().splitlines()
+        taken = [k for k in keys if k in CONTROLLERS.get(name, ControllerEntry(name, "")).builders]
+        if taken:
+            raise ConfigError(f"controller {name!r} is registered twice for {taken[0]}")
         entry = CONTROLLERS.setdefault(name, ControllerEntry(
             name, description or (doc[0] if doc else name)))
-        for domain in domains:
-            key = _domain_name(domain)
-            if key in entry.builders:
-                raise ConfigError(f"controller {name!r} is registered twice for {key}")
+        for key in keys:
             entry.builders[key] = fn
         return fn
 

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import IO
 
 import numpy as np
+from numpy.lib import format as npformat
 
 from ftf_mj.config import Scenario, to_dict
 from ftf_mj.errors import ConfigError
@@ -304,8 +305,6 @@ def _check_layout(zf: zipfile.ZipFile, fh: IO[bytes]) -> None:
 def _check_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> None:
     """ConfigError unless the member is a .npy array of plain dtype whose header declares no
     more data than the member holds (so reading it allocates what is there, no more)."""
-    from numpy.lib import format as npformat
-
     if not info.filename.endswith(".npy"):
         raise ConfigError(f"unexpected member {info.filename!r} (not a .npy array)")
     with zf.open(info) as fh:

@@ -13,6 +13,7 @@ import time
 import mujoco
 import mujoco.viewer
 
+import ftf_mj
 from ftf_mj.config import Scenario
 
 
@@ -20,8 +21,6 @@ def launch(scenario: Scenario) -> None:
     """Open the interactive viewer (blocks until the window is closed). The process should
     end with ``os._exit`` afterwards: the viewer's GL thread can crash or hang at interpreter
     teardown (seen under Xvfb)."""
-    import ftf_mj
-
     model, data = ftf_mj.make_model(scenario)
     mujoco.viewer.launch(model, data)
 
@@ -29,8 +28,6 @@ def launch(scenario: Scenario) -> None:
 def run_passive(scenario: Scenario, seconds: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """The viewer in passive mode for ``seconds`` of wall time, stepping in real time (for
     scripts and tests); returns the model and data it ran."""
-    import ftf_mj
-
     model, data = ftf_mj.make_model(scenario)
     with mujoco.viewer.launch_passive(model, data) as viewer:
         start = time.perf_counter()

@@ -1,0 +1,223 @@
+"""The architecture's rules, checked on the source: the domains own what differs between the
+teams (no scenario-kind literal elsewhere), the two laws have their own registry names and
+``paper`` resolves per domain, every domain provides the whole interface, and imports sit at
+the top of the modules except for optional heavy dependencies."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import pkgutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ftf_mj.domains
+from ftf_mj.config import apply_overrides
+from ftf_mj.controllers import (
+    CONTROLLERS,
+    PAPER,
+    controller_names,
+    distinct_controllers,
+    make_controller,
+    register_controller,
+    resolve_controller,
+)
+from ftf_mj.controllers.formation import FormationController
+from ftf_mj.controllers.taskspace import TaskSpaceController
+from ftf_mj.domains import DOMAINS, Domain, domain_names, domain_of, register_domain
+from ftf_mj.errors import ConfigError
+from ftf_mj.graph import build_graph
+from ftf_mj.scenarios import get_scenario
+from ftf_mj.suite import LEVELS
+from ftf_mj.viz.figures import FIGURE_SETS
+
+PACKAGE = Path(ftf_mj.domains.__file__).resolve().parents[1]
+ROOT = PACKAGE.parent
+
+#: Where a scenario kind may be named: the domains themselves and the presets.
+OWNERS = ("ftf_mj/domains/", "ftf_mj/scenarios.py")
+#: Files another change is moving onto the domains (remove an entry once it is clean).
+HANDLED_ELSEWHERE = ("ftf_mj/envs/", "ftf_mj/config.py", "ftf_mj/graph.py", "ftf_mj/native/",
+                     "ftf_mj/controllers/estimator.py", "ftf_mj/controllers/formation.py",
+                     "ftf_mj/controllers/taskspace.py", "ftf_mj/controllers/nussbaum.py",
+                     "ftf_mj/sim/loop.py", "ftf_mj/leaderboard.py", "ftf_mj/faults.py")
+#: (file, literal): documented defaults that name a preset.
+DOCUMENTED_DEFAULTS = {("ftf_mj/__init__.py", "manipulators")}  # make_model's default preset
+
+
+def _sources(skip: tuple[str, ...]):
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        if not rel.startswith(skip):
+            yield rel, ast.parse(path.read_text(), filename=rel)
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    """ids of the docstring nodes (a module's, class's or function's first string)."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                out.add(id(body[0].value))
+    return out
+
+
+def kind_literals(tree: ast.AST, rel: str) -> list[str]:
+    """Where ``tree`` names a scenario kind or a domain's actuator in a string (docstrings
+    aside), or tests ``is_arms``."""
+    names = set(domain_names())
+    names |= {inp for d in DOMAINS.values() for inp in d.inputs}
+    docs = _docstrings(tree)
+    found = []
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Constant) and isinstance(node.value, str)
+                and node.value in names and id(node) not in docs
+                and (rel, node.value) not in DOCUMENTED_DEFAULTS):
+            found.append(f"{rel}:{node.lineno}: {node.value!r}")
+        elif isinstance(node, ast.Attribute) and node.attr == "is_arms":
+            found.append(f"{rel}:{node.lineno}: .is_arms")
+        elif isinstance(node, ast.Name) and node.id == "is_arms":
+            found.append(f"{rel}:{node.lineno}: is_arms")
+    return found
+
+
+def test_no_scenario_kind_literal_outside_the_domains():
+    found = [hit for rel, tree in _sources(OWNERS + HANDLED_ELSEWHERE)
+             for hit in kind_literals(tree, rel)]
+    assert not found, "ask the scenario's domain (ftf_mj.domains.domain_of) instead:\n" + \
+        "\n".join(found)
+
+
+def test_the_literal_check_can_fail():
+    """The checker flags what it is meant to flag (and leaves docstrings alone)."""
+    tree = ast.parse('"""agents"""\nif sc.kind == "agents":\n    x = ("fx", obj.is_arms)\n')
+    assert [h.split(": ", 1)[1] for h in kind_literals(tree, "x.py")] == \
+        ["'agents'", "'fx'", ".is_arms"]
+
+
+# -- the registry ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", domain_names())
+def test_paper_resolves_to_the_domains_own_law(name):
+    domain = domain_of(name)
+    others = [d.law for d in DOMAINS.values() if d is not domain]
+    assert resolve_controller(PAPER, domain) == domain.law and domain.law != PAPER
+    assert CONTROLLERS[domain.law].domains == (name,)
+    sc = apply_overrides(get_scenario(name), ["sim.duration=0.01"])
+    graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
+    law = {"agents": FormationController, "manipulators": TaskSpaceController}.get(name)
+    alias, named = make_controller(sc, graph, PAPER), make_controller(sc, graph, domain.law)
+    assert type(alias) is type(named) and (law is None or isinstance(named, law))
+    names = controller_names(domain)
+    assert {PAPER, domain.law, "pd", "consensus"} <= set(names)
+    assert not set(others) & set(names)
+    assert distinct_controllers(domain).count(PAPER) == 1 and domain.law not in \
+        distinct_controllers(domain)
+    for other in others:
+        with pytest.raises(ConfigError, match=f"unknown controller '{other}' for {name}"):
+            make_controller(sc, graph, other)
+
+
+def test_the_two_laws_have_distinct_names():
+    laws = [d.law for d in DOMAINS.values()]
+    assert len(set(laws)) == len(laws) == len(DOMAINS)
+    assert {"paper-formation", "paper-taskspace"} <= set(laws)
+    for entry in CONTROLLERS.values():  # every controller declares its domains, all known
+        assert entry.domains and set(entry.domains) <= set(DOMAINS)
+
+
+def test_registry_refuses_aliases_and_duplicates():
+    with pytest.raises(ConfigError, match="reserved"):
+        register_controller(PAPER, domains=domain_names())(lambda sc, g: None)
+    with pytest.raises(ConfigError, match="twice"):
+        register_controller("pd", domains=domain_names()[:1])(lambda sc, g: None)
+    with pytest.raises(ConfigError, match="unknown scenario kind"):
+        register_controller("nowhere-law", domains=("nowhere",))(lambda sc, g: None)
+    assert "nowhere-law" not in controller_names()
+
+
+# -- the domains ---------------------------------------------------------------------------------
+
+
+def test_every_domain_module_registers_one_domain():
+    """A domain is one file: the package imports each module, and each registers itself."""
+    modules = {m.name for m in pkgutil.iter_modules(ftf_mj.domains.__path__)} - {"base"}
+    owners = {d.build_spec.__module__.rsplit(".", 1)[1] for d in DOMAINS.values()}
+    assert owners == modules and len(DOMAINS) == len(modules)
+
+
+@pytest.mark.parametrize("name", domain_names())
+def test_every_domain_provides_the_interface(name):
+    domain = domain_of(name)
+    sc = get_scenario(name)
+    n = sc.n_followers
+    for f in dataclasses.fields(Domain):
+        value = getattr(domain, f.name)
+        assert value is not None or f.name == "links", f.name
+    assert [lv for lv, _ in domain.initial_shift] == list(LEVELS)
+    assert domain.figure_set in FIGURE_SETS
+    assert domain.law in CONTROLLERS
+    assert domain.frames(sc).shape == (n + 1, 3)
+    assert len(domain.actuator_names(n)) == 2 * n == len(set(domain.actuator_names(n)))
+    # task -> world: the task components land on the task plane, scaled by 1 / task_scale
+    x = np.array([[0.3, -0.7]])
+    w = domain.to_world(sc, x, np.zeros(3))
+    np.testing.assert_array_equal(w[0, list(domain.task_plane)] * domain.task_scale(sc), x[0])
+    if domain.links is not None:
+        links = domain.links(sc, np.zeros((n, 2)))  # (N, P, 3): base .. tip of each follower
+        assert links.ndim == 3 and links.shape[0] == n and links.shape[2] == 3
+        np.testing.assert_array_equal(links[:, 0], domain.frames(sc)[1:])  # from the base
+    shifted = domain.shift_initial(sc, 0.01, -0.02)
+    assert shifted.initial != sc.initial and dataclasses.replace(
+        shifted, initial=sc.initial) == sc
+    position, target, follow = domain.viewpoint(n)
+    assert len(position) == len(target) == 3 and isinstance(follow, bool)
+
+
+def test_register_domain_refuses_a_second_one_of_a_name():
+    clone = dataclasses.replace(next(iter(DOMAINS.values())))
+    with pytest.raises(ConfigError, match="twice"):
+        register_domain(clone)
+    assert register_domain(DOMAINS[clone.name]) is DOMAINS[clone.name]  # idempotent
+
+
+# -- imports -------------------------------------------------------------------------------------
+
+#: Modules this refactor owns, whose function bodies import only optional heavy dependencies
+#: or, where named, a module that would otherwise be an import cycle or a display / GL.
+OWN = ("ftf_mj/viz/", "ftf_mj/suite.py", "ftf_mj/campaign/", "ftf_mj/controllers/__init__.py",
+       "ftf_mj/controllers/registry.py", "ftf_mj/controllers/base.py",
+       "ftf_mj/controllers/consensus.py", "ftf_mj/controllers/baselines.py",
+       "ftf_mj/controllers/policies.py", "ftf_mj/domains/", "ftf_mj/compare.py", "ftf_mj/run.py",
+       "ftf_mj/sim/metrics.py", "ftf_mj/sim/batch.py", "ftf_mj/sim/io.py",
+       "ftf_mj/sim/trajectory.py")
+HEAVY = ("matplotlib", "ray", "rerun", "torch", "pyarrow")
+LAZY = {("ftf_mj/run.py", "ftf_mj.envs.video"),  # offscreen GL and imageio
+        ("ftf_mj/run.py", "ftf_mj.viz.viewer"),  # a display
+        ("ftf_mj/run.py", "ftf_mj.viz.replay"),  # imports ftf_mj.run
+        ("ftf_mj/viz/replay.py", "ftf_mj.viz.rerun_recorder")}  # rerun
+
+
+def test_imports_are_at_the_top():
+    found = []
+    for rel, tree in _sources(()):
+        if not rel.startswith(OWN):
+            continue
+        for fn in ast.walk(tree):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Import):
+                    mods = [a.name for a in node.names]
+                elif isinstance(node, ast.ImportFrom):
+                    mods = [node.module or ""]
+                else:
+                    continue
+                for mod in mods:
+                    if mod.split(".")[0] not in HEAVY and (rel, mod) not in LAZY:
+                        found.append(f"{rel}:{node.lineno}: {mod}")
+    assert not found, "move these imports to the top of the module:\n" + "\n".join(found)
