@@ -789,7 +789,8 @@ class FtfEnvBase(gym.Env):
     # ``begin_step`` (the input, checked, and the frame at the step's start), the physics
     # (``mj_step(nstep=frame_skip)``), ``end_physics`` (the checks and ``mj_forward``), the
     # estimator over the period, ``finish_step`` (observation, reward, info). ``step`` is
-    # ``Simulation.step`` / ``Simulation.advance`` taken apart, operation for operation.
+    # ``Simulation.step`` / ``Simulation.advance`` taken apart (less one redundant mj_forward,
+    # see ``begin_step``): the same trajectory bit for bit (tests/test_envs.py).
     def begin_step(self, action) -> PendingStep:
         """Phase 1 of ``step``: the designed input u (or the native law's ctrl) and the frame
         applied at the step's start; a Divergence of the input is recorded, not raised."""
@@ -797,14 +798,20 @@ class FtfEnvBase(gym.Env):
         sim = self.simulation
         native = sim.law is not None
         u = None if native else self.input_from_action(action)
-        step = PendingStep(u=u, frame=None, leader=np.asarray(sim.observe().leader))
+        # the broadcasts at the step's start: the last observation's (the same data, read at
+        # the end of the previous step or at the reset), else measured now
+        o = self._last_o if self._last_o is not None else sim.observe()
+        step = PendingStep(u=u, frame=None, leader=np.asarray(o.leader))
         try:
             if native:
                 step.frame = sim.frame()  # the law's ctrl at the step's start (after mj_forward)
                 step.u = np.asarray(step.frame.ctrl)[self._act_ids]
             else:
                 sim.set_input(u)
-                mujoco.mj_forward(sim.model, sim.data)
+                # the frame of the step's start: the callbacks' gain, bias and plant force of
+                # the last mj_forward (the end of the previous step, or the reset), at this
+                # very state and time; none of them reads ctrl, so no mj_forward is needed
+                # (``Simulation.step`` runs one; it changes no value)
                 step.frame = sim.frame()
         except Divergence as exc:
             step.divergence = self._divergence_info(exc)

@@ -129,6 +129,32 @@ class FtfVectorEnv(gym.vector.VectorEnv):
                 vector_infos[key] = per_member
         return super()._add_info(vector_infos, env_info, env_num)
 
+    def _merge_infos(self, infos: dict, step_infos: dict[int, dict]) -> dict:
+        """``_add_info`` of every member's step info; the usual step (every member stepped,
+        the same keys, plain arrays and numbers) stacked key by key at once."""
+        members = list(step_infos)
+        if not infos and len(members) == self.num_envs:
+            keys = step_infos[members[0]].keys()
+            values = [step_infos[k] for k in range(self.num_envs)]
+            if all(v.keys() == keys for v in values) and all(
+                    isinstance(x, (np.ndarray, float)) for x in values[0].values()):
+                out = {}
+                every = np.ones(self.num_envs, dtype=bool)
+                for key in keys:
+                    column = [v[key] for v in values]
+                    if isinstance(column[0], np.ndarray):
+                        if any(c.shape != column[0].shape for c in column):
+                            break  # shapes differ: the generic path
+                        out[key] = np.stack(column)
+                    else:
+                        out[key] = np.array(column, dtype=float)
+                    out[f"_{key}"] = every.copy()
+                else:
+                    return out
+        for k in members:
+            infos = self._add_info(infos, step_infos[k], k)
+        return infos
+
     def _seeds(self, seed) -> list[int | None]:
         if seed is None:
             return [None] * self.num_envs
@@ -262,6 +288,7 @@ class FtfVectorEnv(gym.vector.VectorEnv):
             infos = self._add_info(infos, info, k)
         stepping = [k for k in range(K) if k not in resetting]
         steps: list[Any] = [None] * K
+        step_infos: dict[int, dict] = {}
         for k in stepping:
             steps[k] = self.envs[k].begin_step(actions[k])
         ok = [k for k in stepping if steps[k].divergence is None]
@@ -269,6 +296,8 @@ class FtfVectorEnv(gym.vector.VectorEnv):
         for k in ok:
             self.envs[k].end_physics(steps[k])
         self._advance_estimators([k for k in ok if steps[k].divergence is None], steps)
+        if self._batchable(resetting, steps):
+            return self._finish_batch(steps)
         for k in stepping:
             env = self.envs[k]
             obs, reward, term, trunc, info = env.finish_step(steps[k])
@@ -287,8 +316,125 @@ class FtfVectorEnv(gym.vector.VectorEnv):
                     self._needs_reset[k] = False
                     info = {**info, "final_obs": final_obs, "final_info": final_info}
             self._obs[k] = obs
-            infos = self._add_info(infos, info, k)
+            step_infos[k] = info
+        infos = self._merge_infos(infos, step_infos)
         return self._batch_obs(self._obs), rewards, terminated, truncated, infos
+
+    # -- the usual step, finished for all members at once ----------------------------------------
+    def _batchable(self, resetting: list[int], steps) -> bool:
+        """Whether ``_finish_batch`` applies: the v1 defaults (flat observation, bounded
+        reward, designed inputs), every member stepped without divergence, and no member
+        reset within the step (SAME_STEP at an episode's end)."""
+        first = self.envs[0]
+        if resetting or not self._flat or first.reward_mode != "bounded" \
+                or first.controller is not None or self._batch_estimator() is None:
+            return False
+        if any(st is None or st.divergence is not None for st in steps):
+            return False
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            ends = [min(e.episode_steps - e._steps, self.max_episode_steps - self._steps[k])
+                    for k, e in enumerate(self.envs)]
+            return min(ends) > 1
+        return True
+
+    def _statics(self) -> SimpleNamespace:
+        """The members' graph and offset arrays stacked (K, ...), rebuilt with the graphs."""
+        key = (self._estimator_key, tuple(id(e._offset_arr) for e in self.envs))
+        cached = getattr(self, "_static_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        envs = self.envs
+        first = envs[0]
+        st = SimpleNamespace(
+            offset=np.stack([e._offset_arr for e in envs]),
+            pinned=np.stack([e._pinned for e in envs]),
+            pinning=np.stack([e._pinning for e in envs]),
+            slot_weight=np.stack([e._slot_weight for e in envs]),
+            slot_mask=np.stack([e._slot_mask for e in envs]),
+            others=first._others, act_ids=[e._act_ids for e in envs],
+            horizon=np.array([e.episode_steps * e.control_period for e in envs]))
+        self._static_cache = (key, st)
+        return st
+
+    def _finish_batch(self, steps):
+        """``FtfEnvBase.finish_step`` of all K members in one batch: the same operations on
+        arrays with a leading member axis (elementwise, and reductions over the same short
+        axes), so the same numbers; each member's own state (steps, logs, last observation)
+        is updated as its ``finish_step`` would."""
+        envs, K = self.envs, self.num_envs
+        first = envs[0]
+        st = self._statics()
+        n = first.n_agents
+        obs_list = [e.simulation.observe() for e in envs]
+        pos = np.stack([o.position for o in obs_list])
+        vel = np.stack([o.velocity for o in obs_list])
+        lead = np.stack([o.leader for o in obs_list])
+        t = np.array([o.t for o in obs_list])
+        true_leader = np.stack([e.simulation.leader_state() for e in envs])  # (K, 2, 2)
+        u = np.stack([np.asarray(steps[k].u) for k in range(K)])
+        b = first.action_bound
+        # the flat rows (``FtfEnvBase._flat_rows``)
+        z = pos - st.offset
+        xhat = np.stack([e._est_state["xhat"] for e in envs])
+        est_err = np.concatenate([z - xhat[:, :, 0], vel - xhat[:, :, 1]], axis=-1)
+        lead_err = np.where(st.pinned[:, :, None], np.concatenate(
+            [z - lead[:, :, 0], vel - lead[:, :, 1]], axis=-1), 0.0)
+        zv = np.concatenate([z, vel], axis=-1)  # (K, N, 4)
+        rel = zv[:, :, None, :] - zv[:, st.others]  # (K, N, N-1, 4)
+        rel = np.where(st.slot_mask, rel, 0.0)
+        parts = [est_err, lead_err, st.pinning[:, :, None], rel.reshape(K, n, -1),
+                 st.slot_weight, vel, xhat[:, :, 1]]
+        if first.domain.joint_observation:
+            q = np.stack([o.q for o in obs_list])
+            qdot = np.stack([o.qdot for o in obs_list])
+            parts += [np.sin(q), np.cos(q), qdot]
+        phase = t / st.horizon
+        parts.append(np.broadcast_to(phase[:, None, None], (K, n, 1)))
+        rows = np.concatenate(parts, axis=-1)
+        flat = np.clip(rows, -first.observation_space.high[0], first.observation_space.high[0]
+                       ).astype(np.float32).reshape(K, -1)
+        # errors and the bounded reward (``_errors``, ``finish_step``)
+        e = np.linalg.norm(pos - true_leader[:, None, 0] - st.offset, axis=-1)
+        ev = np.linalg.norm(vel - true_leader[:, None, 1], axis=-1)
+        effort = np.minimum(np.sum((u / b) ** 2, axis=-1) / 2, 1.0)
+        tracking = -np.mean(np.tanh((e / first.tracking_scale) ** 2), axis=-1)
+        effort_term = -first.effort_weight * np.mean(effort, axis=-1)
+        reward = tracking + effort_term
+        effort_log = np.mean(np.sum((u / b) ** 2, axis=-1), axis=-1)
+        umax = np.abs(u).reshape(K, -1).max(axis=-1)
+        gain = np.stack([np.asarray(steps[k].frame.gain)[st.act_ids[k]] for k in range(K)])
+        bias = np.stack([np.asarray(steps[k].frame.bias)[st.act_ids[k]] for k in range(K)])
+        truncated = np.zeros(K, dtype=bool)
+        every = np.ones(K, dtype=bool)
+        infos = {"time": t, "_time": every.copy(), "leader": true_leader,
+                 "_leader": every.copy(), "reward_tracking": tracking,
+                 "_reward_tracking": every.copy(), "reward_effort": effort_term,
+                 "_reward_effort": every.copy(), "tracking_error": e,
+                 "_tracking_error": every.copy(), "velocity_error": ev,
+                 "_velocity_error": every.copy(), "u": u.astype(float), "_u": every.copy(),
+                 "fault_gain": gain, "_fault_gain": every.copy(), "fault_bias": bias,
+                 "_fault_bias": every.copy(), "fault_sign": np.sign(gain),
+                 "_fault_sign": every.copy()}
+        for k, env in enumerate(envs):
+            env._steps += 1
+            env._last_o = obs_list[k]
+            env._last_dict = None
+            env._last_obs = flat[k]
+            log = env._log
+            log["t"].append(float(t[k]))
+            log["e"].append(e[k])
+            log["leader"].append(true_leader[k, 0].copy())
+            log["effort"].append(float(effort_log[k]))
+            log["umax"] = max(log["umax"], float(umax[k]))
+            log["return"] += float(reward[k])
+            self._steps[k] += 1
+            self._obs[k] = flat[k]
+            if env._steps >= env.episode_steps or self._steps[k] >= self.max_episode_steps:
+                truncated[k] = True
+                env._phase = "ended"
+                self._needs_reset[k] = True
+                infos = self._add_info(infos, {"metrics": env._episode_metrics(None)}, k)
+        return flat, reward, np.zeros(K, dtype=bool), truncated, infos
 
     def render(self):
         if self.render_mode is None:
