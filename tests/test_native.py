@@ -9,6 +9,8 @@ injector / plant. Loop checks: a plain ``mj_step`` loop on ``ftf_mj.make_model``
 MuJoCo env in the same process is untouched by the global callbacks.
 """
 
+import zlib
+
 import mujoco
 import mujoco.rollout
 import numpy as np
@@ -65,7 +67,7 @@ def test_compiled_law_equals_the_numpy_law(name, sets):
     """Example A's sign convention (u = N u_bar, kappa' = +k s^T u_bar) and Example B's
     (kappa' = -k s^T u) are each their own kernel; every Nussbaum function is compiled."""
     sim = native(short(name, 1.0, "sim.record_every=1", *sets))
-    rng = np.random.default_rng(hash((name, sets)) % 2 ** 32)
+    rng = np.random.default_rng(zlib.crc32(repr((name, sets)).encode()))  # same draw every process
     law = sim.law
     ud = sim.native.userdata
     size = sim.native.state_size

@@ -134,7 +134,7 @@ class FormationController:
         g, k = self.gains, self._k
         y = np.asarray(obs.position, dtype=float)
         v = np.asarray(obs.velocity, dtype=float)
-        dstate = self.estimator.derivative(state, obs.leader)
+        dstate = self.estimator.derivative(state, obs.leader, obs.t)
         xhat, dxhat = state["xhat"], dstate["xhat"]
         kappa, eps_hat, theta_hat = state["kappa"], state["eps_hat"], state["theta_hat"]
 

@@ -207,7 +207,7 @@ class TaskSpaceController:
         x, xdot = obs.position, obs.velocity
         q, qd = obs.q, obs.qdot
         est = {"xhat": state["xhat"], "eta": state["eta"], "xi": state["xi"], "rho": state["rho"]}
-        dest = self.estimator.derivative(est, obs.leader)  # (EEstimator)
+        dest = self.estimator.derivative(est, obs.leader, obs.t)  # (EEstimator)
         xhat, dxhat = state["xhat"], dest["xhat"]
         int_sx = state["int_sx"]
 
