@@ -159,6 +159,8 @@ def test_every_domain_provides_the_interface(name):
         value = getattr(domain, f.name)
         assert value is not None or f.name == "links", f.name
     assert [lv for lv, _ in domain.initial_shift] == list(LEVELS)
+    for field, cls in domain.config_types:  # what config.json's sections are read back as
+        assert type(getattr(sc, field)) is cls, field
     assert domain.figure_set in FIGURE_SETS
     assert domain.law in CONTROLLERS
     assert domain.frames(sc).shape == (n + 1, 3)

@@ -5,10 +5,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from ftf_mj.config import override
+from ftf_mj.config import AgentsInitial, FormationGains, override
 from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.errors import ConfigError
 from ftf_mj.native import layout
+from ftf_mj.plant import AgentsPlant
+from ftf_mj.reference import LeaderConfig
 from ftf_mj.sim.scene import parent_spec, point_mass_spec
 
 
@@ -76,7 +78,9 @@ AGENTS = register_domain(Domain(
     name="agents", prefix="agent", joints=("x", "y"), inputs=("fx", "fy"),
     input_labels=("x", "y"), input_unit="N", error_unit="", law="paper-formation",
     native_code=layout.AGENTS, metric_window=5.0, tracking_tol=0.05, joint_observation=False,
-    scene_fields=(), build_spec=build_spec, locate=locate, offsets=offsets,
+    scene_fields=(), config_types=(("plant", AgentsPlant), ("reference", LeaderConfig),
+                                   ("gains", FormationGains), ("initial", AgentsInitial)),
+    build_spec=build_spec, locate=locate, offsets=offsets,
     initial_state=initial_state,
     initial_shift=(("easy", 0.25), ("medium", 0.5), ("hard", 1.0)), shift_initial=shift_initial,
     figure_set="formation", task_plane=(0, 1), task_scale=task_scale, frames=frames, links=None,

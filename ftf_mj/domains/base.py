@@ -46,6 +46,8 @@ class Domain:
     tracking_tol: float  # RMS error below which a run counts as converged
     joint_observation: bool  # whether the output differs from the joints (record q, qdot)
     scene_fields: tuple[str, ...]  # scenario fields compiled into the scene beyond the common
+    config_types: tuple[tuple[str, type], ...]  # (Scenario field, its dataclass) for this team:
+    #                                             plant, reference, gains, initial (config.json)
     # -- scene and initial state
     build_spec: Callable  # (scenario) -> mujoco.MjSpec
     locate: Callable  # (model, n) -> (tip_site (N,), base (N, 3), mocap (K,))

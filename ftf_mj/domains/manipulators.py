@@ -7,11 +7,13 @@ import math
 import mujoco
 import numpy as np
 
-from ftf_mj.config import override
+from ftf_mj.config import ArmsInitial, TaskSpaceGains, override
 from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.dynamics import inverse_kinematics, link_lengths
 from ftf_mj.errors import ConfigError
 from ftf_mj.native import layout
+from ftf_mj.plant import ArmsPlant
+from ftf_mj.reference import CircleConfig
 from ftf_mj.sim.scene import arm_spec, parent_spec
 
 ARM_SPACING = 5.0  # m between the bases along world x
@@ -158,7 +160,10 @@ MANIPULATORS = register_domain(Domain(
     name="manipulators", prefix="arm", joints=("shoulder", "elbow"), inputs=("tau1", "tau2"),
     input_labels=("τ1", "τ2"), input_unit="N m", error_unit=" m", law="paper-taskspace",
     native_code=layout.ARMS, metric_window=10.0, tracking_tol=0.02, joint_observation=True,
-    scene_fields=("arms", "plant.scale", "reference"), build_spec=build_spec, locate=locate,
+    scene_fields=("arms", "plant.scale", "reference"),
+    config_types=(("plant", ArmsPlant), ("reference", CircleConfig), ("gains", TaskSpaceGains),
+                  ("initial", ArmsInitial)),
+    build_spec=build_spec, locate=locate,
     offsets=offsets, initial_state=initial_state,
     initial_shift=(("easy", 0.02), ("medium", 0.05), ("hard", 0.1)), shift_initial=shift_initial,
     figure_set="taskspace", task_plane=(0, 2), task_scale=task_scale, frames=frames,
