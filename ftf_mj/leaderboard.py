@@ -76,10 +76,36 @@ def _builtin() -> None:
     register_policy("paper", PaperPolicy.for_env, env_kwargs=PaperPolicy.env_kwargs,
                     description="Feng & Hu's law running natively inside the physics "
                                 "(model-based reference, continuous time)")
-    register_policy("ppo", ppo_policy,
-                    description="SB3 PPO trained by benchmarks/train_ppo.py (50 000 env steps, "
-                                "seed 0) on the base task of its kind; variants use that "
-                                "model")
+    register_policy("ppo", ppo_policy, description=ppo_description())
+
+
+BASE_TASKS = ("ftf_mj/Formation-v1", "ftf_mj/Manipulators-v1")
+
+
+def ppo_settings(task: str) -> dict:
+    """The settings ``benchmarks/train_ppo.py`` stored next to a task's model ({} if none)."""
+    meta = ppo_model_path(task).with_suffix(".json")
+    return json.loads(meta.read_text()) if meta.exists() else {}
+
+
+def ppo_description() -> str:
+    """What the PPO row is, from the stored training settings."""
+    runs = {t: ppo_settings(t) for t in BASE_TASKS}
+    runs = {t: r for t, r in runs.items() if r}
+    if not runs:
+        return "SB3 PPO trained by benchmarks/train_ppo.py (no model trained yet)"
+    first = next(iter(runs.values()))
+    steps = ", ".join(f"{r['timesteps']:,} env steps on {t.split('/')[-1]} "
+                      f"({r.get('wall_time', 0) / 60:.0f} min)" for t, r in runs.items())
+    if not first.get("per_agent"):
+        return f"SB3 PPO trained by benchmarks/train_ppo.py ({steps}, seed {first['seed']})"
+    return (f"SB3 PPO trained by benchmarks/train_ppo.py: one policy shared by the followers "
+            f"(follower i's row of the flat observation + a one-hot of i -> its 2 inputs), "
+            f"{first['n_envs']} members of the native vector env, {steps}, seed "
+            f"{first['seed']}, one CPU thread; output x {first['action_scale']} of the action "
+            f"bound; trained on the task's reward with a larger tracking scale (shaping: "
+            f"{', '.join(str(r['train_tracking_scale']) for r in runs.values())}) and "
+            f"evaluated on the task's own; variants use their base task's model")
 
 
 def ppo_model_path(task: str) -> Path:
@@ -105,7 +131,7 @@ def ppo_policy(env):
     stats = path.with_suffix(".norm.npz")
     norm = np.load(stats) if stats.exists() else None
     meta = path.with_suffix(".json")
-    settings = json.loads(meta.read_text()) if meta.exists() else {}
+    settings = json.loads(meta.read_text()) if meta.exists() else {}  # the training's
     base = env.unwrapped
     n, f = base.n_agents, base.n_features
     scale = float(settings.get("action_scale", 1.0))
@@ -286,17 +312,61 @@ def markdown(summary: list[dict], seeds: Sequence[int], command: str) -> str:
                      f"{_fmt(row['rms_tracking_error'])} | {_fmt(row['settling_time'])} | "
                      f"{row['success_rate']:.0%} | {row['diverged']}/{row['episodes']} | "
                      f"{_fmt(row['effort'])} | {row['env_steps_per_s'][0]:.0f} |")
+    lines += ppo_verdict(summary)
     lines += ["", "![returns](figures/leaderboard.png)", "",
               "## Reproduce", "",
               "```",
-              "python benchmarks/train_ppo.py        # PPO, 50 000 env steps per base task, "
-              "seed 0 (about 2 min each on 2 CPUs)",
+              "python benchmarks/train_ppo.py        # PPO per base task, fixed budget, seed 0 "
+              "(<= ~10 min each on one core)",
               "python -m ftf_mj.leaderboard          # this page and its figure",
               "python -m ftf_mj.leaderboard --import examples/custom_controller.py   "
               "# with your policy",
               "```", "",
-              "Learning curves of the PPO runs: ![PPO](figures/leaderboard_ppo_curve.png)", ""]
+              "Learning curves of the PPO runs (team episode return under the training "
+              "reward): ![PPO](figures/leaderboard_ppo_curve.png)", "",
+              "## The scenes", "",
+              "A frame of each task's scene (the paper's law, 1 s into the episode; "
+              "`ftf_mj.envs.video.write_frames`) and short videos "
+              "([agents](video_agents.mp4), [manipulators](video_manipulators.mp4)):", "",
+              "![agents](figures/scene_agents.png)", "",
+              "![manipulators](figures/scene_manipulators.png)", ""]
     return "\n".join(lines)
+
+
+def ppo_verdict(summary: list[dict]) -> list[str]:
+    """Lines saying, per task, whether the PPO row beats zero action and PD (mean return)."""
+    by = {(r["task"], r["policy"]): r for r in summary}
+    lines = []
+    for task in dict.fromkeys(r["task"] for r in summary):
+        ppo, zero, pd = by.get((task, "ppo")), by.get((task, "zero")), by.get((task, "pd"))
+        if ppo is None or zero is None or pd is None:
+            continue
+        p, z, d = ppo["return"][0], zero["return"][0], pd["return"][0]
+        lines.append(f"* {task.split('/')[-1]}: PPO {p:.1f} against zero {z:.1f} "
+                     f"({'beats' if p > z else 'does not beat'} it) and PD {d:.1f} "
+                     f"({'beats' if p > d else 'does not beat'} it); "
+                     f"{ppo['diverged']}/{ppo['episodes']} PPO episodes diverged")
+    if lines:
+        lines = ["", "## Does PPO beat zero action and PD? (mean return over the seeds)", "",
+                 *lines]
+    return lines
+
+
+def scene_frames(out_dir: Path, t: float = 1.0) -> list[Path]:
+    """``scene_<domain>.png``: a 1280 x 720 frame of each base task's scene at ``t`` s (the
+    paper's law), via ``ftf_mj.envs.video.write_frames``."""
+    from ftf_mj.domains.agents import AGENTS
+    from ftf_mj.domains.manipulators import MANIPULATORS
+    from ftf_mj.envs.video import write_frames
+
+    out = []
+    for domain in (AGENTS, MANIPULATORS):
+        prefix = out_dir / f"scene_{domain.name}"
+        (path,) = write_frames(domain.name, (t,), prefix=str(prefix))
+        final = out_dir / f"scene_{domain.name}.png"
+        path.replace(final)
+        out.append(final)
+    return out
 
 
 def figure(summary: list[dict], path: Path) -> None:
@@ -346,6 +416,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--import", dest="imports", nargs="*", default=[],
                    help="modules to import first (they register their policies)")
     p.add_argument("--from-json", type=Path, help="re-render the page from saved rows")
+    p.add_argument("--no-frames", action="store_true",
+                   help="do not render the scene frames (docs/figures/scene_*.png)")
     args = p.parse_args(argv)
     import importlib
     import runpy
@@ -366,6 +438,9 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(markdown(summary, args.seeds, command))
     figure(summary, args.figure)
+    if not args.no_frames:
+        for path in scene_frames(args.figure.parent):
+            print(f"wrote {path}")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1, default=str) + "\n")
     print(f"wrote {args.out} and {args.figure}")

@@ -589,6 +589,19 @@ def test_leaderboard_evaluates_and_writes(tmp_path):
     assert (tmp_path / "lb.png").stat().st_size > 0
 
 
+def test_leaderboard_says_whether_ppo_beats_zero_and_pd():
+    from ftf_mj import leaderboard
+
+    def row(policy, ret):
+        return {"task": "ftf_mj/Formation-v1", "policy": policy, "return": (ret, 1.0),
+                "diverged": 0, "episodes": 5}
+
+    text = "\n".join(leaderboard.ppo_verdict([row("zero", -500), row("pd", -300),
+                                                row("ppo", -400)]))
+    assert "PPO -400.0 against zero -500.0 (beats it) and PD -300.0 (does not beat it)" in text
+    assert leaderboard.ppo_verdict([row("zero", -500)]) == []  # no PPO row: nothing claimed
+
+
 def test_example_custom_controller_registers_and_runs():
     sys.path.insert(0, str(ROOT / "examples"))
     try:
