@@ -32,9 +32,10 @@ class MyPolicy:
                                                      "est_err_vx", "est_err_vy")]
         self.scale = base.action_bound if base.normalize_actions else 1.0
         self.k_p, self.k_d = k_p, k_d
-        if base.kind == "manipulators":  # task-space gains, the arms are heavier
+        # the domain says whether the output is an arm's tip (joint features in the row)
+        self.arms = base.domain.joint_observation
+        if self.arms:  # task-space gains, the arms are heavier
             self.k_p, self.k_d = 400.0, 60.0
-        self.kind = base.kind
         self.base = base
 
     def reset(self):
@@ -44,7 +45,7 @@ class MyPolicy:
         rows = np.asarray(obs, dtype=float).reshape(self.n, -1)
         e, de = rows[:, self.cols[:2]], rows[:, self.cols[2:]]
         force = -(self.k_p * e + self.k_d * de)
-        if self.kind == "manipulators":  # map the task-space force through J^T (own joints)
+        if self.arms:  # map the task-space force through J^T (own joints)
             names = self.names
             s = rows[:, [names.index("sin_q1"), names.index("sin_q2")]]
             c = rows[:, [names.index("cos_q1"), names.index("cos_q2")]]
