@@ -229,16 +229,18 @@ class EstimatorGains:
     """Distributed finite-time leader estimator, Eqs. (Estimator)-(filter) / (EEstimator).
 
     ``kappa`` holds kappa_{k i} for k = 1..m (the last one is kappa_{m i} multiplying sig^beta);
-    Example A prints kappa_1 = 15, kappa_2 = 5, kappa_eta = 8, kappa_xi = 6, kappa_rho = 4.
+    Example A prints kappa_1 = 15, kappa_2 = 5, kappa_eta = 8, kappa_xi = 6, kappa_rho = 4;
+    the exponents and Example B's gains are not printed. Every field is required: the values
+    live in the presets (``ftf_mj/scenarios.py``) only.
     """
 
-    kappa: tuple[float, ...] = (15.0, 5.0)
-    kappa_eta: float = 8.0
-    kappa_xi: float = 6.0
-    kappa_rho: float = 4.0
-    alpha: float = 0.7
-    beta: float = 0.7
-    gamma: float = 0.7
+    kappa: tuple[float, ...]  # kappa_{1..m}
+    kappa_eta: float
+    kappa_xi: float
+    kappa_rho: float
+    alpha: float  # in (0.5, 1); not given by the paper (the presets choose)
+    beta: float
+    gamma: float
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kappa", tuple(float(k) for k in self.kappa))
@@ -269,21 +271,22 @@ class FormationGains:
 
 @dataclass(frozen=True)
 class TaskSpaceGains:
-    """Task-space controller, Eqs. (CController)-(KDAdaptiveLaw). The paper gives none."""
+    """Task-space controller, Eqs. (CController)-(KDAdaptiveLaw). The paper gives none, so
+    every gain is required (the presets in ``ftf_mj/scenarios.py`` choose them); kappa(0) is
+    ``ArmsInitial.kappa``."""
 
-    alpha_x: float = 2.0  # > 3/4 (Theorem 4)
-    alpha_r: float = 1.0
-    k_s: float = 20.0  # K_s = k_s * I, > 1 (Theorem 4)
-    gamma_theta: float = 1.0  # Gamma_theta = gamma_theta * I
-    lambda_a: float = 1.0  # Lambda = lambda_a * I
-    gamma_eps: float = 1.0
-    k_kappa: float = 1.0
-    delta0: float = 0.05
-    delta_decay: float = 0.1
+    alpha_x: float  # > 3/4 (Theorem 4)
+    alpha_r: float
+    k_s: float  # K_s = k_s * I, > 1 (Theorem 4)
+    gamma_theta: float  # Gamma_theta = gamma_theta * I
+    lambda_a: float  # Lambda = lambda_a * I
+    gamma_eps: float
+    k_kappa: float
+    delta0: float
+    delta_decay: float
+    singular_tol: float  # |det J_hat| below this stops the run (pseudo-inverse guard)
     nussbaum: str = "paper"
     nussbaum_scale: float = 1.0
-    kappa0: float = 0.0
-    singular_tol: float = 1e-3  # |det J_hat| below this stops the run (pseudo-inverse guard)
 
     def __post_init__(self) -> None:
         _positive(self, "alpha_x", "alpha_r", "k_s", "gamma_theta", "lambda_a", "gamma_eps",

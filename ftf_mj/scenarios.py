@@ -144,7 +144,7 @@ def manipulators() -> Scenario:
         gains=TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0,
                              lambda_a=10.0, gamma_eps=1.0, k_kappa=2.0, delta0=0.05,
                              delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
-                             kappa0=0.0),
+                             singular_tol=1e-3),
         # theta_hat(0) = 0.8 theta, a_hat(0) = 0.9 a: a wrong but scaled prior. The harder prior
         # of the tuning targets (theta_hat(0) = 0, a_hat_factors = (1.15, 0.88, 0.9, 1.12)) is
         # one override away and documented in docs/scenarios.md; the preset keeps this one

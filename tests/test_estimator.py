@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from ftf_mj.config import EstimatorGains, GraphConfig
+from ftf_mj.config import GraphConfig
 from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator, sgn, sig
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
+from ftf_mj.scenarios import AGENTS_ESTIMATOR  # the old defaults: kappa (15, 5), 8, 6, 4; 0.7
 
 GRAPH = build_graph(GraphConfig(), 6, seed=0)
 DT = 1e-3
@@ -48,7 +51,7 @@ def leader_b(dt, duration):
     return np.stack([position, velocity], axis=1)
 
 
-def estimate_errors(leader, dt, gains=EstimatorGains()):
+def estimate_errors(leader, dt, gains=AGENTS_ESTIMATOR):
     """Max over followers/components of |xhat_{i,k} - x_{0,k}|, per step: (steps + 1, m)."""
     estimator = LeaderEstimator(GRAPH, gains, order=2, dim=2)
     state = estimator.initial_state()
@@ -89,7 +92,7 @@ def leader_rows(rng, batch=(), order=2, dim=2):
 
 def test_locality_non_neighbours_do_not_matter():
     rng = np.random.default_rng(1)
-    estimator = LeaderEstimator(GRAPH, EstimatorGains(), order=2, dim=2)
+    estimator = LeaderEstimator(GRAPH, AGENTS_ESTIMATOR, order=2, dim=2)
     state, leader = random_state(rng), leader_rows(rng)
     base = estimator.derivative(state, leader)
     n = GRAPH.n_followers
@@ -108,7 +111,7 @@ def test_locality_non_neighbours_do_not_matter():
 
 def test_locality_unpinned_leader_rows_are_ignored():
     rng = np.random.default_rng(2)
-    estimator = LeaderEstimator(GRAPH, EstimatorGains(), order=2, dim=2)
+    estimator = LeaderEstimator(GRAPH, AGENTS_ESTIMATOR, order=2, dim=2)
     state, leader = random_state(rng), leader_rows(rng)
     base = estimator.derivative(state, leader)
     garbage = leader.copy()
@@ -127,7 +130,7 @@ def test_locality_unpinned_leader_rows_are_ignored():
 @pytest.mark.parametrize("order, dim", [(2, 2), (3, 1)])
 def test_batch_axes_match_separate_calls_exactly(order, dim):
     rng = np.random.default_rng(3)
-    gains = EstimatorGains(kappa=(15.0, 5.0, 3.0)[:order])
+    gains = dataclasses.replace(AGENTS_ESTIMATOR, kappa=(15.0, 5.0, 3.0)[:order])
     estimator = LeaderEstimator(GRAPH, gains, order=order, dim=dim)
     state = random_state(rng, (4, 3), order, dim)
     leader = leader_rows(rng, (4, 3), order, dim)
@@ -141,7 +144,7 @@ def test_batch_axes_match_separate_calls_exactly(order, dim):
 def test_equations_by_hand_for_one_agent():
     # follower 2 hears follower 1 only: check (E0), (Ea), (Eb), (Fa), (Fb) entry by entry
     rng = np.random.default_rng(4)
-    g = EstimatorGains(alpha=0.6, beta=0.8, gamma=0.7)
+    g = dataclasses.replace(AGENTS_ESTIMATOR, alpha=0.6, beta=0.8, gamma=0.7)
     estimator = LeaderEstimator(GRAPH, g, order=2, dim=2)
     s, leader = random_state(rng), leader_rows(rng)
     d = estimator.derivative(s, leader)
@@ -164,7 +167,7 @@ def test_equations_by_hand_for_one_agent():
 
 
 def test_initial_state():
-    estimator = LeaderEstimator(GRAPH, EstimatorGains(), order=2, dim=2)
+    estimator = LeaderEstimator(GRAPH, AGENTS_ESTIMATOR, order=2, dim=2)
     s = estimator.initial_state()
     assert s["xhat"].shape == (6, 2, 2) and all(s[k].shape == (6, 2) for k in ("eta", "xi",
                                                                                "rho"))
@@ -185,11 +188,11 @@ def test_sig_and_sgn():
 
 def test_bad_configuration():
     with pytest.raises(ConfigError, match="order"):
-        LeaderEstimator(GRAPH, EstimatorGains(kappa=(1.0,)), order=1, dim=2)
+        LeaderEstimator(GRAPH, dataclasses.replace(AGENTS_ESTIMATOR, kappa=(1.0,)), order=1, dim=2)
     with pytest.raises(ConfigError, match="kappa has 2 entries"):
-        LeaderEstimator(GRAPH, EstimatorGains(), order=3, dim=2)
+        LeaderEstimator(GRAPH, AGENTS_ESTIMATOR, order=3, dim=2)
     with pytest.raises(ConfigError, match="xhat0"):
-        LeaderEstimator(GRAPH, EstimatorGains(), order=2, dim=2).initial_state(np.ones(3))
+        LeaderEstimator(GRAPH, AGENTS_ESTIMATOR, order=2, dim=2).initial_state(np.ones(3))
 
 
 def test_a_stack_of_graphs_is_each_graph():
@@ -204,12 +207,12 @@ def test_a_stack_of_graphs_is_each_graph():
         pinning = np.stack([g.pinning for g in graphs])
 
     rng = np.random.default_rng(6)
-    stacked = LeaderEstimator(Stack(), EstimatorGains(), order=2, dim=2)
+    stacked = LeaderEstimator(Stack(), AGENTS_ESTIMATOR, order=2, dim=2)
     state = random_state(rng, (3,))
     leader = rng.normal(size=(3, 6, 2, 2))
     batched = stacked.derivative(state, leader)
     for b, graph in enumerate(graphs):
-        single = LeaderEstimator(graph, EstimatorGains(), order=2, dim=2).derivative(
+        single = LeaderEstimator(graph, AGENTS_ESTIMATOR, order=2, dim=2).derivative(
             {k: v[b] for k, v in state.items()}, leader[b])
         for key in STATE_KEYS:
             np.testing.assert_array_equal(batched[key][b], single[key], err_msg=key)

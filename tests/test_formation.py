@@ -7,13 +7,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftf_mj.config import EstimatorGains, FormationGains, GraphConfig
+from ftf_mj.config import FormationGains, GraphConfig
 from ftf_mj.controllers.base import Observation
 from ftf_mj.controllers.estimator import STATE_KEYS
 from ftf_mj.controllers.formation import FormationController
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import build_graph
 from ftf_mj.plant import regressor_agents
+from ftf_mj.scenarios import AGENTS_ESTIMATOR  # the old defaults: kappa (15, 5), 8, 6, 4; 0.7
 
 GRAPH = build_graph(GraphConfig(), 6, seed=0)
 INDEX = np.arange(1, 7)
@@ -83,7 +84,7 @@ def observe(t, pos, vel, x0):
 def simulate(p, faulty, duration, gains=GAINS, dt=DT):
     """Batch of B closed loops (B = len(p)); explicit Euler as the loop does. Returns history."""
     batch = len(p)
-    ctrl = FormationController(GRAPH, EstimatorGains(), gains, OFFSETS, regressor_agents)
+    ctrl = FormationController(GRAPH, AGENTS_ESTIMATOR, gains, OFFSETS, regressor_agents)
     pos = np.broadcast_to(POSITIONS0, (batch, 6, 2)).copy()
     vel = np.zeros((batch, 6, 2))
     x0 = np.broadcast_to(np.array([[0.0, -2.0], [1.0, 0.0]]), (batch, 2, 2)).copy()
@@ -120,7 +121,7 @@ def test_converges_with_faults_and_unknown_signs():
 
 
 def test_outputs_finite_and_shapes():
-    ctrl = FormationController(GRAPH, EstimatorGains(), GAINS, OFFSETS, regressor_agents,
+    ctrl = FormationController(GRAPH, AGENTS_ESTIMATOR, GAINS, OFFSETS, regressor_agents,
                                kappa0=0.1, theta_hat0=np.ones((6, 2)))
     rng = np.random.default_rng(0)
     pos, vel = rng.normal(size=(6, 2)), rng.normal(size=(6, 2))
@@ -151,9 +152,9 @@ def random_inputs(rng, batch=()):
 
 def test_feedforward_subtracts_local_reference_acceleration():
     obs, state = random_inputs(np.random.default_rng(5))
-    plain = FormationController(GRAPH, EstimatorGains(), dataclasses.replace(
+    plain = FormationController(GRAPH, AGENTS_ESTIMATOR, dataclasses.replace(
         GAINS, feedforward=False), OFFSETS, regressor_agents)
-    ff = FormationController(GRAPH, EstimatorGains(), GAINS, OFFSETS, regressor_agents)
+    ff = FormationController(GRAPH, AGENTS_ESTIMATOR, GAINS, OFFSETS, regressor_agents)
     _, dstate, s_plain = plain(obs, state)
     _, _, s_ff = ff(obs, state)
     np.testing.assert_allclose(s_ff["u_bar"], s_plain["u_bar"] - dstate["xhat"][:, 1])
@@ -163,7 +164,7 @@ def test_locality():
     # agent i's input and state derivative ignore followers it does not hear and leader rows
     # of unpinned followers, exactly; an in-neighbour does change them.
     rng = np.random.default_rng(1)
-    ctrl = FormationController(GRAPH, EstimatorGains(), GAINS, OFFSETS, regressor_agents)
+    ctrl = FormationController(GRAPH, AGENTS_ESTIMATOR, GAINS, OFFSETS, regressor_agents)
     obs, state = random_inputs(rng)
     u, dstate, _ = ctrl(obs, state)
     for j in range(6):
@@ -188,7 +189,7 @@ def test_locality():
 
 def test_batch_axes_match_separate_calls_exactly():
     rng = np.random.default_rng(2)
-    ctrl = FormationController(GRAPH, EstimatorGains(), GAINS, OFFSETS, regressor_agents)
+    ctrl = FormationController(GRAPH, AGENTS_ESTIMATOR, GAINS, OFFSETS, regressor_agents)
     obs, state = random_inputs(rng, (3,))
     u, dstate, signals = ctrl(obs, state)
     for b in range(3):
@@ -204,7 +205,7 @@ def test_batch_axes_match_separate_calls_exactly():
 
 
 def test_nussbaum_overflow_raises_divergence_with_time():
-    ctrl = FormationController(GRAPH, EstimatorGains(), GAINS, OFFSETS, regressor_agents)
+    ctrl = FormationController(GRAPH, AGENTS_ESTIMATOR, GAINS, OFFSETS, regressor_agents)
     obs, state = random_inputs(np.random.default_rng(3))
     state["kappa"][4] = 30.0
     with pytest.raises(Divergence) as info:

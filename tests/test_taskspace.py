@@ -16,17 +16,19 @@ import numpy as np
 import pytest
 
 from ftf_mj import dynamics as dyn
-from ftf_mj.config import EstimatorGains, TaskSpaceGains
+from ftf_mj.config import TaskSpaceGains
 from ftf_mj.controllers import taskspace
 from ftf_mj.controllers.base import Observation
 from ftf_mj.controllers.taskspace import TaskSpaceController, check_gains
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
+from ftf_mj.scenarios import AGENTS_ESTIMATOR  # the old defaults: kappa (15, 5), 8, 6, 4; 0.7
 
 EDGES = [(0, 1), (1, 2), (2, 3), (1, 4), (4, 5), (5, 6)]  # the default graph, 6 arms
 GAINS = TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=5.0, lambda_a=1.0,
                        gamma_eps=1.0, k_kappa=1.0, delta0=0.05, delta_decay=0.1,
-                       nussbaum="kappa2_cos", nussbaum_scale=1.0, kappa0=2.0)
+                       nussbaum="kappa2_cos", nussbaum_scale=1.0, singular_tol=1e-3)
+KAPPA0 = 2.0
 V = np.array([1.0, 1.0])
 
 
@@ -38,7 +40,8 @@ def _arms(n):
 def _controller(n=6, gains=GAINS, **kw):
     graph = CommGraph.from_edges(EDGES[:n], n) if n < 6 else CommGraph.from_edges(EDGES, 6)
     theta, lengths = _arms(n)
-    return TaskSpaceController(graph, EstimatorGains(), gains, theta_hat0=0.8 * theta,
+    kw.setdefault("kappa0", KAPPA0)
+    return TaskSpaceController(graph, AGENTS_ESTIMATOR, gains, theta_hat0=0.8 * theta,
                                a_hat0=0.9 * dyn.kinematic_params(lengths, V), **kw)
 
 
@@ -125,7 +128,7 @@ def test_initial_state_starts_estimate_at_own_tip(rng):
     st = ctrl.initial_state(obs)
     np.testing.assert_array_equal(st["xhat"][:, 0], obs.position)
     np.testing.assert_array_equal(st["xhat"][:, 1], obs.velocity)
-    assert st["kappa"].shape == (6,) and np.all(st["kappa"] == GAINS.kappa0)
+    assert st["kappa"].shape == (6,) and np.all(st["kappa"] == KAPPA0)
     assert st["theta_hat"].shape == (6, 5) and st["a_hat"].shape == (6, 4)
     for k in ("int_sx", "eps_hat", "eta", "xi", "rho"):
         assert not st[k].any()
@@ -232,7 +235,7 @@ def test_check_gains_conditions():
 
 def test_bad_initial_estimate_shape():
     with pytest.raises(ConfigError, match="theta_hat0"):
-        TaskSpaceController(CommGraph.from_edges(EDGES, 6), EstimatorGains(), GAINS,
+        TaskSpaceController(CommGraph.from_edges(EDGES, 6), AGENTS_ESTIMATOR, GAINS,
                             theta_hat0=np.ones((6, 4)), a_hat0=np.ones(4))
 
 
@@ -260,8 +263,8 @@ def _rollout(faults: np.ndarray, duration=2.0, dt=2e-4):
     gains = TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=100.0,
                            lambda_a=1.0, gamma_eps=1.0, k_kappa=1.0, delta0=0.05,
                            delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
-                           kappa0=0.0)
-    ctrl = TaskSpaceController(CommGraph.from_edges(EDGES[:1] + [(1, 2)], n), EstimatorGains(),
+                           singular_tol=1e-3)
+    ctrl = TaskSpaceController(CommGraph.from_edges(EDGES[:1] + [(1, 2)], n), AGENTS_ESTIMATOR,
                                gains, theta_hat0=0.8 * theta, a_hat0=0.9 * a_true)
     p = np.array([-0.1, 0.2])
     pin = np.array([1.0, 0.0])

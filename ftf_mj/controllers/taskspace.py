@@ -138,7 +138,8 @@ class TaskSpaceController:
         gains: controller gains (``TaskSpaceGains``).
         theta_hat0: (N, 5) or (5,) initial dynamic parameter estimate θ̂(0).
         a_hat0: (N, 4) or (4,) initial kinematic estimate â(0), order (l1 v1, l2 v1, l1 v2, l2 v2).
-        kappa0: initial Nussbaum argument kappa(0), scalar or (N,); default ``gains.kappa0``.
+        kappa0: initial Nussbaum argument kappa(0), scalar or (N,) (the scenario's
+            ``initial.kappa``); default 0.
         g: gravity used in the regressor Y (m/s^2).
         eps_hat0: initial ε̂(0), scalar or (N, 2); default 0.
         estimate_from_tip: start chi_i(0) at the arm's measured task position x_i(0) and
@@ -171,7 +172,7 @@ class TaskSpaceController:
         self.n = n
         self.theta_hat0 = _as_rows(theta_hat0, n, N_THETA, "theta_hat0")
         self.a_hat0 = _as_rows(a_hat0, n, N_A, "a_hat0")
-        self.kappa0 = _as_rows(gains.kappa0 if kappa0 is None else kappa0, n, None, "kappa0")
+        self.kappa0 = _as_rows(0.0 if kappa0 is None else kappa0, n, None, "kappa0")
         self.eps_hat0 = _as_rows(eps_hat0, n, 2, "eps_hat0")
         self.estimate_from_tip = bool(estimate_from_tip)
         self.nussbaum = (get_nussbaum(gains.nussbaum, gains.nussbaum_scale) if nussbaum is None
