@@ -223,3 +223,13 @@ def test_imports_are_at_the_top():
                     if mod.split(".")[0] not in HEAVY and (rel, mod) not in LAZY:
                         found.append(f"{rel}:{node.lineno}: {mod}")
     assert not found, "move these imports to the top of the module:\n" + "\n".join(found)
+
+
+def test_the_registry_docstring_lists_every_controller():
+    """``ftf_mj.controllers``'s table restates the registered names: it must list them all."""
+    import re
+
+    import ftf_mj.controllers
+
+    listed = re.findall(r"^``([\w-]+)``\s{2,}", ftf_mj.controllers.__doc__, flags=re.MULTILINE)
+    assert listed == controller_names()

@@ -4,13 +4,13 @@
 ``name`` (default: ``scenario.controller``) for the scenario's domain
 (``ftf_mj.controllers.registry``). The registered names:
 
-=================  ============================================================================
-``paper``          alias: the law the scenario's domain declares (``Domain.law``)
+===================  ==========================================================================
+``paper``            alias: the law the scenario's domain declares (``Domain.law``)
 ``paper-formation``  Example A's finite-time estimator + Nussbaum formation law (agents)
 ``paper-taskspace``  Example B's task-space estimator + adaptive Nussbaum law (manipulators)
-``pd``             PD + the leader estimator, nominal control direction (every domain)
-``consensus``      leader-following PD consensus, no estimator (every domain)
-=================  ============================================================================
+``pd``               PD + the leader estimator, nominal control direction (every domain)
+``consensus``        leader-following PD consensus, no estimator (every domain)
+===================  ==========================================================================
 
 This module is where every built-in controller is registered; a new one is one decorated
 builder (here, or in the user's own module)::
