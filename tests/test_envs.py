@@ -124,6 +124,18 @@ def test_render_rgb_array_headless_720p(scenario):
     assert frame.std() > 10  # not a blank picture
 
 
+def test_importing_the_envs_leaves_mujoco_gl_alone():
+    # MUJOCO_GL is chosen at the first renderer (render.headless_gl), never at import
+    import os
+    import subprocess
+
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    code = "import os, ftf_mj.envs, ftf_mj.envs.video; print(os.environ.get('MUJOCO_GL'))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.strip() == "None"
+
+
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_make_vec(mode):
     envs = gym.make_vec("ftf_mj/Formation-v1", num_envs=2, vectorization_mode=mode,
