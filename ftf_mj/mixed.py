@@ -79,8 +79,8 @@ class MixedPlant:
 class MixedGains:
     """Each kind's own law: Example B's task-space gains, Example A's formation gains."""
 
-    taskspace: TaskSpaceGains = field(default_factory=TaskSpaceGains)
-    formation: FormationGains = field(default_factory=FormationGains)
+    taskspace: TaskSpaceGains
+    formation: FormationGains
 
     def __post_init__(self) -> None:
         if not isinstance(self.taskspace, TaskSpaceGains) or not isinstance(

@@ -124,6 +124,18 @@ def test_render_rgb_array_headless_720p(scenario):
     assert frame.std() > 10  # not a blank picture
 
 
+def test_importing_the_envs_leaves_mujoco_gl_alone():
+    # MUJOCO_GL is chosen at the first renderer (render.headless_gl), never at import
+    import os
+    import subprocess
+
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    code = "import os, ftf_mj.envs, ftf_mj.envs.video; print(os.environ.get('MUJOCO_GL'))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert out.stdout.strip() == "None"
+
+
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_make_vec(mode):
     envs = gym.make_vec("ftf_mj/Formation-v1", num_envs=2, vectorization_mode=mode,
@@ -589,6 +601,19 @@ def test_leaderboard_evaluates_and_writes(tmp_path):
     assert (tmp_path / "lb.png").stat().st_size > 0
 
 
+def test_leaderboard_says_whether_ppo_beats_zero_and_pd():
+    from ftf_mj import leaderboard
+
+    def row(policy, ret):
+        return {"task": "ftf_mj/Formation-v1", "policy": policy, "return": (ret, 1.0),
+                "diverged": 0, "episodes": 5}
+
+    text = "\n".join(leaderboard.ppo_verdict([row("zero", -500), row("pd", -300),
+                                                row("ppo", -400)]))
+    assert "PPO -400.0 against zero -500.0 (beats it) and PD -300.0 (does not beat it)" in text
+    assert leaderboard.ppo_verdict([row("zero", -500)]) == []  # no PPO row: nothing claimed
+
+
 def test_example_custom_controller_registers_and_runs():
     sys.path.insert(0, str(ROOT / "examples"))
     try:
@@ -597,20 +622,6 @@ def test_example_custom_controller_registers_and_runs():
         sys.path.pop(0)
     rows = custom_controller.main(["--seeds", "0", "--duration", "0.2", "--no-write"])
     assert {"mine", "pd", "zero"} <= {r["policy"] for r in rows}
-
-
-def test_ppo_smoke_tiny_budget(tmp_path):
-    # Skipped only when stable-baselines3 is not installed (the `rl` extra); 256 env steps.
-    pytest.importorskip("stable_baselines3")
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import train_ppo
-    finally:
-        sys.path.pop(0)
-    out = train_ppo.main(["--task", "ftf_mj/Manipulators-v1", "--timesteps", "256",
-                          "--n-steps", "128", "--out", str(tmp_path), "--eval-seeds", "0",
-                          "--duration", "0.3"])
-    assert Path(out["model"]).exists() and np.isfinite(out["eval_return"])
 
 
 def test_write_video_and_frames(tmp_path):

@@ -131,7 +131,7 @@ class FormationController:
         return state
 
     def __call__(self, obs: Observation, state: State) -> tuple[np.ndarray, State, State]:
-        return self.control(obs, state, self.estimator.derivative(state, obs.leader))
+        return self.control(obs, state, self.estimator.derivative(state, obs.leader, obs.t))
 
     def control(self, obs: Observation, state: State, dstate: State
                 ) -> tuple[np.ndarray, State, State]:

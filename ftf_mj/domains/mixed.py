@@ -17,12 +17,20 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ftf_mj.config import override
+from ftf_mj.config import CircleConfig, override
 from ftf_mj.domains import agents as agents_domain
 from ftf_mj.domains import manipulators as arms_domain
 from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.dynamics import link_lengths
-from ftf_mj.mixed import N_ARMS, check_team, team_rows, team_scenarios
+from ftf_mj.mixed import (
+    N_ARMS,
+    MixedGains,
+    MixedInitial,
+    MixedPlant,
+    check_team,
+    team_rows,
+    team_scenarios,
+)
 from ftf_mj.native import layout
 from ftf_mj.sim.scene import arm_spec, parent_spec, point_mass_spec
 
@@ -194,7 +202,10 @@ MIXED = register_domain(MixedDomain(
     name="mixed", prefix="", joints=("q1", "q2"), inputs=("u1", "u2"),
     input_labels=("u1", "u2"), input_unit="N m | N", error_unit=" m", law="paper-mixed",
     native_code=layout.MIXED, metric_window=10.0, tracking_tol=0.02, joint_observation=True,
-    scene_fields=("arms", "plant", "reference"), build_spec=build_spec, locate=locate,
+    scene_fields=("arms", "plant", "reference"),
+    config_types=(("plant", MixedPlant), ("reference", CircleConfig), ("gains", MixedGains),
+                  ("initial", MixedInitial)),
+    build_spec=build_spec, locate=locate,
     offsets=offsets, initial_state=initial_state,
     initial_shift=(("easy", 0.02), ("medium", 0.05), ("hard", 0.1)), shift_initial=shift_initial,
     figure_set="mixed", task_plane=(0, 2), task_scale=task_scale, frames=frames,

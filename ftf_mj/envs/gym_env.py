@@ -283,15 +283,16 @@ class FtfEnvBase(gym.Env):
     -(1 + effort_weight) for itself and every remaining step of the episode, so diverging never
     pays better than tracking badly. ``reward="cost"`` is the v0 reward (see Version History).
     ``info`` holds ``reward_tracking``, ``reward_effort``, ``tracking_error`` and
-    ``velocity_error`` (N,), ``u`` (N, 2), the true fault state per actuator ``fault_gain`` =
-    g phi, ``fault_bias`` = g psi, ``fault_sign`` (each (N, 2)), the true ``leader`` (2, 2)
-    and ``time``. At the episode's end ``info["metrics"]`` holds ``return``, ``steps``,
-    ``diverged``, ``rms_tracking_error`` (max over followers of the RMS error over the final
-    window, the last min(5 s | 10 s, T/2) as ``ftf_mj.sim.metrics``), ``mean_rms_tracking_error``,
-    ``settling_time`` (first time after which every error stays below the success tolerance,
-    ``ftf_mj.sim.metrics.settling_time``; None if never), ``effort`` (mean ||u_i / b||^2),
-    ``max_abs_input`` and ``success`` (no divergence and rms_tracking_error <
-    ``success_tolerance``).
+    ``velocity_error`` (N,), ``u`` (N, 2), the true fault state per actuator ``fault_gain`` = g
+    phi, ``fault_bias`` = g psi, ``fault_sign`` (each (N, 2)), the true ``leader`` (2, 2) and
+    ``time``; the reset's ``info`` also the episode's graph, ``graph_adjacency`` (N, N) a_ij and
+    ``graph_pinning`` (N,) a_i0. At the episode's end ``info["metrics"]`` holds ``return``,
+    ``steps``, ``diverged``, ``rms_tracking_error`` (max over followers of the RMS error over
+    the final window, the last min(5 s | 10 s, T/2) as ``ftf_mj.sim.metrics``),
+    ``mean_rms_tracking_error``, ``settling_time`` (first time after which every error stays
+    below the success tolerance, ``ftf_mj.sim.metrics.settling_time``; None if never),
+    ``effort`` (mean ||u_i / b||^2), ``max_abs_input`` and ``success`` (no divergence and
+    rms_tracking_error < ``success_tolerance``).
 
     ## Starting State
 
@@ -679,7 +680,9 @@ class FtfEnvBase(gym.Env):
                      "leader": [sim.leader_state()[0]]}
         info = {"time": sim.t, "tracking_error": e, "velocity_error": ev,
                 "leader": sim.leader_state().copy(),
-                "graph_edges": np.array(self.graph.edges, dtype=float)}
+                # the episode's graph in fixed shapes (a random graph's edge count varies, and
+                # Gymnasium's vector envs batch infos by shape)
+                "graph_adjacency": self._adjacency.copy(), "graph_pinning": self._pinning.copy()}
         return obs, info
 
     def _reset_law_state(self) -> None:
@@ -786,7 +789,8 @@ class FtfEnvBase(gym.Env):
     # ``begin_step`` (the input, checked, and the frame at the step's start), the physics
     # (``mj_step(nstep=frame_skip)``), ``end_physics`` (the checks and ``mj_forward``), the
     # estimator over the period, ``finish_step`` (observation, reward, info). ``step`` is
-    # ``Simulation.step`` / ``Simulation.advance`` taken apart, operation for operation.
+    # ``Simulation.step`` / ``Simulation.advance`` taken apart (less one redundant mj_forward,
+    # see ``begin_step``): the same trajectory bit for bit (tests/test_envs.py).
     def begin_step(self, action) -> PendingStep:
         """Phase 1 of ``step``: the designed input u (or the native law's ctrl) and the frame
         applied at the step's start; a Divergence of the input is recorded, not raised."""
@@ -794,14 +798,20 @@ class FtfEnvBase(gym.Env):
         sim = self.simulation
         native = sim.law is not None
         u = None if native else self.input_from_action(action)
-        step = PendingStep(u=u, frame=None, leader=np.asarray(sim.observe().leader))
+        # the broadcasts at the step's start: the last observation's (the same data, read at
+        # the end of the previous step or at the reset), else measured now
+        o = self._last_o if self._last_o is not None else sim.observe()
+        step = PendingStep(u=u, frame=None, leader=np.asarray(o.leader))
         try:
             if native:
                 step.frame = sim.frame()  # the law's ctrl at the step's start (after mj_forward)
                 step.u = np.asarray(step.frame.ctrl)[self._act_ids]
             else:
                 sim.set_input(u)
-                mujoco.mj_forward(sim.model, sim.data)
+                # the frame of the step's start: the callbacks' gain, bias and plant force of
+                # the last mj_forward (the end of the previous step, or the reset), at this
+                # very state and time; none of them reads ctrl, so no mj_forward is needed
+                # (``Simulation.step`` runs one; it changes no value)
                 step.frame = sim.frame()
         except Divergence as exc:
             step.divergence = self._divergence_info(exc)
