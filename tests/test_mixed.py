@@ -13,9 +13,10 @@ from conftest import short
 
 from ftf_mj.config import override, to_dict
 from ftf_mj.controllers import make_controller
+from ftf_mj.domains.mixed import team_scenarios
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector
-from ftf_mj.mixed import team_rows, team_scenarios
+from ftf_mj.mixed import team_rows
 from ftf_mj.native import layout as L
 from ftf_mj.scenarios import get_scenario, scenario_from_dict
 from ftf_mj.sim.loop import Simulation, build_model, rollout

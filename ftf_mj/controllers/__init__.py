@@ -46,9 +46,9 @@ from ftf_mj.controllers.registry import (
 from ftf_mj.controllers.taskspace import TaskSpaceController
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
-from ftf_mj.domains.mixed import MIXED
+from ftf_mj.domains.mixed import MIXED, team_scenarios
 from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
-from ftf_mj.mixed import team_rows, team_scenarios
+from ftf_mj.mixed import team_rows
 from ftf_mj.plant import regressor_agents
 
 # -- the paper's laws ----------------------------------------------------------------------------

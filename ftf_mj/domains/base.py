@@ -69,10 +69,6 @@ class Domain:
     viewpoint: Callable  # (n) -> (eye position, look target, follow the leader?) of the 3D view
     error_labels: tuple[str, str, str, str]  # ||e_1||, ||e_2||, ||x_hat_1 - x_0,1||, ... order 2
     adaptive_labels: tuple[tuple[str, str], ...]  # (state key, label) of the adaptive plots
-    # -- the output of a team whose followers differ (None: each follower's "tip_pos" /
-    #    "tip_vel" x, z sensors, base (x, z), plant.scale; used when joint_observation)
-    task_sensors: Callable | None = None  # (model, scenario) -> (N, 2) position and (N, 2)
-    #                   velocity sensordata addresses, (N, 2) frame origins, (N, 2) scales
 
     def element(self, i: int, name: str) -> str:
         """Name of element ``name`` of follower i (0-based), e.g. "arm3/tau1"."""

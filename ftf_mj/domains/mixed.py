@@ -11,26 +11,21 @@ whole graph (``ftf_mj.controllers.mixed``), each follower its own kind's law.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from ftf_mj.config import CircleConfig, override
+from ftf_mj.config import CircleConfig, FaultConfig, Scenario, override
 from ftf_mj.domains import agents as agents_domain
 from ftf_mj.domains import manipulators as arms_domain
 from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.dynamics import link_lengths
-from ftf_mj.mixed import (
-    N_ARMS,
-    MixedGains,
-    MixedInitial,
-    MixedPlant,
-    check_team,
-    team_rows,
-    team_scenarios,
-)
+from ftf_mj.errors import ConfigError
+from ftf_mj.faults import paper_p
+from ftf_mj.mixed import N_ARMS, MixedGains, MixedInitial, MixedPlant, team_rows
 from ftf_mj.native import layout
 from ftf_mj.sim.scene import arm_spec, parent_spec, point_mass_spec
 
@@ -54,6 +49,96 @@ class MixedDomain(Domain):
 
     def follower(self, i: int) -> str:
         return f"arm{i + 1}" if i < N_ARMS else f"agent{i - N_ARMS + 1}"
+
+    def task_sensors(self, model: mujoco.MjModel, scenario):
+        """Sensor addresses of every follower's output: (N, 2) position and velocity components
+        (an arm's tip x, z; a point mass's x, y), (N, 2) frame origins and (N, 2) scales."""
+        n = scenario.n_followers
+        pos, vel, base, scale = [], [], [], []
+        for i in range(n):
+            arm = i < N_ARMS
+            comps = np.array([0, 2]) if arm else np.array([0, 1])
+            name = f"arm{i + 1}" if arm else f"agent{i - N_ARMS + 1}"
+            pos.append(model.sensor(f"{name}/tip_pos").adr[0] + comps)
+            vel.append(model.sensor(f"{name}/tip_vel").adr[0] + comps)
+            base.append(arm_base(i)[[0, 2]] if arm else np.zeros(2))
+            scale.append(np.asarray(scenario.plant.arms.scale, float) if arm else np.ones(2))
+        return np.array(pos), np.array(vel), np.array(base), np.array(scale)
+
+
+def check_team(scenario) -> None:
+    """ConfigError unless ``scenario`` is a mixed team this domain can build."""
+    for name, cls in (("plant", MixedPlant), ("gains", MixedGains), ("initial", MixedInitial),
+                      ("reference", CircleConfig)):
+        if not isinstance(getattr(scenario, name), cls):
+            raise ConfigError(f"a mixed scenario needs {name} = {cls.__name__}, got "
+                              f"{type(getattr(scenario, name)).__name__}")
+    if len(scenario.arms) != N_ARMS:
+        raise ConfigError(f"a mixed team has {N_ARMS} arms (Scenario.arms), got "
+                          f"{len(scenario.arms)}")
+    if scenario.plant.agents.n < 1:
+        raise ConfigError("a mixed team needs at least one point mass (plant.agents.theta)")
+
+
+def _split_specs(specs, prefix: str, other: str) -> tuple:
+    """The fault specs restricted to the followers named ``prefix``k (``all`` stays)."""
+    out = []
+    for spec in specs:
+        chosen = []
+        for sel in spec.actuators:
+            head = sel.split("/")[0]
+            if sel == "all" or (head.startswith(prefix) and head[len(prefix):].isdigit()):
+                chosen.append(sel)
+            elif not (head.startswith(other) and head[len(other):].isdigit()):
+                raise ConfigError(f"fault on actuator {sel!r}: a mixed team's followers are "
+                                  f"{prefix}1.. and {other}1.. (or all)")
+        if chosen:
+            out.append(dataclasses.replace(spec, actuators=tuple(chosen)))
+    return tuple(out)
+
+
+def team_scenarios(scenario):
+    """The two homogeneous scenarios of the team's kinds: (arms, point masses).
+
+    Each carries its kind's plant, gains, initial conditions, coefficient g_i (with its
+    slice of p_i) and the fault specs that select its followers; the shared leader, estimator
+    gains and time stepping are the team's. They build each kind's law and compiled
+    parameter section (``ftf_mj.native.mixed_scene``); the team's graph is not theirs.
+    """
+    check_team(scenario)
+    arm_rows, agent_rows = team_rows(scenario)
+    n = len(arm_rows) + len(agent_rows)
+    coef = scenario.faults.coefficient
+    p = coef.p or paper_p(n)
+    if len(p) != n:
+        raise ConfigError(f"faults.coefficient.p has {len(p)} entries but the team has {n} "
+                          f"followers")
+    if coef.kind not in ("none", "constant", "paper_arms"):
+        raise ConfigError(f"faults.coefficient is the arms' g_i in a mixed team: none, constant "
+                          f"or paper_arms, got {coef.kind!r} (the point masses': "
+                          f"plant.agents_coefficient)")
+    faults = scenario.faults
+    arms = Scenario(
+        name=f"{scenario.name}/arms", kind=arms_domain.MANIPULATORS.name,
+        description=scenario.description,
+        sim=scenario.sim, graph=scenario.graph,
+        faults=FaultConfig(enabled=faults.enabled, coefficient=dataclasses.replace(
+            coef, p=tuple(p[i] for i in arm_rows)),
+            faults=_split_specs(faults.faults, "arm", "agent")),
+        plant=scenario.plant.arms, reference=scenario.reference, estimator=scenario.estimator,
+        gains=scenario.gains.taskspace, initial=scenario.initial.arms, arms=scenario.arms)
+    agents = Scenario(
+        name=f"{scenario.name}/agents", kind=agents_domain.AGENTS.name,
+        description=scenario.description,
+        sim=scenario.sim, graph=scenario.graph,
+        faults=FaultConfig(enabled=faults.enabled, coefficient=dataclasses.replace(
+            scenario.plant.agents_coefficient, p=tuple(p[i] for i in agent_rows),
+            offset=scenario.plant.agents_coefficient.offset),
+            faults=_split_specs(faults.faults, "agent", "arm")),
+        plant=scenario.plant.agents, reference=scenario.reference,
+        estimator=scenario.estimator, gains=scenario.gains.formation,
+        initial=scenario.initial.agents)
+    return arms, agents
 
 
 def arm_base(i: int) -> np.ndarray:
@@ -137,22 +222,6 @@ def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([qa, qm]), np.concatenate([va, vm])
 
 
-def task_sensors(model: mujoco.MjModel, scenario):
-    """Sensor addresses of every follower's output: (N, 2) position and velocity components
-    (an arm's tip x, z; a point mass's x, y), (N, 2) frame origins and (N, 2) scales."""
-    n = scenario.n_followers
-    pos, vel, base, scale = [], [], [], []
-    for i in range(n):
-        arm = i < N_ARMS
-        comps = np.array([0, 2]) if arm else np.array([0, 1])
-        name = f"arm{i + 1}" if arm else f"agent{i - N_ARMS + 1}"
-        pos.append(model.sensor(f"{name}/tip_pos").adr[0] + comps)
-        vel.append(model.sensor(f"{name}/tip_vel").adr[0] + comps)
-        base.append(arm_base(i)[[0, 2]] if arm else np.zeros(2))
-        scale.append(np.asarray(scenario.plant.arms.scale, float) if arm else np.ones(2))
-    return np.array(pos), np.array(vel), np.array(base), np.array(scale)
-
-
 def shift_initial(scenario, dx: float, dy: float):
     """Both kinds' start moved by (dx, dy): the arms' tip start, the point masses."""
     init = scenario.initial
@@ -212,5 +281,4 @@ MIXED = register_domain(MixedDomain(
     links=link_points, marker_radius=0.1, graph_arcs=True, viewpoint=viewpoint,
     error_labels=("‖e_i‖: ‖x_i − x_d‖ (arms), ‖y_i − x_d − Δ_i‖ (point masses) (m)",
                   "velocity error (m/s)", "‖x̂_{i,1} − x_d‖ (m)", "‖x̂_{i,2} − ẋ_d‖ (m/s)"),
-    adaptive_labels=(("eps_hat", "ε̂_i"), ("theta_hat", "θ̂_i"), ("a_hat", "â_i (m)")),
-    task_sensors=task_sensors))
+    adaptive_labels=(("eps_hat", "ε̂_i"), ("theta_hat", "θ̂_i"), ("a_hat", "â_i (m)"))))

@@ -20,8 +20,9 @@ import mujoco
 import numpy as np
 
 from ftf_mj.domains import domain_of
+from ftf_mj.domains.mixed import team_scenarios
 from ftf_mj.errors import ConfigError
-from ftf_mj.mixed import team_rows, team_scenarios
+from ftf_mj.mixed import team_rows
 from ftf_mj.native import layout as L
 from ftf_mj.native import mixed_layout as X
 from ftf_mj.native.layout import MAX_CTRL

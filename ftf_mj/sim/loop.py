@@ -193,9 +193,9 @@ class Simulation:
         self._pinned_rows = np.flatnonzero(self._pinning > 0)
         self._schedule = self.graph.schedule  # communication faults: a_i0(t) per interval
         m, d = self.model, self.data
-        if self.is_arms and self.domain.task_sensors is not None:  # followers that differ
-            (self._tip_pos_xz, self._tip_vel_xz, self._base_xz,
-             self._scale) = self.domain.task_sensors(m, scenario)
+        sensors = getattr(self.domain, "task_sensors", None)  # a team of two kinds
+        if self.is_arms and sensors is not None:
+            self._tip_pos_xz, self._tip_vel_xz, self._base_xz, self._scale = sensors(m, scenario)
         elif self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
             el = self.domain.element
             self._tip_pos_xz = np.array([m.sensor(el(i, "tip_pos")).adr[0] + np.array([0, 2])

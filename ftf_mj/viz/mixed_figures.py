@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ftf_mj.domains import domain_of
+from ftf_mj.domains.mixed import MIXED
 from ftf_mj.mixed import team_rows
 from ftf_mj.sim import trajectory
 from ftf_mj.viz.figures import (
@@ -30,7 +31,7 @@ def _label(scenario, i: int) -> str:
     return domain_of(scenario).follower(i)
 
 
-@figure_set("mixed")
+@figure_set(MIXED.figure_set)
 def mixed_figures(scenario, tr: dict, out: Path) -> list[Path]:
     t = tr["t"]
     arm_rows, agent_rows = team_rows(scenario)
