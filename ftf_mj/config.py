@@ -380,17 +380,18 @@ class Scenario:
     controller: str = "paper"
 
     def __post_init__(self) -> None:
-        if self.kind not in ("agents", "manipulators", "mixed"):
-            raise ConfigError(f"Scenario.kind must be 'agents', 'manipulators' or 'mixed', got "
+        from ftf_mj.domains import domain_names  # lazy: the domains import this module
+
+        if self.kind not in domain_names():
+            raise ConfigError(f"Scenario.kind must be one of {', '.join(domain_names())}, got "
                               f"{self.kind!r}")
         object.__setattr__(self, "arms", tuple(
             a if isinstance(a, ArmParams) else ArmParams(**a) for a in self.arms))
 
     @property
     def n_followers(self) -> int:
-        if self.kind == "mixed":  # the arms, then the point masses (ftf_mj.mixed)
-            return len(self.arms) + self.plant.n
-        return len(self.arms) if self.kind == "manipulators" else self.plant.n
+        """The arms (Table I rows), then the point masses of the plant (either may be none)."""
+        return len(self.arms) + getattr(self.plant, "n", 0)
 
 
 # --------------------------------------------------------------------------------------------

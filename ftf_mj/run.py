@@ -42,9 +42,11 @@ import os
 import sys
 from pathlib import Path
 
+from ftf_mj import comm
 from ftf_mj.config import GraphConfig, apply_overrides
 from ftf_mj.controllers import controller_names, describe_controllers
 from ftf_mj.errors import ConfigError
+from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario, list_scenarios
 from ftf_mj.sim.io import (
     atomic_write_bytes,
@@ -174,7 +176,7 @@ def resolve_scenario(args: argparse.Namespace, name: str | None = None):
     if args.graph:
         if any(ch.isdigit() for ch in args.graph):
             graph = GraphConfig(preset="custom", edges=parse_edges(args.graph),
-                                weight=sc.graph.weight)
+                                weight=sc.graph.weight, faults=sc.graph.faults)
         else:
             graph = dataclasses.replace(sc.graph, preset=args.graph)
         sc = dataclasses.replace(sc, graph=graph)
@@ -241,7 +243,10 @@ def run_scenario(args: argparse.Namespace) -> int:
         return 0
     out = args.out if args.out is not None else check_run_dir(default_run_dir(sc.name))
     check_memory(sc, args.max_memory)
-    result = rollout(sc, progress=not args.quiet)
+    graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)  # checked before the run
+    if (line := comm.warning(graph)):  # Assumption 4 broken on some interval: allowed, flagged
+        print(line, file=sys.stderr)
+    result = rollout(sc, progress=not args.quiet, graph=graph)
     metrics = compute_metrics(result)
     if result.status == "interrupted":
         metrics["partial"] = True

@@ -39,8 +39,8 @@ from ftf_mj.config import (
     TaskSpaceGains,
     from_dict,
 )
-from ftf_mj.domains import domain_of
-from ftf_mj.dynamics import TABLE_I
+from ftf_mj.domains import domain_names, domain_of
+from ftf_mj.dynamics import TABLE_I, ArmParams
 from ftf_mj.errors import ConfigError
 from ftf_mj.mixed import MixedGains, MixedInitial, MixedPlant
 
@@ -242,40 +242,17 @@ def initial_joint_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 
 def scenario_from_dict(data: dict) -> Scenario:
-    """Rebuild a Scenario from ``config.json`` (``to_dict`` output)."""
+    """Rebuild a Scenario from ``config.json`` (``to_dict`` output); the scenario's domain
+    says which dataclass each team-specific part is (``Domain.config_types``)."""
     data = dict(data)
     data.pop("resolved_graph", None)  # written by save_run for readers; rebuilt from `graph`
     kind = data.get("kind")
-    if kind not in ("agents", "manipulators", "mixed"):
+    if kind not in domain_names():
         raise ConfigError(f"config has unknown kind {kind!r}")
-    if kind == "mixed":
-        return _mixed_from_dict(data)
-    agents_kind = kind == "agents"
-    parts = {
-        "sim": SimConfig, "graph": GraphConfig, "faults": FaultConfig,
-        "plant": AgentsPlant if agents_kind else ArmsPlant,
-        "reference": LeaderConfig if agents_kind else CircleConfig,
-        "estimator": EstimatorGains,
-        "gains": FormationGains if agents_kind else TaskSpaceGains,
-        "initial": AgentsInitial if agents_kind else ArmsInitial,
-    }
-    for key, cls in parts.items():
-        if key in data:
-            data[key] = from_dict(cls, data[key])
-    from ftf_mj.dynamics import ArmParams
-
-    data["arms"] = tuple(ArmParams(**a) for a in data.get("arms", ()))
-    return Scenario(**data)
-
-
-def _mixed_from_dict(data: dict) -> Scenario:
     parts = {"sim": SimConfig, "graph": GraphConfig, "faults": FaultConfig,
-             "plant": MixedPlant, "reference": CircleConfig, "estimator": EstimatorGains,
-             "gains": MixedGains, "initial": MixedInitial}
+             "estimator": EstimatorGains, **dict(domain_of(kind).config_types)}
     for key, cls in parts.items():
         if key in data:
             data[key] = from_dict(cls, data[key])
-    from ftf_mj.dynamics import ArmParams
-
     data["arms"] = tuple(ArmParams(**a) for a in data.get("arms", ()))
     return Scenario(**data)

@@ -30,6 +30,7 @@ from ftf_mj.domains import DOMAINS, Domain, domain_names, domain_of, register_do
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario
+from ftf_mj.sim.loop import native_law
 from ftf_mj.suite import LEVELS
 from ftf_mj.viz.figures import FIGURE_SETS
 
@@ -39,10 +40,7 @@ ROOT = PACKAGE.parent
 #: Where a scenario kind may be named: the domains themselves and the presets.
 OWNERS = ("ftf_mj/domains/", "ftf_mj/scenarios.py")
 #: Files another change is moving onto the domains (remove an entry once it is clean).
-HANDLED_ELSEWHERE = ("ftf_mj/envs/", "ftf_mj/config.py", "ftf_mj/graph.py", "ftf_mj/native/",
-                     "ftf_mj/controllers/estimator.py", "ftf_mj/controllers/formation.py",
-                     "ftf_mj/controllers/taskspace.py", "ftf_mj/controllers/nussbaum.py",
-                     "ftf_mj/sim/loop.py", "ftf_mj/leaderboard.py", "ftf_mj/faults.py")
+HANDLED_ELSEWHERE = ("ftf_mj/envs/", "ftf_mj/leaderboard.py")
 #: (file, literal): documented defaults that name a preset.
 DOCUMENTED_DEFAULTS = {("ftf_mj/__init__.py", "manipulators")}  # make_model's default preset
 
@@ -113,13 +111,37 @@ def test_paper_resolves_to_the_domains_own_law(name):
     alias, named = make_controller(sc, graph, PAPER), make_controller(sc, graph, domain.law)
     assert type(alias) is type(named) and (law is None or isinstance(named, law))
     names = controller_names(domain)
-    assert {PAPER, domain.law, "pd", "consensus"} <= set(names)
+    assert {PAPER, domain.law} <= set(names)
+    if name in BASELINE_DOMAINS:  # the literature baselines exist for the paper's two examples
+        assert {"pd", "consensus", "nussbaum-consensus"} <= set(names)
     assert not set(others) & set(names)
     assert distinct_controllers(domain).count(PAPER) == 1 and domain.law not in \
         distinct_controllers(domain)
     for other in others:
         with pytest.raises(ConfigError, match=f"unknown controller '{other}' for {name}"):
             make_controller(sc, graph, other)
+
+
+#: domains with the PD, consensus and Nussbaum-consensus baselines (the mixed team has none yet)
+BASELINE_DOMAINS = ("agents", "manipulators")
+
+
+def test_only_a_class_that_declares_it_runs_compiled():
+    """``native = True`` on the class whose arithmetic the kernel reproduces; a subclass that
+    overrides something is run from Python unless it declares it again."""
+    sc = get_scenario("agents")
+    graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
+    law = make_controller(sc, graph, PAPER)
+    assert native_law(sc, law)
+    assert not native_law(apply_overrides(sc, ["sim.law=numpy"]), law)
+
+    class Tweaked(FormationController):
+        pass
+
+    tweaked = Tweaked.__new__(Tweaked)
+    tweaked.__dict__.update(law.__dict__)
+    assert not native_law(sc, tweaked)
+    assert not native_law(sc, make_controller(sc, graph, "pd"))
 
 
 def test_the_two_laws_have_distinct_names():

@@ -4,15 +4,16 @@
 ``name`` (default: ``scenario.controller``) for the scenario's domain
 (``ftf_mj.controllers.registry``). The registered names:
 
-===================  ==========================================================================
-``paper``            alias: the law the scenario's domain declares (``Domain.law``)
-``paper-formation``  Example A's finite-time estimator + Nussbaum formation law (agents)
-``paper-taskspace``  Example B's task-space estimator + adaptive Nussbaum law (manipulators)
-=======
-``paper-mixed``      one estimator over a team of both; each follower its kind's law (mixed)
-``pd``               PD + the leader estimator, nominal control direction (every domain)
-``consensus``        leader-following PD consensus, no estimator (every domain)
-===================  ==========================================================================
+======================  =======================================================================
+``paper``               alias: the law the scenario's domain declares (``Domain.law``)
+``paper-formation``     Example A's finite-time estimator + Nussbaum formation law (agents)
+``paper-taskspace``     Example B's task-space estimator + adaptive Nussbaum law (manipulators)
+``paper-mixed``         one estimator over a team of both; each follower its kind's law (mixed)
+``pd``                  PD + the leader estimator, nominal direction (agents, manipulators)
+``consensus``           leader-following PD consensus, no estimator (agents, manipulators)
+``nussbaum-consensus``  Nussbaum-gain consensus, no estimator, unknown direction (agents,
+                        manipulators)
+======================  =======================================================================
 
 This module is where every built-in controller is registered; a new one is one decorated
 builder (here, or in the user's own module)::
@@ -31,6 +32,7 @@ import numpy as np
 from ftf_mj.controllers.base import Controller, Observation, State
 from ftf_mj.controllers.baselines import FormationPD, TaskSpacePD
 from ftf_mj.controllers.consensus import FormationConsensus, TaskSpaceConsensus
+from ftf_mj.controllers.nussbaum_consensus import NussbaumConsensus, NussbaumConsensusGains
 from ftf_mj.controllers.formation import FormationController
 from ftf_mj.controllers.mixed import KindRows, MixedController
 from ftf_mj.controllers.registry import (
@@ -134,6 +136,28 @@ def _consensus_formation(scenario, graph):
 @register_controller("consensus", domains=(MANIPULATORS,), description=_CONSENSUS)
 def _consensus_taskspace(scenario, graph):
     return TaskSpaceConsensus(graph, *nominal_arm_model(scenario))
+
+
+_NUSSBAUM_CONSENSUS = ("Nussbaum-gain adaptive consensus on neighbours' measured states (no "
+                       "estimator, control direction unknown; Ye & Jiang 1998, Chen et al. 2014)")
+
+
+# Gains: a coarse hand search on the preset scenarios (30 s, the preset's dt and faults). Agents:
+# (lam, k, gamma) = (5, 400, 3e-5) ends at RMS 0.23 (0.18 with faults off); k = 50 or gamma =
+# 1e-3 diverge, smaller k or lam settle slower. Arms: (20, 100, 1e-3) ends at 0.0199 m; (10,
+# 100, 1e-3) 0.043 m, gamma = 3e-3 or k = 400 diverge (|zeta| past kappa_max or a state blow-up).
+@register_controller("nussbaum-consensus", domains=(AGENTS,), description=_NUSSBAUM_CONSENSUS)
+def _nussbaum_consensus_formation(scenario, graph):
+    return NussbaumConsensus(graph, NussbaumConsensusGains(lam=5.0, k=400.0, gamma=3e-5),
+                             offsets=np.asarray(scenario.plant.offsets))
+
+
+@register_controller("nussbaum-consensus", domains=(MANIPULATORS,),
+                     description=_NUSSBAUM_CONSENSUS)
+def _nussbaum_consensus_taskspace(scenario, graph):
+    theta, a = nominal_arm_model(scenario)
+    return NussbaumConsensus(graph, NussbaumConsensusGains(lam=20.0, k=100.0, gamma=1e-3),
+                             theta_nominal=theta, a_nominal=a)
 
 
 __all__ = ["CONTROLLERS", "PAPER", "Controller", "Observation", "State", "controller_names",

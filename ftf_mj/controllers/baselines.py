@@ -46,7 +46,7 @@ class FormationPD:
         return self.estimator.initial_state(np.zeros(np.shape(obs.position)))
 
     def __call__(self, obs: Observation, state: State):
-        d = self.estimator.derivative(state, obs.leader)
+        d = self.estimator.derivative(state, obs.leader, obs.t)
         xhat = state["xhat"]
         g = self.gains
         u = (d["xhat"][..., 1, :] + g.k_p * (xhat[..., 0, :] + self.offsets - obs.position)
@@ -74,7 +74,7 @@ class TaskSpacePD:
         return self.estimator.initial_state(xhat0=xhat0)
 
     def __call__(self, obs: Observation, state: State):
-        d = self.estimator.derivative(state, obs.leader)
+        d = self.estimator.derivative(state, obs.leader, obs.t)
         xhat = state["xhat"]
         g = self.gains
         force = g.k_p * (xhat[..., 0, :] - obs.position) + g.k_d * (xhat[..., 1, :] - obs.velocity)

@@ -82,6 +82,8 @@ class FormationController:
     """
 
     name = "paper"
+    native = True  # ftf_mj.native compiles exactly this class's arithmetic (a subclass must
+    #                declare it again to run compiled: its overrides are not in the kernel)
     order = 2
 
     def __init__(self, graph: CommGraph, estimator_gains: EstimatorGains,

@@ -68,6 +68,8 @@ class MixedController:
     """
 
     name = "paper"
+    native = True  # ftf_mj.native compiles exactly this class's arithmetic (a subclass must
+    #                declare it again to run compiled: its overrides are not in the kernel)
 
     def __init__(self, graph: CommGraph, estimator_gains: EstimatorGains, arms, agents,
                  arm_rows, agent_rows):

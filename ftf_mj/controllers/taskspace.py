@@ -154,6 +154,8 @@ class TaskSpaceController:
     """
 
     name = "paper"
+    native = True  # ftf_mj.native compiles exactly this class's arithmetic (a subclass must
+    #                declare it again to run compiled: its overrides are not in the kernel)
 
     def __init__(self, graph: CommGraph, estimator_gains: EstimatorGains, gains: TaskSpaceGains,
                  theta_hat0: np.ndarray, a_hat0: np.ndarray, kappa0: float | np.ndarray | None

@@ -55,7 +55,7 @@ def _sub_index(model: mujoco.MjModel, index: SceneIndex, rows: range, kind: str
         i, d = np.argwhere(ids == a)[0]
         agent_of[k], dim_of[k] = i, d
     names = tuple(model.actuator(int(a)).name for a in order)
-    mocap = index.mocap[rows] if kind == "manipulators" else index.mocap[-1:]
+    mocap = index.mocap[rows] if domain_of(kind).native_code == L.ARMS else index.mocap[-1:]
     return SceneIndex(kind, len(rows), index.qpos_adr[rows], index.dof_adr[rows], ids, names,
                       agent_of, dim_of, index.tip_site[rows], index.base[rows], mocap)
 
@@ -67,7 +67,8 @@ def _kind_block(sub, sub_law, model, index, team_h: np.ndarray, team_rows_: np.n
     # the kind's own graph and leader are never read: the estimator and x_d(t) run on the
     # team's block (a point mass's sub-block keeps only the leader marker's mocap id)
     ghost = SimpleNamespace(adjacency=np.zeros((c, c)), pinning=np.zeros(c), schedule=None)
-    if sub.kind == "agents":
+    point_masses = domain_of(sub).native_code == L.AGENTS
+    if point_masses:
         sub = dataclasses.replace(sub, reference=LeaderConfig())
     block, _ = _block(sub, ghost, sub_law, None, None, mode, nu)  # laws, plant, reference
     if model is None:
@@ -85,7 +86,7 @@ def _kind_block(sub, sub_law, model, index, team_h: np.ndarray, team_rows_: np.n
     block[int(h[L.H_FAULT]):int(h[L.H_FAULT]) + fault.size] = fault
     for k in range(c):  # the kind's p_i (its coefficient's slice)
         block[agent0 + k * L.AGENT_WIDTH + L.A_P] = sub.faults.coefficient.p[k]
-    if sub.kind == "agents":  # the leader marker in the point masses' plane
+    if point_masses:  # the leader marker in the point masses' plane
         block[int(h[L.H_REF]) + L.R_MOCAP] = index.mocap[0]
     return block
 

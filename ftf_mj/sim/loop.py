@@ -157,13 +157,9 @@ class StepFrame:
 
 
 def native_law(scenario: Scenario, controller) -> bool:
-    """Whether ``controller`` runs compiled inside MuJoCo for this scenario."""
-    from ftf_mj.controllers.formation import FormationController
-    from ftf_mj.controllers.mixed import MixedController
-    from ftf_mj.controllers.taskspace import TaskSpaceController
-
-    return scenario.sim.law == "native" and isinstance(
-        controller, (FormationController, TaskSpaceController, MixedController))
+    """Whether ``controller`` runs compiled inside MuJoCo for this scenario: ``sim.law`` asks
+    for it and the controller's own class declares ``native = True``."""
+    return scenario.sim.law == "native" and type(controller).__dict__.get("native", False)
 
 
 class Simulation:
@@ -187,16 +183,16 @@ class Simulation:
         self.n = n = scenario.n_followers
         self.dt = scenario.sim.dt
         self.domain = domain_of(scenario)
-        self.is_arms = self.domain.joint_observation  # the output is the tip, not the joints
+        self.joint_observation = self.domain.joint_observation  # the output is not the joints
         self.reference = make_reference(scenario.reference)
         self._pinning = self.graph.pinning.copy()
         self._pinned_rows = np.flatnonzero(self._pinning > 0)
         self._schedule = self.graph.schedule  # communication faults: a_i0(t) per interval
         m, d = self.model, self.data
         sensors = getattr(self.domain, "task_sensors", None)  # a team of two kinds
-        if self.is_arms and sensors is not None:
+        if self.joint_observation and sensors is not None:
             self._tip_pos_xz, self._tip_vel_xz, self._base_xz, self._scale = sensors(m, scenario)
-        elif self.is_arms:  # sensor addresses of each arm's tip position / velocity, x and z
+        elif self.joint_observation:  # sensor addresses of each tip position / velocity, x and z
             el = self.domain.element
             self._tip_pos_xz = np.array([m.sensor(el(i, "tip_pos")).adr[0] + np.array([0, 2])
                                          for i in range(n)])
@@ -301,7 +297,7 @@ class Simulation:
             rows = np.flatnonzero(pinning > 0)
         masked = np.zeros((self.n,) + leader.shape)  # exactly zero where a_i0 = 0
         masked[rows] = leader
-        if not self.is_arms:
+        if not self.joint_observation:
             return Observation(self.t, q, qdot, masked, pinning)
         position, velocity = task_space(self.data.sensordata, self._tip_pos_xz,
                                         self._tip_vel_xz, self._base_xz, self._scale)
