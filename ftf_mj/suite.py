@@ -78,6 +78,7 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
+from ftf_mj.comm import link_loss_family, switching_family
 from ftf_mj.config import Scenario, apply_overrides, override
 from ftf_mj.controllers import PAPER
 from ftf_mj.domains import Domain, domain_names, domain_of
@@ -87,6 +88,7 @@ from ftf_mj.faults import FaultSpec
 from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.batch import batch_rollout
+from ftf_mj.sim.io import write_json
 from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
 
 LEVELS = ("easy", "medium", "hard")
@@ -597,14 +599,55 @@ def _fmt(v):
     return v
 
 
+BACKENDS = ("local", "ray")
+
+
+def chunk_rows(part: list[SuiteRun], nthread: int, tag: str) -> list[dict]:
+    """The CSV rows of one chunk of runs (``batch_rollout``: each member equals its serial run)."""
+    results = batch_rollout([r.scenario for r in part], nthread=nthread)
+    return [{**result_row(r, res), "overrides": tag} for r, res in zip(part, results)]
+
+
+def _chunk_results(parts: list[list[SuiteRun]], nthread: int, tag: str, backend: str,
+                   address: str | None):
+    """(chunk, rows) in chunk order, run here or as Ray tasks."""
+    if backend == "local":
+        for part in parts:
+            yield part, chunk_rows(part, nthread, tag)
+        return
+    try:
+        import ray  # optional: the ray extra
+    except ImportError:
+        raise ConfigError("the ray backend needs the ray extra: pip install 'ftf_mj[ray]'") \
+            from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(chunk_rows)
+        refs = [task.remote(part, 1, tag) for part in parts]  # all submitted, read in order
+        for part, ref in zip(parts, refs):
+            yield part, ray.get(ref)
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int = 10,
                seed: int = 0, level: str = "medium", *, controller: str = PAPER,
                out: str | Path | None = None, nthread: int = 2, chunk: int | None = None,
                overrides: Sequence[str] = (), progress: Callable[[str], None] | None = print,
-               resume: bool = True) -> list[dict]:
+               resume: bool = True, backend: str = "local", address: str | None = None
+               ) -> list[dict]:
     """Run ``n_runs`` runs of a family through ``batch_rollout`` in chunks; with ``out``, append
     each chunk's rows to ``csv_path(out, ...)`` (rows whose key is already there are skipped when
-    ``resume``). Returns the rows of all ``n_runs`` runs (read back ones included)."""
+    ``resume``). Returns the rows of all ``n_runs`` runs (read back ones included).
+
+    ``backend="ray"`` (the ray extra) runs every chunk as a Ray task (one CPU each, its members
+    one after the other; ``address`` an existing cluster, else a local one is started). Rows
+    are written in the same order and equal the local backend's but for ``wall_time``."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"suite backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     fam = get_family(family) if isinstance(family, str) else family
     runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
     tag = ";".join(overrides)
@@ -628,10 +671,8 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     rows: dict[str, dict] = {}
     start = time.perf_counter()
     ran = 0
-    for c in range(0, len(todo), chunk):
-        part = todo[c:c + chunk]
-        results = batch_rollout([r.scenario for r in part], nthread=nthread)
-        new = [{**result_row(r, res), "overrides": tag} for r, res in zip(part, results)]
+    parts = [todo[c:c + chunk] for c in range(0, len(todo), chunk)]
+    for part, new in _chunk_results(parts, nthread, tag, backend, address):
         for r in new:
             rows[r["key"]] = r
         if path is not None:
@@ -868,6 +909,9 @@ def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override on every scenario (e.g. sim.duration=0.2)")
     p.add_argument("--fresh", action="store_true", help="start the CSV over (no resume)")
+    p.add_argument("--backend", default="local", choices=BACKENDS,
+                   help="local threads, or Ray tasks (the ray extra; rows equal local ones)")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start one)")
     p.add_argument("--figures", default=None, help="for 'report': folder for the maps")
     p.add_argument("--json", default=None, help="for 'report': write the atlas as JSON")
     return p
@@ -891,13 +935,14 @@ def main(argv: list[str] | None = None) -> int:
                               controller=controller, out=args.out, nthread=args.threads,
                               chunk=args.chunk, overrides=args.set,
                               progress=lambda s: print(s, file=sys.stderr, flush=True),
-                              resume=not args.fresh)
+                              resume=not args.fresh, backend=args.backend,
+                              address=args.address)
             s = summarize(rows)
             print(format_summary(f"{fam.name} / {args.domain} / {args.level} / {controller}",
                                  s))
             if args.out:
                 path = csv_path(args.out, fam.name, args.domain, args.level, controller)
-                path.with_suffix(".json").write_text(json.dumps(s, indent=1) + "\n")
+                write_json(path.with_suffix(".json"), s)  # temp file, then rename
                 print(f"  rows: {path}")
         return 0
     except ConfigError as exc:
@@ -907,6 +952,10 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted (rows written so far are kept; rerun to resume)", file=sys.stderr)
         return 130
 
+
+# the communication-fault families (beyond the paper; ftf_mj.comm draws their schedules)
+register(link_loss_family())
+register(switching_family())
 
 if __name__ == "__main__":
     sys.exit(main())

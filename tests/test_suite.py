@@ -172,3 +172,39 @@ def test_docs_document_every_family():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "benchmark.md").read_text()
     for name in suite.FAMILIES:
         assert f"`{name}`" in doc, name
+
+
+def test_communication_families_are_registered():
+    """``link-loss`` and ``switching`` come from ftf_mj.comm and are listed like the others."""
+    assert {"link-loss", "switching"} <= set(suite.FAMILIES)
+    listing = suite.list_families()
+    assert "link-loss:" in listing and "switching:" in listing
+
+
+def test_unknown_backend_is_one_line():
+    with pytest.raises(ConfigError, match="suite backend must be one of local, ray"):
+        suite.run_family("nominal", "agents", 1, backend="dask", progress=None)
+
+
+@pytest.mark.ray
+def test_ray_backend_gives_the_local_rows(tmp_path):
+    """The same family on Ray tasks writes the local backend's rows, in the same order; only
+    the wall-clock column differs."""
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'ftf_mj[ray]')")
+    kw = dict(n_runs=3, seed=5, level="hard", overrides=["sim.duration=0.3"], progress=None,
+              chunk=1)
+    local = suite.run_family("loss", "agents", out=tmp_path / "local", nthread=1, **kw)
+    ray.init(num_cpus=2, include_dashboard=False)
+    try:
+        remote = suite.run_family("loss", "agents", out=tmp_path / "ray", backend="ray", **kw)
+    finally:
+        ray.shutdown()
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
+
+    assert strip(remote) == strip(local) and len(local) == 3
+    files = [suite.csv_path(tmp_path / b, "loss", "agents", "hard", "paper")
+             for b in ("local", "ray")]
+    read = [strip(suite.read_rows(f)) for f in files]
+    assert read[0] == read[1]
