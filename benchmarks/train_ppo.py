@@ -10,9 +10,12 @@ the bounded reward is flat (-1) at the errors where an episode starts. What this
 
 * **one policy for every follower** (parameter sharing, as PettingZoo + SuperSuit would do):
   the input of follower i is its own row of the flat observation (``FtfEnvBase``,
-  Observation Space: only what follower i may use) plus a one-hot of its index i (the
-  followers' faults differ; the index lets the shared policy tell them apart); its output is
-  the follower's 2 inputs. The N followers of K members are N K samples per env step.
+  Observation Space: only what follower i may use) and its index i (the followers' faults,
+  whose signs are unknown and differ, are fixed in the base tasks; the index lets the shared
+  policy tell them apart): ``agent_inputs`` appends a one-hot of i ("onehot", the arms) or
+  places the row in follower i's own block of N F zeros ("kron", the point masses: a first
+  layer per follower, the deeper layers shared). Its output is the follower's 2 inputs. The
+  N followers of K members are N K samples per env step.
 * **per-follower reward**: the team reward (the task's, bounded) plus the follower's own
   tracking term minus the team's mean tracking term (so the followers' rewards average to
   the team's; a divergence charges every follower the team's charge).
@@ -52,6 +55,10 @@ TRAIN_TRACKING_SCALE = {"Formation": 3.0, "Manipulators": 1.0}
 #: The policy's [-1, 1] output times this = the env action (a fraction of the bound b).
 ACTION_SCALE = {"Formation": 0.1, "Manipulators": 0.1}
 DEFAULT_TIMESTEPS = 450_000  # env steps per task (x 6 followers = agent samples)
+#: Observations divided by this (fixed scaling; None: VecNormalize's running statistics).
+OBS_SCALE = None
+#: How the shared policy tells the followers apart (``agent_inputs``), by task family.
+AGENT_INPUT = {"Formation": "kron", "Manipulators": "onehot"}
 
 
 def family(task: str) -> str:
@@ -59,7 +66,8 @@ def family(task: str) -> str:
 
 
 def make_agent_vec_env(task: str, n_envs: int, seed: int, tracking_scale: float,
-                       action_scale: float, **env_kwargs):
+                       action_scale: float, obs_scale: float | None = None,
+                       agent_input: str = "onehot", **env_kwargs):
     """The N followers of ``n_envs`` members of the task's vector env as N n_envs SB3 envs
     (see the module docstring)."""
     import gymnasium as gym
@@ -73,16 +81,18 @@ def make_agent_vec_env(task: str, n_envs: int, seed: int, tracking_scale: float,
                         **env_kwargs).unwrapped
     base = venv.envs[0]
     K, N, F = n_envs, base.n_agents, base.n_features
-    eye = np.eye(N, dtype=np.float32)
 
     def rows(flat):
         r = np.asarray(flat, dtype=np.float32).reshape(-1, N, F)
-        ids = np.broadcast_to(eye, (r.shape[0], N, N))
-        return np.concatenate([r, ids], axis=-1).reshape(-1, F + N)
+        if obs_scale is not None:  # fixed scaling (instead of VecNormalize)
+            r = r / np.float32(obs_scale)
+        return agent_inputs(r, agent_input).reshape(-1, width)
+
+    width = F * N + N if agent_input == "kron" else F + N
 
     class AgentVecEnv(VecEnv):
         def __init__(self):
-            obs_space = gym.spaces.Box(-np.inf, np.inf, (F + N,), np.float32)
+            obs_space = gym.spaces.Box(-np.inf, np.inf, (width,), np.float32)
             act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
             super().__init__(K * N, obs_space, act_space)
             self.venv = venv
@@ -149,8 +159,27 @@ def make_agent_vec_env(task: str, n_envs: int, seed: int, tracking_scale: float,
     return AgentVecEnv()
 
 
+def agent_inputs(rows, agent_input: str = "onehot"):
+    """The shared policy's inputs of the N followers from their (..., N, F) rows: the row plus
+    a one-hot of the follower's index ("onehot"), or the row placed in the follower's own
+    block of N F zeros plus the one-hot ("kron": the first layer then has weights per
+    follower, the deeper layers are shared)."""
+    import numpy as np
+
+    rows = np.asarray(rows, dtype=np.float32)
+    n, f = rows.shape[-2:]
+    eye = np.broadcast_to(np.eye(n, dtype=np.float32), rows.shape[:-2] + (n, n))
+    if agent_input == "onehot":
+        return np.concatenate([rows, eye], axis=-1)
+    if agent_input != "kron":
+        raise ValueError(f"agent_input must be 'onehot' or 'kron', got {agent_input!r}")
+    blocks = eye[..., :, :, None] * rows[..., :, None, :]  # (..., N, N, F)
+    return np.concatenate([blocks.reshape(rows.shape[:-2] + (n, n * f)), eye], axis=-1)
+
+
 def train(task: str, timesteps: int, seed: int, out: Path, n_envs: int = 8, n_steps: int = 64,
-          duration: float | None = None, eval_seeds=(100, 101, 102)) -> dict:
+          duration: float | None = None, eval_seeds=(100, 101, 102),
+          obs_scale: float | None = OBS_SCALE, agent_input: str | None = None) -> dict:
     import numpy as np
     import torch
     from stable_baselines3 import PPO
@@ -158,15 +187,18 @@ def train(task: str, timesteps: int, seed: int, out: Path, n_envs: int = 8, n_st
 
     torch.set_num_threads(1)
     fam = family(task)
+    agent_input = agent_input or AGENT_INPUT[fam]
     settings = {"per_agent": True, "agent_id": True, "action_scale": ACTION_SCALE[fam],
                 "train_tracking_scale": TRAIN_TRACKING_SCALE[fam], "timesteps": timesteps,
                 "seed": seed, "n_envs": n_envs, "n_steps": n_steps, "gamma": 0.98,
                 "gae_lambda": 0.95, "log_std_init": -0.5, "net_arch": [128, 128],
-                "learning_rate": 3e-4, "n_epochs": 5}
+                "learning_rate": 3e-4, "n_epochs": 5, "obs_scale": obs_scale,
+                "agent_input": agent_input}
     kwargs = {} if duration is None else {"duration": duration}
     agents = make_agent_vec_env(task, n_envs, seed, settings["train_tracking_scale"],
-                                settings["action_scale"], **kwargs)
-    venv = VecNormalize(agents, norm_obs=True, norm_reward=False, clip_obs=10.0)
+                                settings["action_scale"], obs_scale, agent_input, **kwargs)
+    venv = agents if obs_scale is not None else VecNormalize(
+        agents, norm_obs=True, norm_reward=False, clip_obs=10.0)
     n_agents = agents.num_envs // n_envs
     batch = min(1024, n_steps * agents.num_envs)
     model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=batch, n_epochs=5,
@@ -180,8 +212,14 @@ def train(task: str, timesteps: int, seed: int, out: Path, n_envs: int = 8, n_st
     out.mkdir(parents=True, exist_ok=True)
     stem = out / task.replace("/", "_")
     model.save(stem.with_suffix(".zip"))
-    np.savez(stem.with_suffix(".norm.npz"), mean=venv.obs_rms.mean, var=venv.obs_rms.var,
-             clip=venv.clip_obs)
+    if obs_scale is None:
+        np.savez(stem.with_suffix(".norm.npz"), mean=venv.obs_rms.mean, var=venv.obs_rms.var,
+                 clip=venv.clip_obs)
+    else:  # the fixed scaling in the same form: (x - 0) / obs_scale, the one-hot as is
+        f = agents.observation_space.shape[0] - n_agents
+        var = np.concatenate([np.full(f, obs_scale ** 2), np.ones(n_agents)])
+        np.savez(stem.with_suffix(".norm.npz"), mean=np.zeros(f + n_agents), var=var - 1e-8,
+                 clip=np.inf)
     settings["wall_time"] = wall
     stem.with_suffix(".json").write_text(json.dumps(settings, indent=1) + "\n")
     curve = agents.curve
@@ -211,6 +249,15 @@ def train(task: str, timesteps: int, seed: int, out: Path, n_envs: int = 8, n_st
             "eval_success": float(np.mean([r["success"] for r in rows])),
             "eval_diverged": int(sum(bool(r["diverged"]) for r in rows)),
             "zero_return": float(np.mean([r["return"] for r in zero]))}
+
+
+def read_curve(out: Path, task: str) -> list[tuple[int, float]]:
+    """The learning curve a run wrote (``<task>.curve.csv``)."""
+    path = out / (task.replace("/", "_") + ".curve.csv")
+    if not path.exists():
+        return []
+    lines = path.read_text().splitlines()[1:]
+    return [(int(a), float(b)) for a, b in (line.split(",") for line in lines)]
 
 
 def plot(results: list[dict], path: Path) -> None:
@@ -248,6 +295,10 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--n-steps", type=int, default=64, help="env steps per rollout")
     p.add_argument("--duration", type=float, help="episode length override (smoke tests)")
     p.add_argument("--eval-seeds", type=int, nargs="*", default=[100, 101, 102])
+    p.add_argument("--obs-scale", type=float, default=OBS_SCALE,
+                   help="fixed observation scaling instead of VecNormalize")
+    p.add_argument("--agent-input", choices=("onehot", "kron"),
+                   help="default: AGENT_INPUT of the task's family")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "ppo")
     p.add_argument("--figure", type=Path,
                    default=ROOT / "docs" / "figures" / "leaderboard_ppo_curve.png")
@@ -255,16 +306,21 @@ def main(argv: list[str] | None = None) -> dict:
     results = []
     for task in args.task:
         r = train(task, args.timesteps, args.seed, args.out, args.n_envs, args.n_steps,
-                  args.duration, tuple(args.eval_seeds))
+                  args.duration, tuple(args.eval_seeds), args.obs_scale, args.agent_input)
         print(f"{task}: {args.timesteps} env steps in {r['wall_time']:.0f} s, held-out return "
               f"{r['eval_return']:.1f} (zero action {r['zero_return']:.1f}), diverged "
               f"{r['eval_diverged']}/{len(args.eval_seeds)}, success {r['eval_success']:.0%}",
               flush=True)
         results.append(r)
     if argv is None:  # the command line: the figure and a summary next to the models
-        plot(results, args.figure)
-        (args.out / "summary.json").write_text(json.dumps(
-            [{k: v for k, v in r.items() if k != "curve"} for r in results], indent=1) + "\n")
+        summary_path = args.out / "summary.json"
+        old = json.loads(summary_path.read_text()) if summary_path.exists() else []
+        done = {r["task"] for r in results}
+        summary = [r for r in old if r["task"] not in done and r["task"] in TASKS]
+        summary += [{k: v for k, v in r.items() if k != "curve"} for r in results]
+        summary.sort(key=lambda r: TASKS.index(r["task"]) if r["task"] in TASKS else 99)
+        summary_path.write_text(json.dumps(summary, indent=1) + "\n")
+        plot([{**r, "curve": read_curve(args.out, r["task"])} for r in summary], args.figure)
     return results[0] if len(results) == 1 else {"results": results}
 
 

@@ -149,7 +149,10 @@ def ppo_policy(env):
             x = np.asarray(obs, dtype=np.float32)
             if settings.get("per_agent"):
                 x = x.reshape(n, f)
-                if settings.get("agent_id"):
+                if settings.get("agent_input") == "kron":  # own block of N F, + one-hot
+                    x = np.concatenate([(ids[:, :, None] * x[:, None, :]).reshape(n, -1), ids],
+                                       axis=1)
+                elif settings.get("agent_id"):
                     x = np.concatenate([x, ids], axis=1)
             if norm is not None:
                 x = np.clip((x - norm["mean"]) / np.sqrt(norm["var"] + 1e-8),
