@@ -44,9 +44,12 @@ from typing import Any
 import gymnasium as gym
 import mujoco
 import numpy as np
+from gymnasium.envs.registration import registry
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+import ftf_mj
+from ftf_mj.controllers.estimator import LeaderEstimator
 from ftf_mj.envs.gym_env import FormationEnv, FtfEnvBase, ManipulatorsEnv
 from ftf_mj.errors import ConfigError
 
@@ -174,8 +177,6 @@ class FtfVectorEnv(gym.vector.VectorEnv):
         key = tuple(id(e.graph) for e in envs)
         if key == self._estimator_key:
             return self._estimator
-        from ftf_mj.controllers.estimator import LeaderEstimator
-
         gains = envs[0].scenario.estimator
         same = all(e.scenario.estimator == gains and e.scenario.sim.dt == envs[0].scenario.sim.dt
                    for e in envs)
@@ -469,10 +470,6 @@ VECTOR_ENTRY_POINTS = {
 def register_vector_entry_points() -> None:
     """Give every registered v1 spec its ``vector_entry_point`` (idempotent; done when
     ``ftf_mj.envs`` is imported)."""
-    from gymnasium.envs.registration import registry
-
-    import ftf_mj
-
     for env_id in ftf_mj.TASK_IDS:
         spec = registry.get(env_id)
         if spec is not None and spec.vector_entry_point is None:
