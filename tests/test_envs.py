@@ -36,6 +36,7 @@ from ftf_mj.controllers.policies import ControllerPolicy, PaperPolicy
 from ftf_mj.envs import (
     ACTION_BOUND,
     FormationTrackingEnv,
+    FtfEnvBase,
     agent_view,
     dm_environment,
     formation_v1,
@@ -189,14 +190,24 @@ def test_overrides_and_scenario_names_reach_the_core():
     assert env.episode_steps == 10
 
 
+def test_the_base_and_the_tasks_are_named_for_what_they_are():
+    from ftf_mj.envs import FormationEnv, ManipulatorsEnv
+
+    assert FormationTrackingEnv is FtfEnvBase  # the former name of the shared base
+    assert issubclass(FormationEnv, FtfEnvBase) and issubclass(ManipulatorsEnv, FtfEnvBase)
+    assert make_env("agents", duration=0.01).domain == FormationEnv.DOMAIN
+    with pytest.raises(ConfigError, match="needs kind"):
+        FormationEnv("manipulators", duration=0.01)
+
+
 def test_docstring_documents_every_argument_with_its_default():
-    doc = inspect.getdoc(FormationTrackingEnv)
+    doc = inspect.getdoc(FtfEnvBase)
     for section in ("Description", "Action Space", "Observation Space", "Reward",
                     "Starting State", "Episode End", "Arguments", "Version History"):
         assert f"## {section}" in doc
     args = doc.split("## Arguments")[1].split("## Version History")[0]
     rows = {m.group(1): m.group(2) for m in re.finditer(r"^(\w+)\s{2,}(\S+)", args, re.MULTILINE)}
-    for name, p in inspect.signature(FormationTrackingEnv.__init__).parameters.items():
+    for name, p in inspect.signature(FtfEnvBase.__init__).parameters.items():
         if name in ("self", "scenario"):
             continue
         assert name in rows, f"argument {name} is not documented"

@@ -22,6 +22,11 @@ ftf_mj/Formation-v0                 legacy (see Version History of ``FtfEnvBase`
 ftf_mj/Manipulators-v0              legacy
 ==================================  =============================================================
 
+``gym.make_vec(id, num_envs=K, vectorization_mode="vector_entry_point")`` steps K of them
+natively together (``ftf_mj.envs.vector_env.FtfVectorEnv``; ``import ftf_mj.envs`` gives the
+ids their vector entry points). ``FtfEnvBase`` is the shared base; ``FormationEnv`` and
+``ManipulatorsEnv`` are the two tasks (each bound to its domain, ``ftf_mj.domains``).
+
 Information pattern (Assumption 3 and Problem 1 of the paper): what follower ``i + 1`` may use
 in a distributed law is its own measurements, the leader's state only where it is pinned
 (a_i0 > 0), its in-neighbours' broadcasts (zero where a_ij = 0) and its own row of the graph.
