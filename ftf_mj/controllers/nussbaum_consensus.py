@@ -28,7 +28,8 @@ faults psi(t) or of the leader's acceleration, and no guarantee for a direction 
 in time. It is the fair "unknown direction, no fault model" reference.
 
 Symbols: ``lam`` the sliding slope lambda, ``k`` the feedback gain, ``gamma`` the adaptation
-rate of zeta_i (``zeta``), a_ij / a_i0 adjacency and pinning, Delta_i the formation offsets,
+rate of zeta_i (state key ``"kappa"``, the name of every Nussbaum argument in this package),
+a_ij / a_i0 adjacency and pinning, Delta_i the formation offsets,
 G_nom / J_nom the nominal gravity vector and Jacobian (Table I values).
 """
 
@@ -75,7 +76,7 @@ class NussbaumConsensus:
         self.nussbaum = replace(kappa2_cos(), kappa_max=gains.kappa_max)
 
     def initial_state(self, obs: Observation) -> State:
-        return {"zeta": np.zeros(np.shape(obs.position)[:-1])}
+        return {"kappa": np.zeros(np.shape(obs.position)[:-1])}  # zeta_i, as the package names it
 
     def __call__(self, obs: Observation, state: State):
         g = self.gains
@@ -93,11 +94,11 @@ class NussbaumConsensus:
             jac = jacobian_from_params(obs.q, self.a)
             sbar = np.einsum("...ji,...j->...i", jac, s)
             alpha = g.k * sbar - gravity(obs.q, self.theta, self.g)
-        zeta = state["zeta"]
+        zeta = state["kappa"]
         n_zeta = self.nussbaum(zeta)  # raises Divergence(quantity="kappa") past kappa_max
         u = n_zeta[..., None] * alpha  # u_i = N(zeta_i) alpha_i
         dzeta = g.gamma * np.einsum("...i,...i->...", sbar, alpha)  # zeta_i' = gamma sbar.alpha
-        return u, {"zeta": dzeta}, {"nussbaum": n_zeta, "zeta": zeta}
+        return u, {"kappa": dzeta}, {"nussbaum": n_zeta}
 
 
 __all__ = ["NussbaumConsensus", "NussbaumConsensusGains"]
