@@ -179,3 +179,12 @@ def test_max_episode_steps_truncates_as_time_limit():
     trunc = [vec.step(zero)[3][0] for _ in range(3)]
     assert trunc == [False, False, True]
     vec.close()
+
+
+def test_render_gives_one_frame_per_member():
+    vec = FtfVectorEnv(FormationEnv, 2, duration=SHORT, render_mode="rgb_array", width=64,
+                       height=48)
+    vec.reset(seed=0)
+    frames = vec.render()
+    assert len(frames) == 2 and all(f.shape == (48, 64, 3) and f.any() for f in frames)
+    vec.close()
