@@ -206,9 +206,10 @@ def train(task: str, timesteps: int, seed: int, out: Path, n_envs: int = 8, n_st
                 learning_rate=settings["learning_rate"], seed=seed, device="cpu", verbose=0,
                 policy_kwargs={"net_arch": settings["net_arch"],
                                "log_std_init": settings["log_std_init"]})
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=timesteps * n_agents)  # SB3 counts agent samples
     wall = time.perf_counter() - start
+    settings["cpu_time"] = time.process_time() - cpu
     out.mkdir(parents=True, exist_ok=True)
     stem = out / task.replace("/", "_")
     model.save(stem.with_suffix(".zip"))

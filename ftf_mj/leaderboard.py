@@ -96,16 +96,22 @@ def ppo_description() -> str:
         return "SB3 PPO trained by benchmarks/train_ppo.py (no model trained yet)"
     first = next(iter(runs.values()))
     steps = ", ".join(f"{r['timesteps']:,} env steps on {t.split('/')[-1]} "
-                      f"({r.get('wall_time', 0) / 60:.0f} min)" for t, r in runs.items())
+                      f"({r.get('wall_time', 0) / 60:.0f} min wall)" for t, r in runs.items())
     if not first.get("per_agent"):
         return f"SB3 PPO trained by benchmarks/train_ppo.py ({steps}, seed {first['seed']})"
-    return (f"SB3 PPO trained by benchmarks/train_ppo.py: one policy shared by the followers "
-            f"(follower i's row of the flat observation + a one-hot of i -> its 2 inputs), "
-            f"{first['n_envs']} members of the native vector env, {steps}, seed "
-            f"{first['seed']}, one CPU thread; output x {first['action_scale']} of the action "
-            f"bound; trained on the task's reward with a larger tracking scale (shaping: "
-            f"{', '.join(str(r['train_tracking_scale']) for r in runs.values())}) and "
-            f"evaluated on the task's own; variants use their base task's model")
+    inputs = {"kron": "its row in follower i's own input block (a first layer per follower)",
+              "onehot": "its row + a one-hot of i"}
+    how = "; ".join(f"{t.split('/')[-1]}: {inputs[r.get('agent_input') or 'onehot']}"
+                    for t, r in runs.items())
+    return (f"SB3 PPO trained by benchmarks/train_ppo.py: one policy shared by the followers, "
+            f"follower i's input from its own row of the flat observation ({how}) -> its 2 "
+            f"inputs; {first['n_envs']} members of the native vector env, {steps} on the "
+            f"shared 2-core machine, seed {first['seed']}, one CPU thread; output x "
+            f"{first['action_scale']} of the action bound; trained on the task's reward with a "
+            f"larger tracking scale (shaping: "
+            f"{', '.join(str(r['train_tracking_scale']) for r in runs.values())}) and evaluated "
+            f"on the task's own. Trained on the base tasks only: the variants run the base "
+            f"task's model, which learned that task's fixed fault signs and does not transfer")
 
 
 def ppo_model_path(task: str) -> Path:
