@@ -1,5 +1,5 @@
 """Gymnasium env steps per second: ``ftf_mj/Formation-v0`` and ``ftf_mj/Manipulators-v0``
-against ``Reacher-v5`` in the same process (issue #7: faster than Reacher per simulated agent).
+against ``Reacher-v5`` in the same process.
 
 Each env is made with ``gymnasium.make``, reset with a fixed seed and stepped with zero actions
 (the cost of the env, not of a policy; episodes that end are reset and the reset is counted).

@@ -18,7 +18,7 @@ viewer then runs it::
 __version__ = "0.1.0"
 
 #: Gymnasium ids -> (entry point, registered kwargs, max_episode_steps). The v1 tasks run at
-#: dt = 1e-3 s with a 10 ms control period; ``ftf_mj.envs.gym_env.FormationTrackingEnv``
+#: dt = 1e-3 s with a 10 ms control period; ``ftf_mj.envs.gym_env.FtfEnvBase``
 #: documents them (Version History: what v0 keeps).
 _V1 = "ftf_mj.envs.gym_env:"
 ENV_SPECS = {
@@ -38,6 +38,10 @@ ENV_SPECS = {
     "ftf_mj/Formation-v0": (_V1 + "FormationEnvV0", {}, None),
     "ftf_mj/Manipulators-v0": (_V1 + "ManipulatorsEnvV0", {}, None),
 }
+#: Entry point -> the vector entry point of its ids (``gym.make_vec(id, num_envs=K,
+#: vectorization_mode="vector_entry_point")``: K simulations stepped natively together).
+_VECTOR = {_V1 + "FormationEnv": "ftf_mj.envs.vector_env:formation_vector_env",
+           _V1 + "ManipulatorsEnv": "ftf_mj.envs.vector_env:manipulators_vector_env"}
 #: Gymnasium ids -> entry points (namespaced and versioned).
 ENV_IDS = {env_id: spec[0] for env_id, spec in ENV_SPECS.items()}
 #: The current tasks (what the leaderboard evaluates).
@@ -54,7 +58,7 @@ def _register_envs() -> None:
             # v0: no max_episode_steps (the env truncates itself after ``duration``); no
             # "human" render mode (it aborts headless runs)
             register(id=env_id, entry_point=entry_point, kwargs=dict(kwargs),
-                     max_episode_steps=max_steps)
+                     max_episode_steps=max_steps, vector_entry_point=_VECTOR.get(entry_point))
 
 
 _register_envs()

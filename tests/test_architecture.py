@@ -39,8 +39,6 @@ ROOT = PACKAGE.parent
 
 #: Where a scenario kind may be named: the domains themselves and the presets.
 OWNERS = ("ftf_mj/domains/", "ftf_mj/scenarios.py")
-#: Files another change is moving onto the domains (remove an entry once it is clean).
-HANDLED_ELSEWHERE = ("ftf_mj/envs/", "ftf_mj/leaderboard.py")
 #: (file, literal): documented defaults that name a preset.
 DOCUMENTED_DEFAULTS = {("ftf_mj/__init__.py", "manipulators")}  # make_model's default preset
 
@@ -83,7 +81,7 @@ def kind_literals(tree: ast.AST, rel: str) -> list[str]:
 
 
 def test_no_scenario_kind_literal_outside_the_domains():
-    found = [hit for rel, tree in _sources(OWNERS + HANDLED_ELSEWHERE)
+    found = [hit for rel, tree in _sources(OWNERS)
              for hit in kind_literals(tree, rel)]
     assert not found, "ask the scenario's domain (ftf_mj.domains.domain_of) instead:\n" + \
         "\n".join(found)

@@ -34,7 +34,7 @@ def test_compare_runs_every_controller_and_writes_csv_and_json(scenario, tmp_pat
         assert r["status"] in ("converged", "not_converged", "diverged")
         assert r["wall_time"] >= 0
         assert (r["diverged_at"] is not None) == (r["status"] == "diverged")
-        assert r["has_estimator"] == (r["controller"] != "consensus")
+        assert r["has_estimator"] == (r["controller"] not in ("consensus", "nussbaum-consensus"))
         line = next(ln for ln in printed.splitlines() if ln.startswith(r["controller"] + " "))
         assert r["status"] in line
 

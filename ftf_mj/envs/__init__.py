@@ -17,7 +17,6 @@ Gymnasium env of a scenario of either kind without ``gym.make``'s wrappers. The 
 variants and defaults: ``ftf_mj.envs.gym_env`` and ``help(FtfEnvBase)``.
 """
 
-from ftf_mj.controllers import consensus as _consensus  # noqa: F401  (registers "consensus")
 from ftf_mj.envs.dm_env_face import FtfDmEnv, dm_environment
 from ftf_mj.envs.gym_env import (
                                  ACTION_BOUND,
@@ -36,8 +35,8 @@ from ftf_mj.envs.gym_env import (
                                  make_env,
 )
 
-# The factory shadows its module's name on purpose (``ftf_mj.envs.parallel_env(...)``, issue
-# #5): importing it here, after the submodule, binds the name to the function.
+# The factory shadows its module's name on purpose (``ftf_mj.envs.parallel_env(...)``):
+# importing it here, after the submodule, binds the name to the function.
 from ftf_mj.envs.parallel_env import FtfParallelEnv, aec_env, parallel_env
 from ftf_mj.envs.vector_env import FtfVectorEnv, register_vector_entry_points
 

@@ -460,11 +460,9 @@ def manipulators_vector_env(num_envs: int = 1, **kwargs) -> FtfVectorEnv:
     return FtfVectorEnv(ManipulatorsEnv, num_envs, **kwargs)
 
 
-#: The vector entry point of each registered entry point (``register_vector_entry_points``).
-VECTOR_ENTRY_POINTS = {
-    "ftf_mj.envs.gym_env:FormationEnv": "ftf_mj.envs.vector_env:formation_vector_env",
-    "ftf_mj.envs.gym_env:ManipulatorsEnv": "ftf_mj.envs.vector_env:manipulators_vector_env",
-}
+#: The vector entry point of each registered entry point (``ftf_mj`` registers them with the
+#: ids; ``register_vector_entry_points`` fills in specs registered before that).
+VECTOR_ENTRY_POINTS = ftf_mj._VECTOR
 
 
 def register_vector_entry_points() -> None:
