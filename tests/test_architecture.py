@@ -253,3 +253,30 @@ def test_the_registry_docstring_lists_every_controller():
 
     listed = re.findall(r"^``([\w-]+)``\s{2,}", ftf_mj.controllers.__doc__, flags=re.MULTILINE)
     assert listed == controller_names()
+
+
+# -- one override engine ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("gains.k9", "1", "unknown override key 'gains.k9': FormationGains has no field 'k9'"),
+    ("gains.k1", "-1", "FormationGains.k1 must be a finite positive number, got -1.0"),
+])
+def test_cli_campaign_and_env_give_the_same_error(key, value, message, capsys):
+    """One engine (ftf_mj.config): the same bad key or value gives the same one line, whether it
+    comes from ``--set``, a campaign's ``[set]`` table or an env's ``overrides``."""
+    import gymnasium as gym
+
+    from ftf_mj import run
+    from ftf_mj.campaign import plan_campaign
+
+    assert run.main(["agents", "--set", f"{key}={value}", "--quiet"]) == 2
+    cli = capsys.readouterr().err.strip().splitlines()[-1]
+    with pytest.raises(ConfigError) as campaign:
+        plan_campaign({"campaign": {"name": "t", "scenario": "agents", "seed": 1, "samples": 1,
+                                    "batch": 1}, "set": {key: float(value)}})
+    with pytest.raises(ConfigError) as env:
+        gym.make("ftf_mj/Formation-v1", overrides={key: value})
+    assert cli == f"error: {message}" + cli.split(message, 1)[1]
+    assert str(campaign.value) == "[set] " + cli.removeprefix("error: ")
+    assert str(env.value) == cli.removeprefix("error: ")

@@ -46,7 +46,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from ftf_mj.config import Scenario, override
+from ftf_mj.config import Scenario, override, set_fields
 from ftf_mj.domains import Domain, domain_of
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
@@ -109,26 +109,31 @@ def resolve_env_scenario(scenario: str | Scenario, overrides: Mapping[str, Any] 
     for kwarg, key, value in (("duration", "sim.duration", duration), ("dt", "sim.dt", dt)):
         if value is not None and key in overrides:
             raise ConfigError(f"give either {kwarg}= or overrides['{key}'], not both")
-    pending = list(overrides.items())
-    for key, _ in pending:
+    # One call of the config's override engine: the dotted keys grouped by their first
+    # component, so fields validated together (graph.preset = "custom" with graph.edges) are
+    # set together (``set_fields``), in any order.
+    tables: dict[str, Any] = {}
+    for key, value in overrides.items():
         if not isinstance(key, str):
             raise ConfigError(f"override keys must be dotted strings, got {key!r}")
+        head, dot, rest = key.partition(".")
+        if not dot:  # a whole field (e.g. "controller", or "gains" as a table)
+            if head in tables:
+                raise ConfigError(f"give either overrides[{head!r}] or its dotted keys, not both")
+            tables[head] = value
+        elif not isinstance(tables.setdefault(head, {}), dict) or head in overrides:
+            raise ConfigError(f"give either overrides[{head!r}] or its dotted keys, not both")
+        else:
+            tables[head][rest] = value
     # dt first: the duration check (dt <= duration) then holds for short episodes
     if dt is not None:
         sc = override(sc, "sim.dt", float(dt))
-    # Fields validated together (graph.preset="custom" needs graph.edges) may be given in any
-    # order: a key that fails is retried after the others; the last error is the one raised.
-    while pending:
-        failed, error = [], None
-        for key, value in pending:
-            try:
-                sc = override(sc, key, value)
-            except ConfigError as exc:
-                failed.append((key, value))
-                error = ConfigError(f"overrides[{key!r}]: {exc}")
-        if len(failed) == len(pending):
-            raise error from None
-        pending = failed
+    for head, table in tables.items():  # a string is read as the field's type, as --set
+        if isinstance(table, dict) and dataclasses.is_dataclass(getattr(sc, head, None)):
+            sc = override(sc, head, set_fields(getattr(sc, head), table, f"{head}.", text=True),
+                          text=False)
+        else:
+            sc = set_fields(sc, {head: table}, text=True)
     if duration is not None:
         sc = override(sc, "sim.duration", float(duration))
     return sc
