@@ -298,13 +298,13 @@ class TaskSpaceGains:
 class AgentsInitial:
     """Initial conditions of Example A (Section V-A) and of the controller's states."""
 
-    positions: tuple[tuple[float, float], ...] = (
+    kappa: float  # kappa_i(0) (not given: the presets choose)
+    theta_hat: float  # theta_hat_i(0) = theta_hat * 1 (not given)
+    eps_hat: float  # eps_hat_i(0) (not given)
+    estimate: str  # x_hat_i(0): "zero" | "own" (own position/velocity) (not given)
+    positions: tuple[tuple[float, float], ...] = (  # Section V-A
         (-0.3, -0.5), (-2.0, -1.6), (1.0, -3.0), (0.2, 0.8), (2.0, -1.5), (2.5, 1.8))
-    velocities: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 6
-    kappa: float = 0.0  # kappa_i(0) (not given)
-    theta_hat: float = 0.0  # theta_hat_i(0) = theta_hat * 1 (not given)
-    eps_hat: float = 0.0  # eps_hat_i(0) (not given)
-    estimate: str = "zero"  # x_hat_i(0): "zero" | "own" (own position/velocity)
+    velocities: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 6  # Section V-A
 
     def __post_init__(self) -> None:
         for name in ("positions", "velocities"):
@@ -321,7 +321,7 @@ class AgentsInitial:
 
 @dataclass(frozen=True)
 class ArmsInitial:
-    """Initial conditions of Example B (the paper gives none).
+    """Initial conditions of Example B (the paper gives none: every value is the presets').
 
     ``q`` empty = inverse kinematics of each arm to ``start_offset`` + x_d(0) (elbow sign
     ``elbow``); ``theta_hat_scale`` scales the *nominal* dynamic parameters computed from
@@ -331,16 +331,16 @@ class ArmsInitial:
     chi_i(0): "tip" (the arm's own measured tip) or "zero".
     """
 
-    q: tuple[tuple[float, float], ...] = ()
-    qdot: tuple[tuple[float, float], ...] = ()
-    start_offset: tuple[float, float] = (0.0, -0.3)
-    elbow: float = 1.0
-    theta_hat_scale: float = 0.8
-    a_hat_scale: float = 0.9
-    a_hat_factors: tuple[float, ...] = ()
-    kappa: float = 0.0
-    eps_hat: float = 0.0
-    chi: str = "tip"
+    start_offset: tuple[float, float]
+    elbow: float
+    theta_hat_scale: float
+    a_hat_scale: float
+    kappa: float
+    eps_hat: float
+    chi: str
+    q: tuple[tuple[float, float], ...] = ()  # empty: inverse kinematics (above)
+    qdot: tuple[tuple[float, float], ...] = ()  # empty: at rest
+    a_hat_factors: tuple[float, ...] = ()  # empty: a_hat_scale for all four
 
     def __post_init__(self) -> None:
         for name in ("q", "qdot"):

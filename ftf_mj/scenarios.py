@@ -100,7 +100,7 @@ def agents() -> Scenario:
         # and the local estimate's acceleration fed forward; eps_hat(0) = 1 (not given).
         gains=FormationGains(k1=0.8, k2=80.0, k_kappa=0.007, gamma_eps=12.0, gamma_theta=10.0,
                              delta0=0.05, delta_decay=0.02, nussbaum="paper", feedforward=True),
-        initial=AgentsInitial(eps_hat=1.0),
+        initial=AgentsInitial(kappa=0.0, theta_hat=0.0, eps_hat=1.0, estimate="zero"),
     )
 
 
@@ -115,7 +115,8 @@ def agents_paper() -> Scenario:
                            faults=(FaultSpec(kind="paper"),)),
         gains=FormationGains(k1=0.8, k2=80.0, k_kappa=1.0, gamma_eps=1.0, gamma_theta=10.0,
                              delta0=0.05, delta_decay=0.0, nussbaum="paper"),
-        initial=AgentsInitial(),  # eps_hat(0) = 0 as before; only dt comes from `agents`
+        # eps_hat(0) = 0 as before; only dt comes from `agents`
+        initial=AgentsInitial(kappa=0.0, theta_hat=0.0, eps_hat=0.0, estimate="zero"),
     )
 
 
@@ -152,7 +153,7 @@ def manipulators() -> Scenario:
         # one override away and documented in docs/scenarios.md; the preset keeps this one
         # because the v1 envs run this preset at dt = 1e-3, where the hard prior dies at 0.16 s.
         initial=ArmsInitial(start_offset=(0.05, -0.05), elbow=-1.0, theta_hat_scale=0.8,
-                            a_hat_scale=0.9, chi="tip"),
+                            a_hat_scale=0.9, kappa=0.0, eps_hat=0.0, chi="tip"),
         arms=TABLE_I,
     )
 
