@@ -32,9 +32,9 @@ import numpy as np
 from ftf_mj.controllers.base import Controller, Observation, State
 from ftf_mj.controllers.baselines import FormationPD, TaskSpacePD
 from ftf_mj.controllers.consensus import FormationConsensus, TaskSpaceConsensus
-from ftf_mj.controllers.nussbaum_consensus import NussbaumConsensus, NussbaumConsensusGains
 from ftf_mj.controllers.formation import FormationController
 from ftf_mj.controllers.mixed import KindRows, MixedController
+from ftf_mj.controllers.nussbaum_consensus import NussbaumConsensus, NussbaumConsensusGains
 from ftf_mj.controllers.registry import (
     CONTROLLERS,
     PAPER,
