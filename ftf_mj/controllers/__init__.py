@@ -101,8 +101,9 @@ def _paper_taskspace(scenario, graph):
 
 @register_controller(MIXED.law, domains=(MIXED,))
 def _paper_mixed(scenario, graph):
-    """Heterogeneous team: one estimator; Example B's law on the arms, Example A's on the
-    point masses."""
+    """Heterogeneous team: one estimator, Example B's law on the arms, Example A's on the rest.
+
+    The arms run the task-space law and the point masses the formation law (docs/mixed.md)."""
     arms, agents = team_scenarios(scenario)
     arm_rows, agent_rows = team_rows(scenario)
     return MixedController(graph, scenario.estimator,
