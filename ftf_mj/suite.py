@@ -746,7 +746,8 @@ MAPS = {"loss": ("onset", "phi"), "float": ("onset", "psi"), "stuck": ("duration
         "random-graph": ("extra_edges", "depth"), "paper+random-graph": ("extra_edges", "depth"),
         "loss+random-graph": ("phi", "depth"), "sign-flip+random-graph": ("t_flip", "depth"),
         "loss+float": ("phi", "psi"), "nominal": ("ic_dx", "ic_dy"),
-        "paper": ("ic_dx", "ic_dy")}
+        "paper": ("ic_dx", "ic_dy"), "link-loss": ("duration", "n_edges"),
+        "switching": ("ic_dx", "ic_dy")}
 
 
 def _axis(values: np.ndarray, bins: int, span: tuple[float, float] | None = None):
