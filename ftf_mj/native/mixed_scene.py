@@ -25,7 +25,6 @@ from ftf_mj.errors import ConfigError
 from ftf_mj.mixed import team_rows
 from ftf_mj.native import layout as L
 from ftf_mj.native import mixed_layout as X
-from ftf_mj.native.layout import MAX_CTRL
 from ftf_mj.native.scene import (
     MODES,
     NativeLayout,
@@ -34,6 +33,7 @@ from ftf_mj.native.scene import (
     _n_stale,
     _userdata,
     comm_section,
+    header,
 )
 from ftf_mj.reference import LeaderConfig
 from ftf_mj.sim.scene import SceneIndex, index_scene
@@ -101,21 +101,7 @@ def _team_block(scenario, graph, law, model, index, mode: int, nu: int
     ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
     b = L.Block()
     h = b.header
-    h[L.H_MAGIC], h[L.H_VERSION], h[L.H_DOMAIN], h[L.H_N] = L.MAGIC, L.VERSION, L.MIXED, n
-    h[L.H_MODE], h[L.H_DT] = mode, scenario.sim.dt
-    h[L.H_PERIOD] = scenario.sim.control_period or scenario.sim.dt
-    h[L.H_RK4] = float(scenario.sim.integrator == "RK4")
-    h[L.H_STATE], h[L.H_NSIGNAL], h[L.H_AGENT_WIDTH] = size, nsig, L.AGENT_WIDTH
-    h[L.H_MAX_CTRL] = MAX_CTRL
-    for key, slot in (("status", L.H_UD_STATUS), ("gain", L.H_UD_GAIN), ("bias", L.H_UD_BIAS),
-                      ("coef", L.H_UD_COEF), ("dstate", L.H_UD_DSTATE),
-                      ("signal", L.H_UD_SIGNAL), ("plant", L.H_UD_PLANT), ("zoh", L.H_UD_ZOH),
-                      ("leader", L.H_UD_LEADER), ("scratch", L.H_UD_SCRATCH),
-                      ("comm", L.H_UD_COMM)):
-        if key in ud:
-            h[slot] = ud[key]
-    h[L.H_NUSERDATA] = nuserdata
-    h[L.H_LEADER_ACT] = h[L.H_LEADER_ACTUATOR] = h[L.H_FIRST_LAW_ACTUATOR] = -1
+    header(h, scenario, L.MIXED, n, mode, size, nsig, ud, nuserdata)
     act_adr = np.full(n, -1)
     rows = np.zeros((n, L.AGENT_WIDTH))
     if model is not None:

@@ -129,16 +129,10 @@ def _p(scenario, n: int) -> np.ndarray:
     return np.asarray(p if p else paper_p(n), float)
 
 
-def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex | None,
-           mode: int, nu: int) -> tuple[np.ndarray, NativeLayout]:
-    """The parameter block (addresses 0 when ``model`` is None: only its size matters)."""
-    domain = domain_of(scenario).native_code
-    arms = domain == L.ARMS
-    n = scenario.n_followers
-    size, nsig = L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain]
-    ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
-    b = L.Block()
-    h = b.header
+def header(h: np.ndarray, scenario, domain: int, n: int, mode: int, size: int, nsig: int,
+           ud: dict, nuserdata: int) -> None:
+    """Write the header fields every block shares: identity, time step and mode, state sizes,
+    the userdata sections' offsets (``_userdata``); no law or leader actuator yet (-1)."""
     h[L.H_MAGIC], h[L.H_VERSION], h[L.H_DOMAIN], h[L.H_N] = L.MAGIC, L.VERSION, domain, n
     h[L.H_MODE] = mode
     h[L.H_DT] = scenario.sim.dt
@@ -155,6 +149,19 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
             h[slot] = ud[key]
     h[L.H_NUSERDATA] = nuserdata
     h[L.H_LEADER_ACT] = h[L.H_LEADER_ACTUATOR] = h[L.H_FIRST_LAW_ACTUATOR] = -1
+
+
+def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex | None,
+           mode: int, nu: int) -> tuple[np.ndarray, NativeLayout]:
+    """The parameter block (addresses 0 when ``model`` is None: only its size matters)."""
+    domain = domain_of(scenario).native_code
+    arms = domain == L.ARMS
+    n = scenario.n_followers
+    size, nsig = L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain]
+    ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
+    b = L.Block()
+    h = b.header
+    header(h, scenario, domain, n, mode, size, nsig, ud, nuserdata)
     act_adr = np.full(n, -1)
     leader_act = -1
     rows = np.zeros((n, L.AGENT_WIDTH))
