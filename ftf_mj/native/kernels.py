@@ -370,6 +370,16 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
         formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud)
     else:
         taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud)
+    return write_ctrl(P, t, u, ctrl, ud)
+
+
+@jit
+def write_ctrl(P, t, u, ctrl, ud):
+    """The law's inputs u (N, 2) into ``ctrl``, or a divergence (status word) if one is not
+    finite or beyond MuJoCo's bound; False when the law is to be frozen."""
+    n = int(P[H_N])
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    status = int(P[H_UD_STATUS])
     max_ctrl = P[H_MAX_CTRL]
     for i in range(n):
         for d in range(2):

@@ -28,8 +28,6 @@ from ftf_mj.native import kernels
 from ftf_mj.native.common import diverge, jit
 from ftf_mj.native.layout import (
     A_ACT,
-    A_CTRL0,
-    A_CTRL1,
     AGENTS,
     CONTINUOUS,
     EXTERNAL,
@@ -37,7 +35,6 @@ from ftf_mj.native.layout import (
     H_AGENT_WIDTH,
     H_DT,
     H_LAW,
-    H_MAX_CTRL,
     H_MODE,
     H_N,
     H_NSIGNAL,
@@ -49,7 +46,6 @@ from ftf_mj.native.layout import (
     H_UD_SIGNAL,
     H_UD_STATUS,
     H_UD_ZOH,
-    Q_CTRL,
     Q_MEASUREMENT,
     Q_STATE,
     U_AGENT,
@@ -136,18 +132,7 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
                              ud)
         if ok and ud[status + U_CODE] != 0.0:  # the kind's row -> the team's follower
             ud[status + U_AGENT] += a
-    max_ctrl = P[H_MAX_CTRL]
-    for i in range(n):
-        for d in range(2):
-            if not abs(u[i, d]) < max_ctrl:
-                diverge(ud, status, t, i, Q_CTRL, u[i, d])
-    if ud[status + U_CODE] != 0.0:
-        return False
-    for i in range(n):
-        row = agent0 + i * width
-        ctrl[int(P[row + A_CTRL0])] = u[i, 0]
-        ctrl[int(P[row + A_CTRL1])] = u[i, 1]
-    return True
+    return kernels.write_ctrl(P, t, u, ctrl, ud)
 
 
 @jit
