@@ -340,9 +340,7 @@ def measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, 
 def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
     """Measure, estimate, control: write ctrl and the state derivatives (userdata)."""
     n = int(P[H_N])
-    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
     size = int(P[H_STATE])
-    status = int(P[H_UD_STATUS])
     nsig = int(P[H_NSIGNAL])
     scratch = int(P[H_UD_SCRATCH])  # working arrays in userdata: nothing is allocated
     position = ud[scratch:scratch + 2 * n].reshape((n, 2))
@@ -355,6 +353,23 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
     sig0 = int(P[H_UD_SIGNAL])
     signals = ud[sig0:sig0 + n * nsig].reshape((n, nsig))
     measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, qd)
+    if not inputs_finite(P, t, act, position, velocity, ud):
+        return False
+    estimator_kernel(P, t, act, lead, dstate, ud)
+    if P[H_DOMAIN] == AGENTS:
+        formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud)
+    else:
+        taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud)
+    return write_ctrl(P, t, u, ctrl, ud)
+
+
+@jit
+def inputs_finite(P, t, act, position, velocity, ud):
+    """Whether every follower's measurement and controller state is finite; else the status
+    word names the first that is not (a divergence) and the law is not evaluated."""
+    n = int(P[H_N])
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    status, size = int(P[H_UD_STATUS]), int(P[H_STATE])
     for i in range(n):
         if not (math.isfinite(position[i, 0]) and math.isfinite(position[i, 1])
                 and math.isfinite(velocity[i, 0]) and math.isfinite(velocity[i, 1])):
@@ -363,14 +378,7 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
         for k in range(size):
             if not math.isfinite(act[base + k]):
                 diverge(ud, status, t, i, Q_STATE, act[base + k])
-    if ud[status + U_CODE] != 0.0:
-        return False
-    estimator_kernel(P, t, act, lead, dstate, ud)
-    if P[H_DOMAIN] == AGENTS:
-        formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud)
-    else:
-        taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud)
-    return write_ctrl(P, t, u, ctrl, ud)
+    return ud[status + U_CODE] == 0.0
 
 
 @jit

@@ -25,7 +25,7 @@ from ftf_mj.controllers.estimator import estimator_kernel, refresh_broadcasts
 from ftf_mj.controllers.formation import formation_kernel
 from ftf_mj.controllers.taskspace import taskspace_kernel
 from ftf_mj.native import kernels
-from ftf_mj.native.common import diverge, jit
+from ftf_mj.native.common import jit
 from ftf_mj.native.layout import (
     A_ACT,
     AGENTS,
@@ -46,8 +46,6 @@ from ftf_mj.native.layout import (
     H_UD_SIGNAL,
     H_UD_STATUS,
     H_UD_ZOH,
-    Q_MEASUREMENT,
-    Q_STATE,
     U_AGENT,
     U_CODE,
     Z_LAST,
@@ -91,7 +89,6 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
     """Measure (per kind), estimate (the team), control (per kind): ctrl and d/dt of the
     states; the checks of ``kernels.law``."""
     n = int(P[H_N])
-    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
     size = int(P[H_STATE])
     status = int(P[H_UD_STATUS])
     nsig = int(P[H_NSIGNAL])
@@ -109,15 +106,7 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
         S, a, c, domain = team(P, k)
         kernels.measure(S, qpos, qvel, site_xpos, cvel, subtree_com, position[a:a + c],
                         velocity[a:a + c], q[a:a + c], qd[a:a + c])
-    for i in range(n):
-        if not (math.isfinite(position[i, 0]) and math.isfinite(position[i, 1])
-                and math.isfinite(velocity[i, 0]) and math.isfinite(velocity[i, 1])):
-            diverge(ud, status, t, i, Q_MEASUREMENT, 0.0)
-        base = int(P[agent0 + i * width + A_ACT])
-        for k in range(size):
-            if not math.isfinite(act[base + k]):
-                diverge(ud, status, t, i, Q_STATE, act[base + k])
-    if ud[status + U_CODE] != 0.0:
+    if not kernels.inputs_finite(P, t, act, position, velocity, ud):
         return False
     estimator_kernel(P, t, act, lead, dstate, ud)  # one estimator over the whole team
     for k in range(n_teams(P)):

@@ -33,10 +33,11 @@ from ftf_mj.native.scene import (
     _n_stale,
     _userdata,
     comm_section,
+    compile_with_block,
     header,
 )
 from ftf_mj.reference import LeaderConfig
-from ftf_mj.sim.scene import SceneIndex, index_scene
+from ftf_mj.sim.scene import SceneIndex
 
 #: userdata slots a sub-block shares with the team's block (H_UD_PLANT: the kind's rows)
 _SHARED = (L.H_UD_STATUS, L.H_UD_GAIN, L.H_UD_BIAS, L.H_UD_COEF, L.H_UD_DSTATE, L.H_UD_SIGNAL,
@@ -186,17 +187,10 @@ def compile_mixed_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=Non
                               actdim=X.STATE_SIZE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
                               gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
     nu = len(spec.actuators)
-    block, _ = _team_block(scenario, graph, law, None, None, code, nu)
-    spec.nuserdata = _userdata(n, nu, X.STATE_SIZE, X.SIGNAL_SIZE, _n_stale(graph))[1]
-    if len(spec.numerics):
-        raise ConfigError("the scene already has custom numerics; ftf_mj's must be the first")
-    spec.add_numeric(name="ftf_mj", data=np.zeros(block.size))
-    spec.add_key(name="initial")
-    model = spec.compile()
-    index = index_scene(model, team, n)
-    block, native = _team_block(scenario, graph, law, model, index, code, nu)
-    model.numeric_data[model.numeric_adr[0]:model.numeric_adr[0] + block.size] = block
-    return model, native, index
+    nuserdata = _userdata(n, nu, X.STATE_SIZE, X.SIGNAL_SIZE, _n_stale(graph))[1]
+    return compile_with_block(
+        spec, team, n, nuserdata,
+        lambda model, index: _team_block(scenario, graph, law, model, index, code, nu))
 
 
 __all__ = ["compile_mixed_scene"]

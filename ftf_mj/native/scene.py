@@ -284,16 +284,28 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
                           actdim=L.LEADER_SIZE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
                           gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
     nu = len(spec.actuators)
-    block, _ = _block(scenario, graph, law, None, None, code, nu)
-    ud_size = _userdata(n, nu, L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain], _n_stale(graph))[1]
-    spec.nuserdata = ud_size
+    nuserdata = _userdata(n, nu, L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain], _n_stale(graph))[1]
+    return compile_with_block(
+        spec, team, n, nuserdata,
+        lambda model, index: _block(scenario, graph, law, model, index, code, nu))
+
+
+def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, make_block
+                       ) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
+    """Compile ``spec`` with room for the parameter block, then write the block into it.
+
+    ``make_block(model, index)`` returns (block, layout); called first with (None, None) for
+    the block's size, then with the compiled model and its scene index for its contents.
+    """
+    block, _ = make_block(None, None)
+    spec.nuserdata = nuserdata
     if len(spec.numerics):
         raise ConfigError("the scene already has custom numerics; ftf_mj's must be the first")
     spec.add_numeric(name="ftf_mj", data=np.zeros(block.size))
     spec.add_key(name="initial")
     model = spec.compile()
     index = index_scene(model, team, n)
-    block, native = _block(scenario, graph, law, model, index, code, nu)
+    block, native = make_block(model, index)
     model.numeric_data[model.numeric_adr[0]:model.numeric_adr[0] + block.size] = block
     return model, native, index
 
