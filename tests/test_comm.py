@@ -386,3 +386,45 @@ def test_a_switching_run_completes():
     result = rollout(sc)
     assert result.status == "completed" and result.extra["assumption4"]["holds"]
     assert result.extra["assumption4"]["n_intervals"] >= 2
+
+
+# -- the Gymnasium env on a schedule ---------------------------------------------------------
+
+
+def _env_estimates(faults, steps: int):
+    from ftf_mj.envs import FormationEnv
+
+    sc = override(get_scenario("agents"), "graph.faults", tuple(faults), text=False)
+    env = FormationEnv(sc, duration=1.0, randomize=False, observation="dict")
+    env.reset(seed=0)
+    fields = []
+    for _ in range(steps):
+        obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
+        fields.append((obs["time"][0], obs["adjacency"].copy(), obs["pinning"].copy(),
+                       obs["neighbour_position"].copy()))
+    return env._est_state, fields
+
+
+def test_the_env_follows_the_communication_schedule():
+    """A link lost 50..100 ms: follower 4 stops hearing follower 1 in the observation (a_41 = 0
+    and no neighbour row) and in the env's estimator, exactly on that interval; followers 1-3,
+    upstream of the lost link, keep the fault-free estimates bit for bit."""
+    lost, fields = _env_estimates([{"kind": "link_loss", "edge": [1, 4], "start": 0.05,
+                                    "end": 0.1}], 12)
+    nominal, _ = _env_estimates([], 12)
+    for t, adjacency, pinning, neighbour in fields:
+        inside = 0.05 <= t < 0.1 - 1e-9
+        assert (adjacency[3, 0] == 0) == inside, t
+        assert np.all(neighbour[3, 0] == 0) == inside, t
+        assert pinning[0] == 1.0
+    np.testing.assert_array_equal(lost["xhat"][:3], nominal["xhat"][:3])
+    assert not np.allclose(lost["xhat"][3], nominal["xhat"][3])
+
+
+def test_the_env_refuses_stale_broadcasts_in_one_line():
+    from ftf_mj.envs import FormationEnv
+
+    sc = override(get_scenario("agents"), "graph.faults",
+                  ({"kind": "stale", "agent": 2, "period": 0.1, "start": 0.5},), text=False)
+    with pytest.raises(ConfigError, match="does not model stale broadcasts"):
+        FormationEnv(sc, duration=1.0, randomize=False)

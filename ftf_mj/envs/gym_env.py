@@ -564,8 +564,23 @@ class FtfEnvBase(gym.Env):
 
     def _set_graph(self, graph: CommGraph) -> None:
         self.graph = graph
-        adjacency = np.asarray(graph.adjacency, dtype=float)
-        pinning = np.asarray(graph.pinning, dtype=float)
+        schedule = getattr(graph, "schedule", None)
+        if schedule is not None and schedule.stale:
+            raise ConfigError("the env's estimator does not model stale broadcasts "
+                              "(graph.faults kind 'stale'); run such a scenario with "
+                              "python -m ftf_mj.run, where the compiled estimator holds them")
+        self._schedule = schedule
+        self._link_interval = 0
+        self._set_links(np.asarray(graph.adjacency, dtype=float),
+                        np.asarray(graph.pinning, dtype=float))
+        self._offset_arr = self._offsets(self.scenario)
+        if self.task.offset_field:
+            self._static["offset"] = self._offset_arr.astype(self.dtype)
+        self._act_ids = self.simulation.index.actuator_ids  # (N, 2): actuator ids
+
+    def _set_links(self, adjacency: np.ndarray, pinning: np.ndarray) -> None:
+        """The links the observation follows: a_ij and a_i0 (of the schedule's interval with
+        communication faults, ``ftf_mj.comm``)."""
         self._adjacency = adjacency
         self._pinning = pinning
         self._pinned = pinning > 0
@@ -574,12 +589,21 @@ class FtfEnvBase(gym.Env):
         self._slot_weight = adjacency[rows, self._others]  # (N, N-1)
         self._slot_mask = (self._slot_weight > 0)[:, :, None]
         self._offset_arr = self._offsets(self.scenario)
+        offset = getattr(self, "_static", {}).get("offset")
         self._static = {"leader_mask": self._pinned.astype(self.dtype),
                         "adjacency": adjacency.astype(self.dtype),
                         "pinning": pinning.astype(self.dtype)}
-        if self.task.offset_field:
-            self._static["offset"] = self._offset_arr.astype(self.dtype)
-        self._act_ids = self.simulation.index.actuator_ids  # (N, 2): actuator ids
+        if offset is not None:
+            self._static["offset"] = offset
+
+    def _follow_schedule(self, t: float) -> None:
+        """Communication faults: the neighbour and leader fields of the interval containing t
+        (a dropped link hides that neighbour's relative state, as it stops its broadcast)."""
+        k = self._schedule.index(t)
+        if k != self._link_interval:
+            self._link_interval = k
+            self._set_links(np.asarray(self._schedule.adjacency[k], dtype=float),
+                            np.asarray(self._schedule.pinning[k], dtype=float))
 
     # -- observation ------------------------------------------------------------------------
     def _dict_observation(self, o) -> dict[str, np.ndarray]:
@@ -620,6 +644,8 @@ class FtfEnvBase(gym.Env):
 
     def _observe(self, o):
         # the dictionary of the flat mode is built when asked for (``dict_observation``)
+        if self._schedule is not None:
+            self._follow_schedule(o.t)
         self._last_o = o
         self._last_dict = self._dict_observation(o) if self.observation_mode == "dict" else None
         if self.observation_mode == "dict":
@@ -648,10 +674,23 @@ class FtfEnvBase(gym.Env):
 
     def _advance_estimator(self, leader: np.ndarray) -> None:
         """Explicit Euler over the control period in ``frame_skip`` sub-steps of dt, the
-        broadcasts (the pinned leader rows) held at their step-start values."""
+        broadcasts (the pinned leader rows) held at their step-start values. With
+        communication faults each sub-step uses the graph of its own time's interval, and the
+        leader rows are the step-start leader state wherever that interval pins a follower."""
         est, state, h = self._estimator, self._est_state, self.scenario.sim.dt
-        for _ in range(self.frame_skip):
-            d = est.derivative(state, leader)
+        if self._schedule is None:
+            for _ in range(self.frame_skip):
+                d = est.derivative(state, leader)
+                state = {k: state[k] + h * d[k] for k in state}
+            self._est_state = state
+            return
+        t0 = self._last_o.t
+        seen = np.asarray(self._last_o.pinning) > 0
+        held = np.asarray(leader)[np.flatnonzero(seen)[0]] if seen.any() else \
+            self.simulation.leader_state()
+        leader = np.broadcast_to(held, np.shape(leader))
+        for j in range(self.frame_skip):
+            d = est.derivative(state, leader, t0 + j * h)
             state = {k: state[k] + h * d[k] for k in state}
         self._est_state = state
 

@@ -171,15 +171,16 @@ class FtfVectorEnv(gym.vector.VectorEnv):
 
     def _batch_estimator(self):
         """One ``LeaderEstimator`` over the members' graphs stacked (K, N, N), rebuilt when a
-        member's graph changes (random graphs); None when the members' gains differ (then
-        each member advances its own)."""
+        member's graph changes (random graphs); None when the members' gains differ or a
+        member's graph has a communication-fault schedule (then each member advances its
+        own, and finishes its own step)."""
         envs = self.envs
         key = tuple(id(e.graph) for e in envs)
         if key == self._estimator_key:
             return self._estimator
         gains = envs[0].scenario.estimator
         same = all(e.scenario.estimator == gains and e.scenario.sim.dt == envs[0].scenario.sim.dt
-                   for e in envs)
+                   and e._schedule is None for e in envs)
         estimator = None
         if same:
             graphs = SimpleNamespace(
