@@ -63,7 +63,18 @@ def register_policy(name: str, factory: Callable | None = None, *, env_kwargs: d
     return deco(factory) if factory is not None else deco
 
 
+_BUILTIN = {"done": False}
+
+
+def registered_policies() -> dict[str, PolicyEntry]:
+    """Every registered policy, the built-in ones included (registered at the first call)."""
+    if not _BUILTIN["done"]:
+        _builtin()
+    return POLICIES
+
+
 def _builtin() -> None:
+    _BUILTIN["done"] = True
     from ftf_mj.controllers.policies import ControllerPolicy, PaperPolicy, RandomPolicy, ZeroPolicy
 
     register_policy("zero", ZeroPolicy.for_env, description="u = 0")

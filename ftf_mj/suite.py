@@ -90,12 +90,13 @@ from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.batch import batch_rollout
 from ftf_mj.sim.io import write_json
 from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
+from ftf_mj.suite_policies import check_controller, is_env_policy, policy_rows
 
 LEVELS = ("easy", "medium", "hard")
 #: The suite's default domain (Example B, the atlas's main one); any of ``domain_names()``.
 DEFAULT_DOMAIN = MANIPULATORS.name
 #: The controllers the atlas reports, in its order ("paper": each domain's own law).
-CONTROLLERS = (PAPER, "pd", "consensus")
+CONTROLLERS = (PAPER, "pd", "consensus", "nussbaum-consensus", "ppo")  # the atlas's row order
 N_FOLLOWERS = 6
 SEED_MAX = 2 ** 31 - 1
 
@@ -496,7 +497,8 @@ def make_run(family: Family | str, domain: str, level: str, seed: int, index: in
         sc = override(sc, "faults.enabled", False, text=False)
     for key, value in built.sets.items():
         sc = override(sc, key, value, text=False)
-    sc = override(sc, "controller", controller, text=False)
+    if not is_env_policy(controller):  # a policy acts through the env, the preset's law idle
+        sc = override(sc, "controller", controller, text=False)
     sc = apply_overrides(sc, list(overrides))
     sc = dataclasses.replace(sc, name=f"{fam.name}-{level}-{seed}-{index}")
     depths = graph_depths(sc)
@@ -535,6 +537,17 @@ def cause_class(status: str, quantity: str | None, success: bool) -> str:
     return "converged" if success else "not_converged"
 
 
+def window_metrics(t: np.ndarray, pos_err: np.ndarray, tol: float
+                   ) -> tuple[float | None, float, bool]:
+    """(settling time, worst follower's RMS error over the last ``SUCCESS_WINDOW`` s, success)
+    of tracking errors ``pos_err`` (K, N) sampled at times ``t`` (K,): success = every
+    follower's RMS over the window below ``tol``."""
+    settle = settling_time(t, pos_err.max(axis=1), tol)
+    win = t >= t[-1] - SUCCESS_WINDOW
+    per_rms = np.sqrt(np.mean(pos_err[win] ** 2, axis=0))
+    return settle, float(per_rms.max()), bool(np.all(per_rms < tol))
+
+
 def result_row(run: SuiteRun, result) -> dict:
     """One CSV row for a finished run (metrics from ``ftf_mj.sim.metrics``)."""
     row = {"key": run.key, "family": run.family, "domain": run.domain, "level": run.level,
@@ -551,13 +564,7 @@ def result_row(run: SuiteRun, result) -> dict:
     settle = last10 = None
     success = False
     if result.status == "completed" and t.size:
-        pos_err, _ = tracking_errors(result)
-        worst = pos_err.max(axis=1)
-        settle = settling_time(t, worst, tol)
-        win = t >= t[-1] - SUCCESS_WINDOW
-        per_rms = np.sqrt(np.mean(pos_err[win] ** 2, axis=0))
-        last10 = float(per_rms.max())
-        success = bool(np.all(per_rms < tol))
+        settle, last10, success = window_metrics(t, tracking_errors(result)[0], tol)
     kappas = [max(abs(a["kappa_range"][0]), abs(a["kappa_range"][1])) for a in per
               if a.get("kappa_range")]
     inputs = [a["max_abs_input"] for a in per if a.get("max_abs_input") is not None]
@@ -603,7 +610,13 @@ BACKENDS = ("local", "ray")
 
 
 def chunk_rows(part: list[SuiteRun], nthread: int, tag: str) -> list[dict]:
-    """The CSV rows of one chunk of runs (``batch_rollout``: each member equals its serial run)."""
+    """The CSV rows of one chunk of runs (``batch_rollout``: each member equals its serial run;
+    an env-facing policy such as ``ppo``: one env episode per run, ``ftf_mj.suite_policies``)."""
+    if part and is_env_policy(part[0].controller):
+        rows = policy_rows(part, window_metrics, cause_class)
+        return [{"key": r.key, "family": r.family, "domain": r.domain, "level": r.level,
+                 "controller": r.controller, "seed": r.seed, "index": r.index, **r.params,
+                 **row, "overrides": tag} for r, row in zip(part, rows)]
     results = batch_rollout([r.scenario for r in part], nthread=nthread)
     return [{**result_row(r, res), "overrides": tag} for r, res in zip(part, results)]
 
@@ -649,6 +662,7 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     if backend not in BACKENDS:
         raise ConfigError(f"suite backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     fam = get_family(family) if isinstance(family, str) else family
+    check_controller(controller, domain)
     runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
     tag = ";".join(overrides)
     columns = _columns(fam)
@@ -902,7 +916,9 @@ def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--controller", default=PAPER,
-                   help="comma-separated controllers (paper, pd, consensus)")
+                   help="comma-separated controllers (paper, pd, consensus, "
+                   "nussbaum-consensus) or env-facing policies of the leaderboard (ppo: the "
+                   "learned policy, the rl extra; zero)")
     p.add_argument("--out", default=None, help="folder for suite_<family>_<domain>_<level>_"
                    "<controller>.csv (resumable) and its .json summary")
     p.add_argument("--threads", type=int, default=os.cpu_count() or 2)

@@ -208,3 +208,64 @@ def test_ray_backend_gives_the_local_rows(tmp_path):
              for b in ("local", "ray")]
     read = [strip(suite.read_rows(f)) for f in files]
     assert read[0] == read[1]
+
+
+# -- env-facing policies (the learned policy's path: one env episode per run) ---------------
+
+
+def test_an_env_policy_runs_the_drawn_scenario_through_the_env():
+    """The zero policy on two Example A runs of 1 s: each row is the env episode of exactly the
+    drawn scenario (its shifted initial state: the first tracking errors equal rollout's of
+    that scenario) and its RMS is the one of the env's per-step errors over the run."""
+    import numpy as np
+
+    from ftf_mj import suite_policies
+    from ftf_mj.config import override
+    from ftf_mj.sim.loop import rollout
+    from ftf_mj.sim.metrics import tracking_errors
+
+    rows = suite.run_family("paper", "agents", 2, controller="zero", progress=None,
+                            overrides=["sim.duration=1"])
+    runs = suite.get_family("paper").scenarios("agents", 2, controller="zero",
+                                               overrides=["sim.duration=1"])
+    assert [r["key"] for r in rows] == [r.key for r in runs]
+    for row, run in zip(rows, runs):
+        assert row["status"] == "completed" and row["controller"] == "zero"
+        assert row["peak_effort"] == 0.0 and row["kappa_max"] is None
+        assert row["simulated_time"] == pytest.approx(1.0, abs=1e-9)
+        env = suite_policies.make_env(run, suite_policies.base_task("agents"))
+        env.reset(seed=run.seed)
+        done = False
+        while not done:
+            *_, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape,
+                                                             np.float32))
+            done = terminated or truncated
+        t, e = env.unwrapped.tracking_log()
+        env.close()
+        assert t.size == 101  # the reset and 100 steps of 10 ms
+        # the whole run lies inside the last 10 s: the RMS over every step, to rounding
+        assert row["rms_error_last10"] == pytest.approx(float(np.sqrt(np.mean(e ** 2, 0)).max()),
+                                                        rel=1e-12)
+        first = tracking_errors(rollout(override(run.scenario, "sim.duration", 0.01,
+                                                 text=False)))[0][0]
+        np.testing.assert_allclose(e[0], first, rtol=1e-12)  # the drawn initial state
+    assert rows[0]["rms_error_last10"] != rows[1]["rms_error_last10"]
+
+
+def test_unknown_controllers_and_policy_domains_are_one_line_errors(capsys):
+    with pytest.raises(ConfigError, match="unknown controller 'nope' for domain 'agents'"):
+        suite.run_family("paper", "agents", 1, controller="nope", progress=None)
+    with pytest.raises(ConfigError, match="domain 'mixed' has no base task"):
+        suite.run_family("paper", "mixed", 1, controller="zero", progress=None)
+    assert suite.main(["paper", "--domain", "agents", "--controller", "nope", "--runs",
+                       "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: unknown controller 'nope'")
+
+
+def test_the_learned_policy_runs_on_the_suite():
+    pytest.importorskip("stable_baselines3", reason="the rl extra (the trained PPO policy)")
+    rows = suite.run_family("nominal", "manipulators", 1, controller="ppo", progress=None,
+                            overrides=["sim.duration=0.5"])
+    assert rows[0]["status"] in ("completed", "diverged")
+    assert rows[0]["peak_effort"] > 0  # it acts

@@ -939,6 +939,17 @@ class FtfEnvBase(gym.Env):
             info["metrics"] = self._episode_metrics(None)
         return obs, reward, False, bool(truncated), info
 
+    def tracking_log(self) -> tuple[np.ndarray, np.ndarray]:
+        """The episode so far: times (K,) and true tracking errors e_i (K, N), one row per env
+        step (the reset's included), as ``info["tracking_error"]`` gave them."""
+        return (np.asarray(self._log["t"], dtype=float),
+                np.asarray(self._log["e"], dtype=float).reshape(-1, self.n_agents))
+
+    def episode_metrics(self, divergence: dict | None = None) -> dict:
+        """The metrics ``info["metrics"]`` holds at the episode's end, of the episode so far
+        (``divergence``: the ``info["divergence"]`` that ended it, if any)."""
+        return self._episode_metrics(divergence)
+
     def _episode_metrics(self, divergence: dict | None) -> dict:
         """The episode's metrics, as ``ftf_mj.sim.metrics`` computes them for a run."""
         from ftf_mj.sim.metrics import settling_time
