@@ -8,6 +8,16 @@ recorded before and after (the machine is shared: numbers are only as quiet as i
     python benchmarks/bench_scale.py --runs 100 --dt 1e-3 --family nominal
     python benchmarks/bench_scale.py --runs 20 --family paper          # the preset's dt
 
+Campaign mode times a real atlas campaign instead of a scratch one: ``--families`` runs each
+family up to ``--runs`` rows in ``--keep`` (the suite's resumable CSVs, e.g.
+``benchmarks/results``), one after the other, and records the runs it did (rows already there
+are skipped, not counted) with their cumulative wall time after every chunk (``progress``:
+[runs, wall s] pairs, the measured curve of the scale figure). Its entry is rewritten after
+every family, so a campaign cut short keeps what it measured:
+
+    python benchmarks/bench_scale.py --families loss,float,stuck --runs 500 \
+        --keep benchmarks/results
+
 Writes ``benchmarks/results/suite_scale.json`` (one entry per measurement, appended).
 """
 
@@ -21,6 +31,7 @@ import time
 from pathlib import Path
 
 from ftf_mj.scenarios import get_scenario
+from ftf_mj.sim.io import write_json
 from ftf_mj.suite import run_family
 
 OUT = Path(__file__).parent / "results" / "suite_scale.json"
@@ -38,7 +49,16 @@ def main() -> None:
     p.add_argument("--chunk", type=int, default=None)
     p.add_argument("--duration", type=float, default=30.0)
     p.add_argument("--out", default=str(OUT))
+    p.add_argument("--families", default=None,
+                   help="campaign mode: comma-separated families, each up to --runs rows")
+    p.add_argument("--keep", default=None,
+                   help="campaign mode: the folder of the suite's CSVs the rows go to")
     args = p.parse_args()
+    if args.families:
+        if not args.keep:
+            p.error("--families needs --keep (the folder the rows are kept in)")
+        campaign(args)
+        return
 
     dt = args.dt or get_scenario(args.domain).sim.dt
     sets = [f"sim.dt={dt:g}", f"sim.duration={args.duration:g}"]
@@ -68,10 +88,52 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     print(json.dumps(entry, indent=1))
-    out = Path(args.out)
+    save(Path(args.out), entry)
+
+
+def save(out: Path, entry: dict) -> None:
+    """Append ``entry`` (or replace the entry of the same ``id``), written atomically."""
     data = json.loads(out.read_text()) if out.exists() else []
-    data.append(entry)
-    out.write_text(json.dumps(data, indent=1) + "\n")
+    data = [m for m in data if "id" not in entry or m.get("id") != entry["id"]] + [entry]
+    write_json(out, data)
+
+
+def campaign(args) -> None:
+    """Each family of ``args.families`` up to ``args.runs`` rows in ``args.keep``, timed."""
+    families = [f.strip() for f in args.families.split(",") if f.strip()]
+    # no override unless asked: the rows must carry the atlas's own (empty) override tag
+    sets = [] if args.dt is None else [f"sim.dt={args.dt:g}"]
+    dt = args.dt or get_scenario(args.domain).sim.dt
+    entry = {"id": f"campaign {time.strftime('%Y-%m-%d %H:%M:%S')}", "campaign": True,
+             "families": [], "domain": args.domain, "level": args.level,
+             "controller": args.controller, "dt": dt, "duration": args.duration, "runs": 0,
+             "threads": args.threads, "cpus": os.cpu_count(), "wall_s": 0.0, "progress": [],
+             "outcomes": {}, "loadavg_before": os.getloadavg()}
+    start = time.perf_counter()
+    for family in families:
+        done_before = entry["runs"]
+
+        def tick(ran: int, base: int = done_before) -> None:
+            entry["progress"].append([base + ran, round(time.perf_counter() - start, 3)])
+
+        rows = run_family(family, args.domain, args.runs, 0, args.level,
+                          controller=args.controller, out=args.keep, nthread=args.threads,
+                          chunk=args.chunk, overrides=sets, on_chunk=tick,
+                          progress=lambda s: print(s, flush=True))
+        ran = entry["progress"][-1][0] - done_before if entry["progress"] and \
+            entry["progress"][-1][0] > done_before else 0
+        for r in rows[len(rows) - ran:]:  # the new rows: the runs not already in the CSV
+            entry["outcomes"][r["cause_class"]] = entry["outcomes"].get(r["cause_class"], 0) + 1
+        entry["families"].append({"family": family, "runs": ran})
+        entry["runs"] += ran
+        entry["wall_s"] = time.perf_counter() - start
+        entry["loadavg_after"] = os.getloadavg()
+        entry["date"] = time.strftime("%Y-%m-%d %H:%M:%S")
+        if entry["runs"]:
+            entry["wall_per_run_s"] = entry["wall_s"] / entry["runs"]
+            entry["runs_per_min"] = 60.0 / entry["wall_per_run_s"]
+        save(Path(args.out), entry)
+        print(f"campaign: {entry['runs']} runs in {entry['wall_s'] / 60:.1f} min", flush=True)
 
 
 if __name__ == "__main__":

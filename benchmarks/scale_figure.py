@@ -2,6 +2,8 @@
 
 Draws, from measurements already on disk:
 
+* the measured curve of an atlas campaign (``bench_scale.py --families ... --keep``: the
+  cumulative wall time after every chunk of real suite runs, kept in the atlas);
 * the measured points of ``benchmarks/bench_scale.py`` (``results/suite_scale.json``: N runs of
   a family through ``ftf_mj.suite.run_family``, with the machine's load average), each
   extrapolated linearly to 1,000 runs;
@@ -50,7 +52,18 @@ def main(argv: list[str] | None = None) -> int:
     native = json.loads(Path(a.native).read_text())
     cpus = int(native["machine"]["cpus"])
     fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=150)
-    for m in points:
+    for m in [m for m in points if m.get("campaign") and m.get("progress")]:
+        runs = [0] + [r for r, _ in m["progress"]]
+        minutes = [0.0] + [w / 60.0 for _, w in m["progress"]]
+        load = m.get("loadavg_before", [float("nan")])[0]
+        at = next((w for r, w in zip(runs, minutes) if r >= RUNS), None)
+        fams = ", ".join(f["family"] for f in m["families"] if f["runs"])
+        label = (f"atlas campaign, dt {m['dt']:g} ({fams}): {m['runs']} runs measured in "
+                 f"{m['wall_s'] / 60:.0f} min (load {load:.1f} at start)")
+        if at is not None:
+            label += f"; run {RUNS} at {at:.0f} min"
+        ax.plot(runs, minutes, "-", lw=2, label=label)
+    for m in [m for m in points if not m.get("campaign")]:
         per_run = m["wall_s"] / m["runs"] / 60.0
         load = m.get("loadavg_before", [float("nan")])[0]
         label = f"{m['family']}, dt {m['dt']:g}: {m['runs']} runs measured (load {load:.1f})"
@@ -66,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     ax.text(RUNS * 0.02, TARGET_MIN * 1.08, f"target: {RUNS} runs in {TARGET_MIN:g} min")
     ax.set_xlabel("runs of 30 s (Example B)")
     ax.set_ylabel("wall time (min)")
-    ax.set_xlim(0, RUNS * 1.02)
+    ax.set_xlim(0, max([RUNS] + [m["runs"] for m in points]) * 1.02)
     ax.set_ylim(0, None)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")

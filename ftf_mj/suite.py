@@ -650,15 +650,17 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
                seed: int = 0, level: str = "medium", *, controller: str = PAPER,
                out: str | Path | None = None, nthread: int = 2, chunk: int | None = None,
                overrides: Sequence[str] = (), progress: Callable[[str], None] | None = print,
-               resume: bool = True, backend: str = "local", address: str | None = None
-               ) -> list[dict]:
+               resume: bool = True, backend: str = "local", address: str | None = None,
+               on_chunk: Callable[[int], None] | None = None) -> list[dict]:
     """Run ``n_runs`` runs of a family through ``batch_rollout`` in chunks; with ``out``, append
     each chunk's rows to ``csv_path(out, ...)`` (rows whose key is already there are skipped when
     ``resume``). Returns the rows of all ``n_runs`` runs (read back ones included).
 
     ``backend="ray"`` (the ray extra) runs every chunk as a Ray task (one CPU each, its members
     one after the other; ``address`` an existing cluster, else a local one is started). Rows
-    are written in the same order and equal the local backend's but for ``wall_time``."""
+    are written in the same order and equal the local backend's but for ``wall_time``.
+    ``on_chunk(n)``: called after each chunk with the number of runs done so far by this call
+    (the skipped ones not counted), e.g. to time a campaign."""
     if backend not in BACKENDS:
         raise ConfigError(f"suite backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     fam = get_family(family) if isinstance(family, str) else family
@@ -695,6 +697,8 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
                 for r in new:
                     w.writerow({k: _fmt(r.get(k)) for k in columns})
         ran += len(part)
+        if on_chunk is not None:
+            on_chunk(ran)
         if progress:
             el = time.perf_counter() - start
             ok = sum(int(r["success"]) for r in rows.values())

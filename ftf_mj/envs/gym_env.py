@@ -274,6 +274,13 @@ class FtfEnvBase(gym.Env):
     offset                  (N, 2)     agents only: own formation offset Delta_i (m), static
     ======================  =========  ==========================================================
 
+    With communication faults (``graph.faults``, ``ftf_mj.comm``) the links follow the
+    schedule: the fields above (``adjacency``, ``pinning``, ``leader_mask``, the neighbour and
+    leader rows, ``nb_weight``, ``nb_rel``, ``leader_err``) are those of the interval
+    containing the observation's time, and the env's estimator uses each sub-step's interval;
+    a ``stale`` broadcast is refused with a ``ConfigError`` (the compiled estimator of
+    ``python -m ftf_mj.run`` holds it).
+
     The true fault state, the true leader and the other agents' private data are never in the
     observation (see ``info``). ``env.dict_observation()`` returns the dictionary in either mode
     (the baselines' controllers read it; it carries the same distributed information).
