@@ -613,7 +613,7 @@ def chunk_rows(part: list[SuiteRun], nthread: int, tag: str) -> list[dict]:
     """The CSV rows of one chunk of runs (``batch_rollout``: each member equals its serial run;
     an env-facing policy such as ``ppo``: one env episode per run, ``ftf_mj.suite_policies``)."""
     if part and is_env_policy(part[0].controller):
-        rows = policy_rows(part, window_metrics, cause_class)
+        rows = policy_rows(part)
         return [{"key": r.key, "family": r.family, "domain": r.domain, "level": r.level,
                  "controller": r.controller, "seed": r.seed, "index": r.index, **r.params,
                  **row, "overrides": tag} for r, row in zip(part, rows)]

@@ -72,9 +72,10 @@ def make_env(run, task: str):
                     frame_skip=frame_skip, randomize=False, max_episode_steps=steps)
 
 
-def policy_row(run, task: str, window_metrics, cause_class) -> dict:
-    """The suite row of one episode of the leaderboard policy ``run.controller``."""
+def policy_row(run, task: str) -> dict:
+    """The metric columns of one episode of the leaderboard policy ``run.controller``."""
     from ftf_mj.leaderboard import registered_policies
+    from ftf_mj.suite import cause_class, window_metrics  # the suite's own definitions
 
     entry = registered_policies()[run.controller]
     row: dict = {}
@@ -146,10 +147,10 @@ def check_controller(name: str, domain: str) -> None:
                       f"{', '.join(policies)}")
 
 
-def policy_rows(part, window_metrics, cause_class) -> list[dict]:
+def policy_rows(part) -> list[dict]:
     """The metric columns of every run of ``part`` (one policy, one domain), in order."""
     task = base_task(part[0].domain)
-    return [policy_row(run, task, window_metrics, cause_class) for run in part]
+    return [policy_row(run, task) for run in part]
 
 
 __all__ = ["CONTROL_PERIOD", "base_task", "check_controller", "is_env_policy", "make_env",
