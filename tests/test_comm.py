@@ -428,3 +428,25 @@ def test_the_env_refuses_stale_broadcasts_in_one_line():
                   ({"kind": "stale", "agent": 2, "period": 0.1, "start": 0.5},), text=False)
     with pytest.raises(ConfigError, match="does not model stale broadcasts"):
         FormationEnv(sc, duration=1.0, randomize=False)
+
+
+def test_the_vector_env_on_a_schedule_equals_the_single_env():
+    """Members with a schedule leave the batched path (one estimator over static graphs) and
+    step as the single env does, bit for bit."""
+    import gymnasium as gym
+
+    import ftf_mj  # noqa: F401  (registers the ids)
+
+    sc = override(get_scenario("agents"), "graph.faults",
+                  ({"kind": "link_loss", "edge": [1, 4], "start": 0.05, "end": 0.1},), text=False)
+    venv = gym.make_vec("ftf_mj/Formation-v1", num_envs=2, vectorization_mode="vector_entry_point",
+                        scenario=sc, randomize=False)
+    single = gym.make("ftf_mj/Formation-v1", scenario=sc, randomize=False)
+    batch, _ = venv.reset(seed=0)
+    obs, _ = single.reset(seed=0)
+    for _ in range(12):  # across the drop and the return
+        batch, *_ = venv.step(np.zeros(venv.action_space.shape, np.float32))
+        obs, *_ = single.step(np.zeros(single.action_space.shape, np.float32))
+        np.testing.assert_array_equal(batch[0], obs)
+    venv.close()
+    single.close()
