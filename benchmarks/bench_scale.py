@@ -122,9 +122,14 @@ def campaign(args) -> None:
                           progress=lambda s: print(s, flush=True))
         ran = entry["progress"][-1][0] - done_before if entry["progress"] and \
             entry["progress"][-1][0] > done_before else 0
-        for r in rows[len(rows) - ran:]:  # the new rows: the runs not already in the CSV
+        new = rows[len(rows) - ran:] if ran else []  # the runs not already in the CSV
+        for r in new:
             entry["outcomes"][r["cause_class"]] = entry["outcomes"].get(r["cause_class"], 0) + 1
-        entry["families"].append({"family": family, "runs": ran})
+        # simulated seconds: a diverged run stops early, so it is cheaper than a full one
+        entry["families"].append({
+            "family": family, "runs": ran,
+            "wall_s": time.perf_counter() - start - sum(f["wall_s"] for f in entry["families"]),
+            "simulated_s": sum(float(r["simulated_time"] or 0) for r in new)})
         entry["runs"] += ran
         entry["wall_s"] = time.perf_counter() - start
         entry["loadavg_after"] = os.getloadavg()
