@@ -32,7 +32,7 @@ from pathlib import Path
 
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.io import write_json
-from ftf_mj.suite import run_family
+from ftf_mj.suite import csv_path, run_family, summarize
 
 OUT = Path(__file__).parent / "results" / "suite_scale.json"
 
@@ -122,6 +122,8 @@ def campaign(args) -> None:
                           progress=lambda s: print(s, flush=True))
         ran = entry["progress"][-1][0] - done_before if entry["progress"] and \
             entry["progress"][-1][0] > done_before else 0
+        path = csv_path(Path(args.keep), family, args.domain, args.level, args.controller)
+        write_json(path.with_suffix(".json"), summarize(rows))  # as the suite CLI does
         new = rows[len(rows) - ran:] if ran else []  # the runs not already in the CSV
         for r in new:
             entry["outcomes"][r["cause_class"]] = entry["outcomes"].get(r["cause_class"], 0) + 1

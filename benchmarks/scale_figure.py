@@ -47,19 +47,23 @@ def main(argv: list[str] | None = None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    # full-length runs only (a family that diverges early is no measure of 30 s runs), and no
+    # entry marked superseded (kept in the JSON with the reason)
     points = [m for m in json.loads(Path(a.scale).read_text())
-              if m.get("domain") == "manipulators" and m.get("duration") == 30.0]
+              if m.get("domain") == "manipulators" and m.get("duration") == 30.0
+              and not m.get("superseded")
+              and (m.get("campaign") or m.get("simulated_fraction", 1.0) >= 0.9)]
     native = json.loads(Path(a.native).read_text())
     cpus = int(native["machine"]["cpus"])
-    fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=150)
+    fig, ax = plt.subplots(figsize=(8.0, 6.4), dpi=150)
     for m in [m for m in points if m.get("campaign") and m.get("progress")]:
         runs = [0] + [r for r, _ in m["progress"]]
         minutes = [0.0] + [w / 60.0 for _, w in m["progress"]]
         load = m.get("loadavg_before", [float("nan")])[0]
         at = next((w for r, w in zip(runs, minutes) if r >= RUNS), None)
         fams = ", ".join(f["family"] for f in m["families"] if f["runs"])
-        label = (f"atlas campaign, dt {m['dt']:g} ({fams}): {m['runs']} runs measured in "
-                 f"{m['wall_s'] / 60:.0f} min (load {load:.1f} at start)")
+        label = (f"atlas campaign, dt {m['dt']:g}: {m['runs']} runs measured in "
+                 f"{m['wall_s'] / 60:.0f} min (load {load:.1f} at start)\n  ({fams})")
         if at is not None:
             label += f"; run {RUNS} at {at:.0f} min"
         ax.plot(runs, minutes, "-", lw=2, label=label)
@@ -82,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     ax.set_xlim(0, max([RUNS] + [m["runs"] for m in points]) * 1.02)
     ax.set_ylim(0, None)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=1)
     ax.set_title("Runs at scale on this machine (2 vCPUs)")
     fig.tight_layout()
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
