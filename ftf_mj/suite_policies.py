@@ -87,8 +87,8 @@ def policy_row(run, task: str) -> dict:
         except LookupError as exc:  # no trained model, or stable-baselines3 missing
             raise ConfigError(f"policy {run.controller!r} cannot run: {exc}") from None
         obs, _ = env.reset(seed=run.seed)
-        if hasattr(policy, "rng"):  # the random policy: seeded with the run's seed
-            policy.reset(run.seed)
+        if hasattr(policy, "rng"):  # the random policy: its own stream per run
+            policy.reset((run.seed << 32) + run.index)
         else:
             policy.reset()
         info: dict = {}
