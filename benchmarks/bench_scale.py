@@ -112,16 +112,17 @@ def campaign(args) -> None:
     start = time.perf_counter()
     for family in families:
         done_before = entry["runs"]
+        counted = {"ran": 0}  # runs this family did (the skipped ones not counted)
 
-        def tick(ran: int, base: int = done_before) -> None:
+        def tick(ran: int, base: int = done_before, counted: dict = counted) -> None:
+            counted["ran"] = ran
             entry["progress"].append([base + ran, round(time.perf_counter() - start, 3)])
 
         rows = run_family(family, args.domain, args.runs, 0, args.level,
                           controller=args.controller, out=args.keep, nthread=args.threads,
                           chunk=args.chunk, overrides=sets, on_chunk=tick,
                           progress=lambda s: print(s, flush=True))
-        ran = entry["progress"][-1][0] - done_before if entry["progress"] and \
-            entry["progress"][-1][0] > done_before else 0
+        ran = counted["ran"]
         path = csv_path(Path(args.keep), family, args.domain, args.level, args.controller)
         write_json(path.with_suffix(".json"), summarize(rows))  # as the suite CLI does
         new = rows[len(rows) - ran:] if ran else []  # the runs not already in the CSV

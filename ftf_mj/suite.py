@@ -548,10 +548,15 @@ def window_metrics(t: np.ndarray, pos_err: np.ndarray, tol: float
     return settle, float(per_rms.max()), bool(np.all(per_rms < tol))
 
 
+def run_columns(run: SuiteRun) -> dict:
+    """The identity and drawn parameters of a run: the first columns of its row."""
+    return {"key": run.key, "family": run.family, "domain": run.domain, "level": run.level,
+            "controller": run.controller, "seed": run.seed, "index": run.index, **run.params}
+
+
 def result_row(run: SuiteRun, result) -> dict:
     """One CSV row for a finished run (metrics from ``ftf_mj.sim.metrics``)."""
-    row = {"key": run.key, "family": run.family, "domain": run.domain, "level": run.level,
-           "controller": run.controller, "seed": run.seed, "index": run.index, **run.params}
+    row = run_columns(run)
     if result.status == "error":
         row.update(status="error", success=0, cause_class="error", wall_time=result.wall_time)
         return row
@@ -614,9 +619,7 @@ def chunk_rows(part: list[SuiteRun], nthread: int, tag: str) -> list[dict]:
     an env-facing policy such as ``ppo``: one env episode per run, ``ftf_mj.suite_policies``)."""
     if part and is_env_policy(part[0].controller):
         rows = policy_rows(part)
-        return [{"key": r.key, "family": r.family, "domain": r.domain, "level": r.level,
-                 "controller": r.controller, "seed": r.seed, "index": r.index, **r.params,
-                 **row, "overrides": tag} for r, row in zip(part, rows)]
+        return [{**run_columns(r), **row, "overrides": tag} for r, row in zip(part, rows)]
     results = batch_rollout([r.scenario for r in part], nthread=nthread)
     return [{**result_row(r, res), "overrides": tag} for r, res in zip(part, results)]
 

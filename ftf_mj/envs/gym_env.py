@@ -578,11 +578,9 @@ class FtfEnvBase(gym.Env):
                               "python -m ftf_mj.run, where the compiled estimator holds them")
         self._schedule = schedule
         self._link_interval = 0
+        self._offset_arr = self._offsets(self.scenario)
         self._set_links(np.asarray(graph.adjacency, dtype=float),
                         np.asarray(graph.pinning, dtype=float))
-        self._offset_arr = self._offsets(self.scenario)
-        if self.task.offset_field:
-            self._static["offset"] = self._offset_arr.astype(self.dtype)
         self._act_ids = self.simulation.index.actuator_ids  # (N, 2): actuator ids
 
     def _set_links(self, adjacency: np.ndarray, pinning: np.ndarray) -> None:
@@ -595,13 +593,11 @@ class FtfEnvBase(gym.Env):
         rows = np.arange(self.n_agents)[:, None]
         self._slot_weight = adjacency[rows, self._others]  # (N, N-1)
         self._slot_mask = (self._slot_weight > 0)[:, :, None]
-        self._offset_arr = self._offsets(self.scenario)
-        offset = getattr(self, "_static", {}).get("offset")
         self._static = {"leader_mask": self._pinned.astype(self.dtype),
                         "adjacency": adjacency.astype(self.dtype),
                         "pinning": pinning.astype(self.dtype)}
-        if offset is not None:
-            self._static["offset"] = offset
+        if self.task.offset_field:
+            self._static["offset"] = self._offset_arr.astype(self.dtype)
 
     def _follow_schedule(self, t: float) -> None:
         """Communication faults: the neighbour and leader fields of the interval containing t
@@ -685,19 +681,15 @@ class FtfEnvBase(gym.Env):
         communication faults each sub-step uses the graph of its own time's interval, and the
         leader rows are the step-start leader state wherever that interval pins a follower."""
         est, state, h = self._estimator, self._est_state, self.scenario.sim.dt
-        if self._schedule is None:
-            for _ in range(self.frame_skip):
-                d = est.derivative(state, leader)
-                state = {k: state[k] + h * d[k] for k in state}
-            self._est_state = state
-            return
-        t0 = self._last_o.t
-        seen = np.asarray(self._last_o.pinning) > 0
-        held = np.asarray(leader)[np.flatnonzero(seen)[0]] if seen.any() else \
-            self.simulation.leader_state()
-        leader = np.broadcast_to(held, np.shape(leader))
+        t0 = None
+        if self._schedule is not None:
+            t0 = self._last_o.t
+            seen = np.asarray(self._last_o.pinning) > 0
+            held = np.asarray(leader)[np.flatnonzero(seen)[0]] if seen.any() else \
+                self.simulation.leader_state()
+            leader = np.broadcast_to(held, np.shape(leader))
         for j in range(self.frame_skip):
-            d = est.derivative(state, leader, t0 + j * h)
+            d = est.derivative(state, leader, None if t0 is None else t0 + j * h)
             state = {k: state[k] + h * d[k] for k in state}
         self._est_state = state
 
