@@ -732,14 +732,28 @@ def percentiles(values, q=(10, 50, 90)) -> list[float | None]:
     return [float(p) for p in np.percentile(vals, q)]
 
 
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float] | None:
+    """Wilson score interval of a success rate (95 % for the default z): unlike the normal
+    approximation it stays inside [0, 1] and is not empty at 0/n or n/n, which the atlas has."""
+    if n <= 0:
+        return None
+    p, z2 = successes / n, z * z
+    center = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return max(0.0, center - half), min(1.0, center + half)
+
+
 def summarize(rows: list[dict]) -> dict:
-    """Success rate, cause classes and p10/p50/p90 of settling time (successful runs), RMS error
-    over the last 10 s and peak effort (completed runs), kappa max (all)."""
+    """Success rate with its 95 % Wilson interval, cause classes and p10/p50/p90 of settling
+    time (successful runs), RMS error over the last 10 s and peak effort (completed runs),
+    kappa max (all)."""
     n = len(rows)
     succ = [r for r in rows if int(float(r["success"] or 0))]
     done = [r for r in rows if r["status"] in ("converged", "not_converged")]
     causes = {c: sum(1 for r in rows if r["cause_class"] == c) for c in CAUSE_CLASSES}
-    return {"runs": n, "success_rate": len(succ) / n if n else None, "causes": causes,
+    ci = wilson_interval(len(succ), n)
+    return {"runs": n, "success_rate": len(succ) / n if n else None,
+            "success_ci95": list(ci) if ci else None, "causes": causes,
             "settling_time": percentiles([r["settling_time"] for r in succ]),
             "rms_error_last10": percentiles([r["rms_error_last10"] for r in done]),
             "peak_effort": percentiles([r["peak_effort"] for r in done]),
@@ -750,9 +764,15 @@ def _p(v: list) -> str:
     return " / ".join("-" if x is None else f"{x:.3g}" for x in v)
 
 
+def _ci(s: dict) -> str:
+    ci = s.get("success_ci95")
+    return "-" if not ci else f"{ci[0]:.0%}–{ci[1]:.0%}"
+
+
 def format_summary(title: str, s: dict) -> str:
     causes = ", ".join(f"{k} {v}" for k, v in s["causes"].items() if v)
-    return (f"{title}: {s['runs']} runs, success {s['success_rate']:.1%}\n"
+    return (f"{title}: {s['runs']} runs, success {s['success_rate']:.1%} "
+            f"(95 % CI {_ci(s)})\n"
             f"  causes: {causes}\n"
             f"  settling time p10/p50/p90 (s, successful runs): {_p(s['settling_time'])}\n"
             f"  RMS error last 10 s p10/p50/p90 (completed runs): {_p(s['rms_error_last10'])}\n"
@@ -866,10 +886,11 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
         if not keys:
             continue
         lines += [f"### {domain}", "",
-                  "| family | level | controller | runs | success | causes (conv / notconv / "
-                  "kappa / J_hat / blow-up / error) | settle p10/p50/p90 (s) | RMS last 10 s "
+                  "| family | level | controller | runs | success | 95 % CI | causes (conv / "
+                  "notconv / kappa / J_hat / blow-up / error) | settle p10/p50/p90 (s) | "
+                  "RMS last 10 s "
                   "p10/p50/p90 | peak effort p10/p50/p90 | kappa max p50 |",
-                  "|---|---|---|---:|---:|---|---|---|---|---:|"]
+                  "|---|---|---|---:|---:|---:|---|---|---|---|---:|"]
         order = {f: i for i, f in enumerate(FAMILIES)}
         ctrl = {c: i for i, c in enumerate(CONTROLLERS)}
         keys.sort(key=lambda k: (order.get(k[1], 99), k[1], LEVELS.index(k[2]),
@@ -883,7 +904,7 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
                   f"{c['error']}")
             km = s["kappa_max"][1]
             lines.append(f"| {label} | {k[2]} | {k[3]} | {s['runs']} | "
-                         f"{s['success_rate']:.0%} | {cs} | {_p(s['settling_time'])} | "
+                         f"{s['success_rate']:.0%} | {_ci(s)} | {cs} | {_p(s['settling_time'])} | "
                          f"{_p(s['rms_error_last10'])} | {_p(s['peak_effort'])} | "
                          f"{'-' if km is None else f'{km:.3g}'} |")
         lines.append("")

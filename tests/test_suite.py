@@ -128,6 +128,33 @@ def test_cause_classes():
     assert suite.cause_class("error", None, False) == "error"
 
 
+def test_wilson_interval_matches_the_closed_form_values():
+    """The atlas's 95 % interval of a success rate. Reference values of the Wilson score
+    interval (z = 1.96): 50/100 -> (0.4038, 0.5962); 0/n -> (0, z^2 / (n + z^2)), the upper
+    bound that replaces the "rule of three"; n/n mirrors it. Tolerance 1e-4: the printed
+    digits of the reference values."""
+    lo, hi = suite.wilson_interval(50, 100)
+    assert abs(lo - 0.4038) < 1e-4 and abs(hi - 0.5962) < 1e-4
+    z2 = 1.959964 ** 2
+    assert suite.wilson_interval(0, 500) == (0.0, pytest.approx(z2 / (500 + z2)))
+    lo, hi = suite.wilson_interval(500, 500)
+    assert hi == 1.0 and lo == pytest.approx(1 - z2 / (500 + z2))
+    # more runs, narrower interval, always around the observed rate
+    a, b = suite.wilson_interval(46, 50), suite.wilson_interval(460, 500)
+    assert a[0] < b[0] < 0.92 < b[1] < a[1]
+    assert suite.wilson_interval(0, 0) is None
+    rows = [{"success": "1", "status": "converged", "cause_class": "converged",
+             "settling_time": "1", "rms_error_last10": "0.01", "peak_effort": "1",
+             "kappa_max": "1"}] * 3 + [{"success": "0", "status": "diverged",
+                                          "cause_class": "state_blowup", "settling_time": "",
+                                          "rms_error_last10": "", "peak_effort": "",
+                                          "kappa_max": "9"}]
+    s = suite.summarize(rows)
+    assert s["success_rate"] == 0.75
+    assert s["success_ci95"] == pytest.approx(list(suite.wilson_interval(3, 4)))
+    assert "(95 % CI 30%–95%)" in suite.format_summary("t", s)
+
+
 def test_run_family_end_to_end_resume_cli_report(tmp_path, capsys):
     sets = ["sim.duration=0.2"]
     seen = []
