@@ -666,6 +666,10 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     (the skipped ones not counted), e.g. to time a campaign."""
     if backend not in BACKENDS:
         raise ConfigError(f"suite backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    for what, v, low in (("runs", n_runs, 1), ("seed", seed, 0), ("threads", nthread, 1),
+                         ("chunk", 1 if chunk is None else chunk, 1)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+            raise ConfigError(f"suite {what} must be an integer >= {low}, got {v!r}")
     fam = get_family(family) if isinstance(family, str) else family
     check_controller(controller, domain)
     runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
@@ -871,8 +875,11 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
     (family x controller: runs, success, causes, percentiles), success-rate maps per family
     (paper's law) into ``figures``, and the numbers as JSON."""
     results = Path(results)
+    paths = sorted(results.glob("suite_*.csv"))
+    if not paths:
+        raise ConfigError(f"no suite_*.csv under {results} (run a family with --out first)")
     groups: dict[tuple, list[dict]] = {}
-    for path in sorted(results.glob("suite_*.csv")):
+    for path in paths:
         for r in read_rows(path):
             groups.setdefault((r["domain"], r["family"], r["level"], r["controller"],
                                r.get("overrides") or ""), []).append(r)
@@ -975,7 +982,10 @@ def main(argv: list[str] | None = None) -> int:
             print("error: give a family (see --list)", file=sys.stderr)
             return 2
         fam = get_family(args.family)
-        for controller in [c.strip() for c in args.controller.split(",") if c.strip()]:
+        controllers = [c.strip() for c in args.controller.split(",") if c.strip()]
+        if not controllers:
+            raise ConfigError("--controller names no controller (see --help)")
+        for controller in controllers:
             rows = run_family(fam, args.domain, args.runs, args.seed, args.level,
                               controller=controller, out=args.out, nthread=args.threads,
                               chunk=args.chunk, overrides=args.set,

@@ -208,6 +208,32 @@ def test_communication_families_are_registered():
     assert "link-loss:" in listing and "switching:" in listing
 
 
+@pytest.mark.parametrize("kwargs, match", [
+    ({"n_runs": 0}, "suite runs must be an integer >= 1, got 0"),
+    ({"n_runs": 2.5}, "suite runs must be an integer >= 1"),
+    ({"seed": -1}, "suite seed must be an integer >= 0, got -1"),
+    ({"nthread": 0}, "suite threads must be an integer >= 1, got 0"),
+    ({"chunk": 0}, "suite chunk must be an integer >= 1, got 0"),
+])
+def test_bad_counts_are_refused_before_work(tmp_path, kwargs, match):
+    """Counts are checked before any file is written (a negative seed used to reach numpy's
+    traceback, zero runs a formatting crash in the summary)."""
+    kw = {"n_runs": 1, **kwargs}
+    with pytest.raises(ConfigError, match=match):
+        suite.run_family("nominal", "agents", out=tmp_path, progress=None, **kw)
+    assert not list(tmp_path.iterdir())
+
+
+def test_cli_refuses_bad_input_in_one_line(tmp_path, capsys):
+    assert suite.main(["loss", "--runs", "0"]) == 2
+    assert suite.main(["loss", "--controller", ","]) == 2
+    assert suite.main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: suite runs must be an integer >= 1, got 0",
+                   "error: --controller names no controller (see --help)",
+                   f"error: no suite_*.csv under {tmp_path} (run a family with --out first)"]
+
+
 def test_unknown_backend_is_one_line():
     with pytest.raises(ConfigError, match="suite backend must be one of local, ray"):
         suite.run_family("nominal", "agents", 1, backend="dask", progress=None)
