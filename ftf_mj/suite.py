@@ -88,7 +88,7 @@ from ftf_mj.faults import FaultSpec
 from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.batch import batch_rollout
-from ftf_mj.sim.io import write_json
+from ftf_mj.sim.io import config_hash, scenario_config, write_json
 from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
 from ftf_mj.suite_policies import check_controller, is_env_policy, policy_rows
 
@@ -236,6 +236,12 @@ class SuiteRun:
     def key(self) -> str:
         return (f"{self.family}/{self.domain}/{self.level}/{self.controller}/{self.seed}/"
                 f"{self.index}")
+
+    @property
+    def config(self) -> str:
+        """Hash of the run's resolved scenario (preset, draw and overrides): a row made under
+        other presets or gains has another one, so a resumed file never mixes the two."""
+        return config_hash(scenario_config(self.scenario))
 
 
 def _agents(rng: np.random.Generator, k: int) -> list[int]:
@@ -600,7 +606,44 @@ def read_rows(path: Path) -> list[dict]:
 
 def _columns(family: Family) -> list[str]:
     params = ["ic_dx", "ic_dy", *family.param_names(), "n_faulty", "depth", "faulty"]
-    return BASE_COLUMNS + params + METRIC_COLUMNS + ["overrides"]
+    return BASE_COLUMNS + params + METRIC_COLUMNS + ["overrides", "config"]
+
+
+def resume_rows(path: Path, runs: Sequence[SuiteRun], tag: str, columns: list[str],
+                progress: Callable[[str], None] | None = None) -> dict[str, dict]:
+    """The rows of ``path`` that count as done for ``runs``: same key, same overrides and the
+    same resolved configuration (``SuiteRun.config``). A row whose configuration differs (a
+    preset or gain changed since it was written) is dropped from the file and run again; the
+    file is rewritten through a temporary file, so an interruption loses nothing. A file
+    without the ``config`` column is refused in one line: its rows cannot be checked."""
+    if not path.exists():
+        with open(path, "w", newline="") as fh:
+            csv.writer(fh).writerow(columns)
+        return {}
+    with open(path, newline="") as fh:
+        header = next(csv.reader(fh), None) or []
+    if header != columns:
+        raise ConfigError(f"{path} has other columns than this family's rows (missing: "
+                          f"{', '.join(c for c in columns if c not in header) or 'none'}): "
+                          f"written by another version; move it away or pass --fresh")
+    wanted = {r.key: r.config for r in runs}
+    rows = read_rows(path)
+    stale = [r for r in rows if (r.get("overrides") or "") == tag and r["key"] in wanted
+             and r["config"] != wanted[r["key"]]]
+    if stale:
+        keep = [r for r in rows if not any(r is x for x in stale)]
+        tmp = path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=columns)
+            w.writeheader()
+            w.writerows(keep)
+        os.replace(tmp, path)
+        rows = keep
+        if progress:
+            progress(f"{path.name}: {len(stale)} rows made under another configuration "
+                     f"are run again")
+    return {r["key"]: r for r in rows if (r.get("overrides") or "") == tag
+            and r["key"] in wanted}
 
 
 def _fmt(v):
@@ -619,9 +662,11 @@ def chunk_rows(part: list[SuiteRun], nthread: int, tag: str) -> list[dict]:
     an env-facing policy such as ``ppo``: one env episode per run, ``ftf_mj.suite_policies``)."""
     if part and is_env_policy(part[0].controller):
         rows = policy_rows(part)
-        return [{**run_columns(r), **row, "overrides": tag} for r, row in zip(part, rows)]
+        return [{**run_columns(r), **row, "overrides": tag, "config": r.config}
+                for r, row in zip(part, rows)]
     results = batch_rollout([r.scenario for r in part], nthread=nthread)
-    return [{**result_row(r, res), "overrides": tag} for r, res in zip(part, results)]
+    return [{**result_row(r, res), "overrides": tag, "config": r.config}
+            for r, res in zip(part, results)]
 
 
 def _chunk_results(parts: list[list[SuiteRun]], nthread: int, tag: str, backend: str,
@@ -679,16 +724,9 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     done: dict[str, dict] = {}
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        if resume:  # a row counts as done for the same key and the same overrides
-            done = {r["key"]: r for r in read_rows(path) if (r.get("overrides") or "") == tag}
-        elif path.exists():
+        if not resume and path.exists():
             path.unlink()
-        if path.exists():  # keep the file's own header (rows stay aligned)
-            with open(path, newline="") as fh:
-                columns = next(csv.reader(fh), None) or columns
-        else:
-            with open(path, "w", newline="") as fh:
-                csv.writer(fh).writerow(columns)
+        done = resume_rows(path, runs, tag, columns, progress)
     todo = [r for r in runs if r.key not in done]
     chunk = chunk or max(1, 4 * nthread)
     rows: dict[str, dict] = {}

@@ -193,6 +193,45 @@ def test_run_family_end_to_end_resume_cli_report(tmp_path, capsys):
     assert "(0 skipped)" in seen[-1]
 
 
+def test_resume_reruns_rows_made_under_another_configuration(tmp_path):
+    """A resumed file never mixes configurations: every row carries the hash of its resolved
+    scenario, and a row whose hash is not the current one (a preset changed since) is dropped
+    and run again, while the matching rows are kept as they are."""
+    kw = dict(n_runs=3, seed=0, level="medium", out=tmp_path, nthread=1, progress=None,
+              overrides=["sim.duration=0.1"])
+    first = suite.run_family("nominal", "agents", **kw)
+    path = suite.csv_path(tmp_path, "nominal", "agents", "medium", "paper")
+    stored = list(csv.DictReader(open(path)))
+    runs = suite.get_family("nominal").scenarios("agents", 3, 0, "medium",
+                                                  overrides=kw["overrides"])
+    assert [r["config"] for r in stored] == [r.config for r in runs]
+    assert len({r.config for r in runs}) == 3  # each run its own draw, its own hash
+    # the row of run 1 as if an older preset had written it
+    stored[1]["config"], stored[1]["rms_error_last10"] = "0123456789abcdef", "99"
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(stored[0]))
+        w.writeheader()
+        w.writerows(stored)
+    seen = []
+    again = suite.run_family("nominal", "agents", **{**kw, "progress": seen.append})
+    assert any("1 rows made under another configuration are run again" in m for m in seen)
+    assert "(2 skipped)" in seen[-1]
+    after = {r["key"]: r for r in csv.DictReader(open(path))}
+    assert len(after) == 3 and "0123456789abcdef" not in {r["config"] for r in after.values()}
+    assert ([suite._fmt(a["rms_error_last10"]) for a in again]
+            == [suite._fmt(f["rms_error_last10"]) for f in first])  # run 1 ran again, the same
+    assert not path.with_suffix(".csv.tmp").exists()
+
+
+def test_resume_refuses_a_file_without_the_config_column(tmp_path):
+    path = suite.csv_path(tmp_path, "nominal", "agents", "medium", "paper")
+    path.write_text("key,family,domain\nnominal/agents/medium/paper/0/0,nominal,agents\n")
+    with pytest.raises(ConfigError, match="has other columns than this family's rows "
+                                          r"\(missing: .*config\)"):
+        suite.run_family("nominal", "agents", 1, out=tmp_path, progress=None)
+    assert path.read_text().startswith("key,family,domain\n")  # left as it was
+
+
 def test_docs_document_every_family():
     from pathlib import Path
 
