@@ -628,10 +628,12 @@ def resume_rows(path: Path, runs: Sequence[SuiteRun], tag: str, columns: list[st
                           f"written by another version; move it away or pass --fresh")
     wanted = {r.key: r.config for r in runs}
     rows = read_rows(path)
-    stale = [r for r in rows if (r.get("overrides") or "") == tag and r["key"] in wanted
-             and r["config"] != wanted[r["key"]]]
+    def is_stale(r):
+        return (r.get("overrides") or "") == tag and r["config"] != wanted.get(r["key"],
+                                                                                r["config"])
+    stale = sum(map(is_stale, rows))
     if stale:
-        keep = [r for r in rows if not any(r is x for x in stale)]
+        keep = [r for r in rows if not is_stale(r)]
         tmp = path.with_suffix(".csv.tmp")
         with open(tmp, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=columns)
@@ -640,7 +642,7 @@ def resume_rows(path: Path, runs: Sequence[SuiteRun], tag: str, columns: list[st
         os.replace(tmp, path)
         rows = keep
         if progress:
-            progress(f"{path.name}: {len(stale)} rows made under another configuration "
+            progress(f"{path.name}: {stale} rows made under another configuration "
                      f"are run again")
     return {r["key"]: r for r in rows if (r.get("overrides") or "") == tag
             and r["key"] in wanted}
