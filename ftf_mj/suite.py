@@ -736,19 +736,19 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     ran = 0
     parts = [todo[c:c + chunk] for c in range(0, len(todo), chunk)]
     for part, new in _chunk_results(parts, nthread, tag, backend, address):
+        if path is not None:  # a written row is returned as it reads back, so a resumed
+            # campaign summarises to the same numbers as a fresh one and as `report`
+            new = [{k: str(_fmt(r.get(k))) for k in columns} for r in new]
+            with open(path, "a", newline="") as fh:
+                csv.DictWriter(fh, fieldnames=columns).writerows(new)
         for r in new:
             rows[r["key"]] = r
-        if path is not None:
-            with open(path, "a", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
-                for r in new:
-                    w.writerow({k: _fmt(r.get(k)) for k in columns})
         ran += len(part)
         if on_chunk is not None:
             on_chunk(ran)
         if progress:
             el = time.perf_counter() - start
-            ok = sum(int(r["success"]) for r in rows.values())
+            ok = sum(int(float(r["success"] or 0)) for r in rows.values())
             eta = el / ran * (len(todo) - ran)
             progress(f"[{fam.name} {domain} {level} {controller}] {ran}/{len(todo)} runs "
                      f"({len(done)} skipped), {ok}/{ran} success, {el:.0f} s elapsed, "

@@ -223,6 +223,22 @@ def test_resume_reruns_rows_made_under_another_configuration(tmp_path):
     assert not path.with_suffix(".csv.tmp").exists()
 
 
+def test_resumed_campaign_summarises_like_a_fresh_one_and_like_report(tmp_path):
+    """The summary a campaign prints and writes is the same, digit for digit, whether it ran
+    in one go or was resumed, and equals the summary of its rows read back (what `report`
+    computes): the rows returned for a file are the rows as written."""
+    kw = dict(seed=0, level="medium", nthread=1, progress=None, overrides=["sim.duration=0.2"])
+    fresh = suite.run_family("loss", "agents", 3, out=tmp_path / "fresh", **kw)
+    suite.run_family("loss", "agents", 1, out=tmp_path / "resumed", **kw)
+    resumed = suite.run_family("loss", "agents", 3, out=tmp_path / "resumed", **kw)
+    back = suite.read_rows(suite.csv_path(tmp_path / "fresh", "loss", "agents", "medium",
+                                          "paper"))
+    def timeless(rows):  # wall_time is the one column that differs from run to run
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]
+    assert timeless(fresh) == timeless(resumed) == timeless(back)
+    assert suite.summarize(fresh) == suite.summarize(resumed) == suite.summarize(back)
+
+
 def test_resume_refuses_a_file_without_the_config_column(tmp_path):
     path = suite.csv_path(tmp_path, "nominal", "agents", "medium", "paper")
     path.write_text("key,family,domain\nnominal/agents/medium/paper/0/0,nominal,agents\n")
