@@ -4,6 +4,13 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+try:  # the rl extra: load torch's compiler stack (and triton, where torch brings it) before
+    # any test renders. Mesa's EGL loads its own LLVM, and importing triton after it segfaults
+    # the process (measured with torch 2.14 from PyPI); before it, both coexist.
+    import torch._dynamo  # noqa: F401
+except ImportError:
+    pass
+
 import pytest  # noqa: E402
 
 from ftf_mj.config import apply_overrides  # noqa: E402
