@@ -110,7 +110,11 @@ def policy_row(run, task: str) -> dict:
     finally:
         env.close()
     tol = domain_of(run.domain).tracking_tol
-    status = "completed" if divergence is None else "diverged"
+    status = "diverged"
+    if divergence is None:  # the rows' status vocabulary (ftf_mj.sim.metrics.compute_metrics):
+        # a completed run converged when every follower's RMS over the metric window is within
+        # the tolerance; the window is the env's (the episode's second half)
+        status = ("converged" if metrics["rms_tracking_error"] < tol else "not_converged")
     settle = last10 = None
     success = False
     if divergence is None and t.size:

@@ -338,7 +338,9 @@ def test_an_env_policy_runs_the_drawn_scenario_through_the_env():
                                                overrides=["sim.duration=1"])
     assert [r["key"] for r in rows] == [r.key for r in runs]
     for row, run in zip(rows, runs):
-        assert row["status"] == "completed" and row["controller"] == "zero"
+        # the status vocabulary of the controllers' rows, so summaries count it as completed
+        assert row["status"] == ("converged" if row["max_rms_error"] < 0.05
+                                 else "not_converged") and row["controller"] == "zero"
         assert row["peak_effort"] == 0.0 and row["kappa_max"] is None
         assert row["simulated_time"] == pytest.approx(1.0, abs=1e-9)
         env = suite_policies.make_env(run, suite_policies.base_task("agents"))
@@ -358,6 +360,7 @@ def test_an_env_policy_runs_the_drawn_scenario_through_the_env():
                                                  text=False)))[0][0]
         np.testing.assert_allclose(e[0], first, rtol=1e-12)  # the drawn initial state
     assert rows[0]["rms_error_last10"] != rows[1]["rms_error_last10"]
+    assert suite.summarize(rows)["rms_error_last10"][1] is not None  # completed runs counted
 
 
 def test_unknown_controllers_and_policy_domains_are_one_line_errors(capsys):
