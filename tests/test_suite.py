@@ -378,5 +378,5 @@ def test_the_learned_policy_runs_on_the_suite():
     pytest.importorskip("stable_baselines3", reason="the rl extra (the trained PPO policy)")
     rows = suite.run_family("nominal", "manipulators", 1, controller="ppo", progress=None,
                             overrides=["sim.duration=0.5"])
-    assert rows[0]["status"] in ("completed", "diverged")
+    assert rows[0]["status"] in ("converged", "not_converged", "diverged")
     assert rows[0]["peak_effort"] > 0  # it acts
