@@ -88,7 +88,7 @@ from ftf_mj.faults import FaultSpec
 from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.batch import batch_rollout
-from ftf_mj.sim.io import config_hash, scenario_config, write_json
+from ftf_mj.sim.io import atomic_path, config_hash, scenario_config, write_json
 from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
 from ftf_mj.suite_policies import check_controller, is_env_policy, policy_rows
 
@@ -634,12 +634,10 @@ def resume_rows(path: Path, runs: Sequence[SuiteRun], tag: str, columns: list[st
     stale = sum(map(is_stale, rows))
     if stale:
         keep = [r for r in rows if not is_stale(r)]
-        tmp = path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as fh:
+        with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=columns)
             w.writeheader()
             w.writerows(keep)
-        os.replace(tmp, path)
         rows = keep
         if progress:
             progress(f"{path.name}: {stale} rows made under another configuration "
