@@ -26,8 +26,8 @@ rooted at the leader and the followers cut off (unreachable from node 0). Such a
 allowed (the run goes on: a cut-off follower's estimate drifts) and flagged: ``warning`` gives
 the one-line CLI message, ``report`` the record kept in ``RunResult.extra["assumption4"]``.
 
-The suite families ``link-loss`` and ``switching`` (``link_loss_family``, ``switching_family``)
-are at the end of this module, in ``ftf_mj.suite``'s style.
+The suite families ``link-loss`` and ``switching`` that draw such schedules are
+``ftf_mj.families`` (``link_loss_family``, ``switching_family``).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ import numpy as np
 
 from ftf_mj.config import GraphConfig, LinkFault
 from ftf_mj.errors import ConfigError
-from ftf_mj.graph import LEADER, CommGraph, preset_edges
+from ftf_mj.graph import CommGraph, preset_edges
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,116 +239,5 @@ def resolve_schedule(base: CommGraph, config: GraphConfig) -> CommSchedule:
     return CommSchedule(intervals, tuple(stale))
 
 
-# -- suite families (for ftf_mj.suite: ``register(link_loss_family())`` etc.) --------------------
-
-
-def _tree_edges(graph: CommGraph) -> list[tuple[int, int]]:
-    """A spanning tree of ``graph`` rooted at the leader: each follower's BFS parent edge."""
-    import networkx as nx
-
-    return sorted((int(j), int(i)) for j, i in nx.bfs_edges(graph.digraph, LEADER))
-
-
-def _build_link_loss(params, rng, domain):
-    """Drop ``n_edges`` random edges of a spanning tree of a random graph (``graph.preset =
-    random``, ``extra_edges`` extra follower edges, graph seed ``graph_seed``), each at its own
-    onset U(ONSET) for ``duration`` (drawn per level, one per edge, via ``rng``)."""
-    from ftf_mj.graph import build_graph
-    from ftf_mj.suite import N_FOLLOWERS, Draw
-
-    config = GraphConfig(preset="random", extra_edges=int(params["extra_edges"]))
-    graph = build_graph(config, N_FOLLOWERS, int(params["graph_seed"]))
-    tree = _tree_edges(graph)
-    k = max(1, min(len(tree), int(params["n_edges"])))
-    picks = sorted(int(p) for p in rng.choice(len(tree), size=k, replace=False))
-    faults = []
-    for p in picks:
-        onset = float(rng.uniform(*LINK_ONSET))
-        faults.append({"kind": "link_loss", "edge": list(tree[p]), "start": onset,
-                       "end": onset + params["duration"]})
-    cut = CommGraph(graph.digraph, N_FOLLOWERS, schedule=resolve_schedule(
-        graph, GraphConfig(preset="random", extra_edges=config.extra_edges,
-                           faults=tuple(LinkFault(**f) for f in faults))))
-    faulty = sorted({v for iv in cut.schedule.violations() for v in iv.cut_off}
-                    | {tree[p][1] for p in picks})
-    return Draw(sets={"graph.preset": "random", "graph.extra_edges": int(params["extra_edges"]),
-                      "sim.seed": int(params["graph_seed"]), "graph.faults": tuple(faults)},
-                faulty=faulty)
-
-
-def _random_tree(rng, n: int, extra: int) -> list[tuple[int, int]]:
-    """A random recursive spanning tree rooted at the leader plus ``extra`` follower edges."""
-    from ftf_mj.graph import _random_edges
-
-    return _random_edges(n, extra, rng)
-
-
-def _build_switching(params, rng, domain):
-    """Every U(dwell) seconds (from t = dwell_0, the nominal graph before) the topology switches
-    to a new random spanning-tree graph (random recursive tree + U{extra} follower edges),
-    until the run's end (``SWITCH_HORIZON``)."""
-    from ftf_mj.suite import N_FOLLOWERS, Draw
-
-    lo, hi = params["dwell_min"], params["dwell_max"]
-    faults = []
-    t = float(rng.uniform(lo, hi))
-    while t < SWITCH_HORIZON:
-        dwell = float(rng.uniform(lo, hi))
-        extra = int(rng.integers(EXTRA_SWITCH[0], EXTRA_SWITCH[1] + 1))
-        edges = _random_tree(rng, N_FOLLOWERS, extra)
-        faults.append({"kind": "switch", "start": t, "end": t + dwell,
-                       "edges": [list(e) for e in edges]})
-        t += dwell
-    return Draw(sets={"graph.faults": tuple(faults)})
-
-
-#: onset of every dropped edge (s), as ``ftf_mj.suite.ONSET`` but leaving time to recover
-LINK_ONSET = (2.0, 15.0)
-#: extra follower -> follower edges of each switched-to graph, U{lo..hi}
-EXTRA_SWITCH = (0, 3)
-#: switches are drawn up to this time (s): the families' run duration
-SWITCH_HORIZON = 30.0
-
-
-def link_loss_family():
-    """``link-loss``: random spanning-tree edges of a random graph drop at random times.
-
-    Levels (easy | medium | hard): edges dropped 1 | U{2..3} | U{3..5}; duration U(0.5, 2) |
-    U(1, 4) | U(5, 15) s; extra follower edges of the random graph U{3..6} | U{1..3} | 0 (the
-    graph is then a tree: every drop cuts followers off, Assumption 4 fails on those
-    intervals); graph seed U{0..2^31-1}; each edge's onset U(2, 15) s. 30 s runs.
-    """
-    from ftf_mj.suite import SEED_MAX, Const, Family, Integers, Uniform, _levels
-
-    levels = _levels(
-        {"graph_seed": Integers(0, SEED_MAX)},
-        easy={"n_edges": Const(1), "duration": Uniform(0.5, 2.0),
-              "extra_edges": Integers(3, 6)},
-        medium={"n_edges": Integers(2, 3), "duration": Uniform(1.0, 4.0),
-                "extra_edges": Integers(1, 3)},
-        hard={"n_edges": Integers(3, 5), "duration": Uniform(5.0, 15.0),
-              "extra_edges": Const(0)})
-    return Family("link-loss", "spanning-tree edges of a random graph drop for a while "
-                  "(communication faults; hard cuts followers off the leader)", levels,
-                  _build_link_loss, duration=SWITCH_HORIZON, faults=False)
-
-
-def switching_family():
-    """``switching``: the topology switches among random spanning-tree graphs every
-    U(dwell_min, dwell_max) s: U(5, 10) | U(2, 5) | U(0.5, 2) s (easy | medium | hard); each
-    graph a random recursive tree rooted at the leader + U{0..3} follower edges (Assumption 4
-    holds on every interval). 30 s runs, faults off otherwise.
-    """
-    from ftf_mj.suite import Const, Family, _levels
-
-    levels = _levels(
-        easy={"dwell_min": Const(5.0), "dwell_max": Const(10.0)},
-        medium={"dwell_min": Const(2.0), "dwell_max": Const(5.0)},
-        hard={"dwell_min": Const(0.5), "dwell_max": Const(2.0)})
-    return Family("switching", "the topology switches among random spanning-tree graphs "
-                  "(communication faults)", levels, _build_switching, duration=SWITCH_HORIZON,
-                  faults=False)
-
-
 __all__ = ["CommSchedule", "Interval", "StaleBroadcast", "assumption4_report",
-           "link_loss_family", "resolve_schedule", "switching_family", "warning"]
+           "resolve_schedule", "warning"]

@@ -17,7 +17,7 @@ import pytest
 import tomllib
 from conftest import short
 
-from ftf_mj import comm
+from ftf_mj import comm, families
 from ftf_mj.config import GraphConfig, LinkFault, apply_overrides, override, set_fields, to_dict
 from ftf_mj.controllers import make_controller
 from ftf_mj.controllers.estimator import estimator_kernel
@@ -332,7 +332,7 @@ def _runs(family, level, seed=0, n=6):
 
 @pytest.mark.parametrize("level", ["easy", "medium", "hard"])
 def test_link_loss_family_is_seeded_and_in_range(level):
-    family = comm.link_loss_family()
+    family = families.link_loss_family()
     runs = _runs(family, level)
     again = _runs(family, level)
     assert [r.scenario for r in runs] == [r.scenario for r in again]
@@ -346,10 +346,10 @@ def test_link_loss_family_is_seeded_and_in_range(level):
         assert g.preset == "random" and g.extra_edges == r.params["extra_edges"]
         assert len(g.faults) == min(r.params["n_edges"], 6)
         graph = build_graph(g, 6, r.scenario.sim.seed)
-        tree = set(comm._tree_edges(graph))
+        tree = set(families._tree_edges(graph))
         for f in g.faults:
             assert f.kind == "link_loss" and f.edge in tree
-            assert comm.LINK_ONSET[0] <= f.start <= comm.LINK_ONSET[1]
+            assert families.LINK_ONSET[0] <= f.start <= families.LINK_ONSET[1]
             assert f.end - f.start == pytest.approx(r.params["duration"])
         broken += not graph.schedule.report()["holds"]
     if level == "hard":  # a tree: every drop cuts followers off
@@ -358,7 +358,7 @@ def test_link_loss_family_is_seeded_and_in_range(level):
 
 @pytest.mark.parametrize("level", ["easy", "medium", "hard"])
 def test_switching_family_is_seeded_and_in_range(level):
-    family = comm.switching_family()
+    family = families.switching_family()
     runs = _runs(family, level)
     assert [r.scenario for r in runs] == [r.scenario for r in _runs(family, level)]
     lo, hi = family.levels[level]["dwell_min"].value, family.levels[level]["dwell_max"].value
@@ -370,18 +370,18 @@ def test_switching_family_is_seeded_and_in_range(level):
             assert b.start == a.end  # back to back
         for f in faults:
             assert lo <= f.end - f.start <= hi
-        assert faults[-1].start < comm.SWITCH_HORIZON
+        assert faults[-1].start < families.SWITCH_HORIZON
         graph = build_graph(r.scenario.graph, 6, r.scenario.sim.seed)
         assert graph.schedule.report()["holds"]  # spanning trees only
         for f in faults:
             extra = len(f.edges) - 6
-            assert comm.EXTRA_SWITCH[0] <= extra <= comm.EXTRA_SWITCH[1]
+            assert families.EXTRA_SWITCH[0] <= extra <= families.EXTRA_SWITCH[1]
 
 
 def test_a_switching_run_completes():
     from ftf_mj.suite import make_run
 
-    run = make_run(comm.switching_family(), "agents", "hard", 0, 0)
+    run = make_run(families.switching_family(), "agents", "hard", 0, 0)
     sc = override(run.scenario, "sim.duration", 3.0, text=False)
     result = rollout(sc)
     assert result.status == "completed" and result.extra["assumption4"]["holds"]
