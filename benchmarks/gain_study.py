@@ -55,16 +55,19 @@ def _rms(row: dict) -> float:
     return value
 
 
-def gain_sets(domain: str, n_sets: int, seed: int) -> list[dict[str, float]]:
-    """The preset's gains first, then ``n_sets`` seeded log-uniform perturbations."""
+def gain_sets(domain: str, n_sets: int, seed: int, preset: str | None = None,
+              factor: float = FACTOR) -> list[dict[str, float]]:
+    """The preset's gains first, then ``n_sets`` seeded log-uniform perturbations (each gain
+    in [preset / factor, preset * factor]); ``preset`` the scenario whose gains are the centre
+    (None: the domain's own preset)."""
     if domain not in SEARCH:
         raise ConfigError(f"gain study: domain must be one of {', '.join(SEARCH)}, got {domain!r}")
-    gains = get_scenario(domain).gains
+    gains = get_scenario(preset or domain).gains
     preset = {name: float(getattr(gains, name)) for name in SEARCH[domain]}
     rng = np.random.default_rng([seed, 0x6A1])
     sets = [preset]
     for _ in range(n_sets):
-        factors = np.exp(rng.uniform(-math.log(FACTOR), math.log(FACTOR), len(preset)))
+        factors = np.exp(rng.uniform(-math.log(factor), math.log(factor), len(preset)))
         sets.append({k: float(f"{v * f:.4g}") for (k, v), f in zip(preset.items(), factors)})
     return sets
 
@@ -117,6 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--test", type=int, default=64, help="held-out runs per family and set")
     p.add_argument("--top", type=int, default=3, help="sets carried to the held-out runs")
     p.add_argument("--seed", type=int, default=0, help="seed of the gain search")
+    p.add_argument("--preset", default=None,
+                   help="the scenario whose gains are the search's centre (default: the "
+                        "domain's preset; e.g. agents-ladder with --families L0,L2,L3)")
+    p.add_argument("--factor", type=float, default=FACTOR,
+                   help="each gain drawn log-uniformly in [centre / factor, centre * factor]")
     p.add_argument("--train-seed", type=int, default=1)
     p.add_argument("--test-seed", type=int, default=2)
     p.add_argument("--threads", type=int, default=2)
@@ -130,7 +138,9 @@ def main(argv: list[str] | None = None) -> int:
         families = [f for f in a.families.split(",") if f]
         out = Path(a.out)
         start = time.perf_counter()
-        sets = gain_sets(a.domain, a.sets, a.seed)
+        if not a.factor > 1:
+            raise ConfigError("--factor must be > 1")
+        sets = gain_sets(a.domain, a.sets, a.seed, a.preset, a.factor)
         trained = []
         for i, g in enumerate(sets):
             s = evaluate(a.domain, families, g, a.train, a.train_seed, out, a.threads)
@@ -150,12 +160,14 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted: the runs done so far are saved; run again to resume", file=sys.stderr)
         return 130
-    result = {"domain": a.domain, "families": families, "factor": FACTOR, "seed": a.seed,
+    result = {"domain": a.domain, "preset": a.preset or a.domain, "families": families,
+              "factor": a.factor, "seed": a.seed,
               "train_seed": a.train_seed, "test_seed": a.test_seed, "train_runs": a.train,
               "test_runs": a.test, "trained": trained, "held_out": held,
               "wall_s": time.perf_counter() - start}
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / f"gain_study_{a.domain}.json", result)  # temp file, then rename
+    name = a.preset or a.domain
+    write_json(out / f"gain_study_{name}.json", result)  # temp file, then rename
     print(table(result))
     return 0
 

@@ -38,13 +38,23 @@ ENV_SPECS = {
     "ftf_mj/Formation-v0": (_V1 + "FormationEnvV0", {}, None),
     "ftf_mj/Manipulators-v0": (_V1 + "ManipulatorsEnvV0", {}, None),
 }
+#: The ladder (``ftf_mj.ladder``, ``ftf_mj.envs.ladder_env``): rungs L0..L4 of each domain's
+#: task, 10 s episodes of 1000 steps at the 10 ms control period.
+_V2 = "ftf_mj.envs.ladder_env:"
+LADDER_TASKS = {"Formation": _V2 + "FormationLadderEnv",
+                "Manipulators": _V2 + "ManipulatorsLadderEnv"}
+LADDER_IDS = [f"ftf_mj/{task}-L{k}-v2" for task in LADDER_TASKS for k in range(5)]
+ENV_SPECS.update({f"ftf_mj/{task}-L{k}-v2": (entry, {"rung": k}, 1000)
+                  for task, entry in LADDER_TASKS.items() for k in range(5)})
 #: Entry point -> the vector entry point of its ids (``gym.make_vec(id, num_envs=K,
 #: vectorization_mode="vector_entry_point")``: K simulations stepped natively together).
 _VECTOR = {_V1 + "FormationEnv": "ftf_mj.envs.vector_env:formation_vector_env",
-           _V1 + "ManipulatorsEnv": "ftf_mj.envs.vector_env:manipulators_vector_env"}
+           _V1 + "ManipulatorsEnv": "ftf_mj.envs.vector_env:manipulators_vector_env",
+           _V2 + "FormationLadderEnv": "ftf_mj.envs.vector_env:formation_ladder_vector_env",
+           _V2 + "ManipulatorsLadderEnv": "ftf_mj.envs.vector_env:manipulators_ladder_vector_env"}
 #: Gymnasium ids -> entry points (namespaced and versioned).
 ENV_IDS = {env_id: spec[0] for env_id, spec in ENV_SPECS.items()}
-#: The current tasks (what the leaderboard evaluates).
+#: The v1 tasks (legacy since the ladder; the leaderboard's former page).
 TASK_IDS = [env_id for env_id in ENV_SPECS if env_id.endswith("-v1")]
 
 

@@ -2,7 +2,7 @@
 
 Each has ``draw(rng)`` (one value from a ``numpy.random.Generator``), ``contains(v)`` (the
 tests check every draw against the documented range) and ``str`` (the documented form:
-``U(a, b)``, ``U{a..b}``, ``+-1`` or the constant).
+``U(a, b)``, ``U{a..b}``, ``+-1``, ``+-U(a, b)`` or the constant).
 """
 
 from __future__ import annotations
@@ -68,7 +68,26 @@ class Const:
         return f"{self.value:g}"
 
 
-Dist = Uniform | Integers | Sign | Const
+@dataclass(frozen=True)
+class Signed:
+    """A magnitude U(lo, hi) with a fair random sign (``signed``) or always positive."""
+
+    lo: float
+    hi: float
+    signed: bool = True
+
+    def draw(self, rng: np.random.Generator):
+        magnitude = float(rng.uniform(self.lo, self.hi))
+        return magnitude * float(rng.choice([-1.0, 1.0])) if self.signed else magnitude
+
+    def contains(self, v) -> bool:
+        return self.lo <= abs(v) <= self.hi and (self.signed or v > 0)
+
+    def __str__(self) -> str:
+        return f"+-U({self.lo:g}, {self.hi:g})" if self.signed else f"U({self.lo:g}, {self.hi:g})"
 
 
-__all__ = ["Const", "Dist", "Integers", "Sign", "Uniform"]
+Dist = Uniform | Integers | Sign | Const | Signed
+
+
+__all__ = ["Const", "Dist", "Integers", "Sign", "Signed", "Uniform"]

@@ -128,6 +128,20 @@ class Family:
     duration: float = 30.0
     faults: bool = True
     components: tuple[str, ...] = ()
+    #: domain name -> the preset the runs start from (missing: the domain's own preset)
+    presets: tuple[tuple[str, str], ...] = ()
+    #: success test: RMS over the last ``success_window`` s below the tolerance (None: the
+    #: suite's ``SUCCESS_WINDOW`` and the domain's ``tracking_tol``); per domain
+    success_window: float | None = None
+    tolerances: tuple[tuple[str, float], ...] = ()
+
+    def preset_of(self, domain: str) -> str:
+        """The preset a run of ``domain`` starts from."""
+        return dict(self.presets).get(domain, domain)
+
+    def tolerance_of(self, domain: str) -> float:
+        """The RMS error below which a run of ``domain`` succeeds."""
+        return dict(self.tolerances).get(domain, domain_of(domain).tracking_tol)
 
     def param_names(self) -> list[str]:
         names = []
@@ -520,19 +534,21 @@ def draw_params(family: Family, domain: str, level: str, rng: np.random.Generato
     return params
 
 
-def make_run(family: Family | str, domain: str, level: str, seed: int, index: int,
-             controller: str = PAPER, overrides: Sequence[str] = ()) -> SuiteRun:
-    """Run ``index`` of a family: draw, build, apply to the domain's preset."""
+def draw_scenario(family: Family | str, domain: str, level: str, rng: np.random.Generator,
+                  controller: str = PAPER, overrides: Sequence[str] = ()
+                  ) -> tuple[dict, Scenario]:
+    """One draw of a family from ``rng``: (parameters, scenario). The family's base preset
+    (``Family.preset_of``), its duration, the drawn initial shift, faults and overrides, then
+    ``overrides`` (``key=value`` strings); the scenario's name is the family's."""
     fam = get_family(family) if isinstance(family, str) else family
     if domain not in domain_names():
         raise ConfigError(f"unknown domain {domain!r}; domains: {', '.join(domain_names())}")
     if level not in LEVELS:
         raise ConfigError(f"unknown level {level!r}; levels: {', '.join(LEVELS)}")
     dom = domain_of(domain)
-    rng = run_rng(fam.name, domain, level, seed, index)
     params = draw_params(fam, domain, level, rng)
     built = fam.build(params, rng, dom)
-    sc = get_scenario(domain)
+    sc = get_scenario(fam.preset_of(domain))
     sc = override(sc, "sim.duration", fam.duration, text=False)
     sc = dom.shift_initial(sc, params["ic_dx"], params["ic_dy"])
     if fam.faults:
@@ -545,7 +561,7 @@ def make_run(family: Family | str, domain: str, level: str, seed: int, index: in
     if not is_env_policy(controller):  # a policy acts through the env, the preset's law idle
         sc = override(sc, "controller", controller, text=False)
     sc = apply_overrides(sc, list(overrides))
-    sc = dataclasses.replace(sc, name=f"{fam.name}-{level}-{seed}-{index}")
+    sc = dataclasses.replace(sc, name=f"{fam.name}-{level}")
     depths = graph_depths(sc)
     faulty = built.faulty
     params["n_faulty"] = len(faulty) if fam.faults else 0
@@ -553,4 +569,15 @@ def make_run(family: Family | str, domain: str, level: str, seed: int, index: in
                        else max(depths.values()))
     if faulty and fam.faults:
         params["faulty"] = ";".join(str(a) for a in faulty)
+    return params, sc
+
+
+def make_run(family: Family | str, domain: str, level: str, seed: int, index: int,
+             controller: str = PAPER, overrides: Sequence[str] = ()) -> SuiteRun:
+    """Run ``index`` of a family: ``draw_scenario`` from the run's own generator
+    (``run_rng``)."""
+    fam = get_family(family) if isinstance(family, str) else family
+    rng = run_rng(fam.name, domain, level, seed, index)
+    params, sc = draw_scenario(fam, domain, level, rng, controller, overrides)
+    sc = dataclasses.replace(sc, name=f"{fam.name}-{level}-{seed}-{index}")
     return SuiteRun(fam.name, domain, level, int(seed), int(index), controller, params, sc)

@@ -182,6 +182,43 @@ def manipulators_paper() -> Scenario:
     )
 
 
+# -- the ladder's tasks (ftf_mj.ladder, docs/ladder.md) ---------------------------------------
+
+#: |p_i| of the ladder presets (each rung redraws them per episode, |p_i| U(0.5, 1))
+LADDER_P = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+@register("agents-ladder")
+def agents_ladder() -> Scenario:
+    """Example A's team as the ladder's task: g_i = p_i (cos(|x|^2) + 2), |g_i| in [0.5, 3],
+    10 s episodes; the law's gains retuned for that coefficient (docs/ladder.md)."""
+    base = agents()
+    return dataclasses.replace(
+        base, name="agents-ladder",
+        description="the ladder's point-mass task: Example A's team and leader, |p_i| in "
+                    "[0.5, 1] with g_i = p_i (cos(|x|^2) + 2), 10 s",
+        sim=SimConfig(duration=10.0, dt=1e-3, integrator="RK4", record_every=10),
+        faults=FaultConfig(coefficient=CoefficientSpec(kind="shifted_agents", offset=2.0,
+                                                       p=LADDER_P), faults=()),
+        gains=dataclasses.replace(base.gains, k1=1.0, k2=10.0, k_kappa=0.2, gamma_eps=2.0))
+
+
+@register("manipulators-ladder")
+def manipulators_ladder() -> Scenario:
+    """Example B's arms as the ladder's task: g_i = p_i (cos t + 2), |g_i| in [0.5, 3], 10 s
+    episodes; the law's gains retuned for that coefficient (docs/ladder.md)."""
+    base = manipulators()
+    return dataclasses.replace(
+        base, name="manipulators-ladder",
+        description="the ladder's arm task: Example B's arms and circle, |p_i| in [0.5, 1] "
+                    "with g_i = p_i (cos t + 2), 10 s",
+        sim=SimConfig(duration=10.0, dt=5e-4, integrator="RK4", record_every=20),
+        faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_arms", offset=2.0,
+                                                       p=LADDER_P), faults=()),
+        gains=dataclasses.replace(base.gains, k_s=39.36, alpha_x=3.98, k_kappa=1.063,
+                                  gamma_eps=0.5673))
+
+
 # -- a heterogeneous team (docs/mixed.md) -----------------------------------------------------
 
 #: Three of Example A's hexagon offsets (every other vertex, radius 1): the point masses'

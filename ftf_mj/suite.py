@@ -75,10 +75,12 @@ from pathlib import Path
 
 import numpy as np
 
+import ftf_mj.ladder  # noqa: F401  (registers the ladder's rungs L0..L4 as families)
+
 # the generators (families, distributions, runs) live in ftf_mj.families; re-exported here,
 # the suite's public names since the first atlas
 from ftf_mj.distributions import Const, Dist, Integers, Sign, Uniform  # noqa: F401
-from ftf_mj.domains import domain_names, domain_of
+from ftf_mj.domains import domain_names
 from ftf_mj.errors import ConfigError
 from ftf_mj.families import (  # noqa: F401
     AGENTS_SUBSET,
@@ -133,15 +135,22 @@ def cause_class(status: str, quantity: str | None, success: bool) -> str:
     return "converged" if success else "not_converged"
 
 
-def window_metrics(t: np.ndarray, pos_err: np.ndarray, tol: float
-                   ) -> tuple[float | None, float, bool]:
+def window_metrics(t: np.ndarray, pos_err: np.ndarray, tol: float,
+                   window: float = SUCCESS_WINDOW) -> tuple[float | None, float, bool]:
     """(settling time, worst follower's RMS error over the last ``SUCCESS_WINDOW`` s, success)
     of tracking errors ``pos_err`` (K, N) sampled at times ``t`` (K,): success = every
     follower's RMS over the window below ``tol``."""
     settle = settling_time(t, pos_err.max(axis=1), tol)
-    win = t >= t[-1] - SUCCESS_WINDOW
+    win = t >= t[-1] - window
     per_rms = np.sqrt(np.mean(pos_err[win] ** 2, axis=0))
     return settle, float(per_rms.max()), bool(np.all(per_rms < tol))
+
+
+def success_test(run: SuiteRun) -> tuple[float, float]:
+    """(tolerance, window) of a run's success test: its family's (``Family.tolerance_of``,
+    ``Family.success_window``), by default the domain's tolerance over the last 10 s."""
+    fam = get_family(run.family)
+    return fam.tolerance_of(run.domain), fam.success_window or SUCCESS_WINDOW
 
 
 def run_columns(run: SuiteRun) -> dict:
@@ -158,14 +167,14 @@ def result_row(run: SuiteRun, result) -> dict:
         return row
     m = compute_metrics(result)
     per = m.get("per_agent", [])
-    tol = domain_of(run.domain).tracking_tol
+    tol, window = success_test(run)
     rms = [a["rms_tracking_error"] for a in per if a["rms_tracking_error"] is not None]
     tr = result.trajectory
     t = tr.get("t", np.zeros(0))
     settle = last10 = None
     success = False
     if result.status == "completed" and t.size:
-        settle, last10, success = window_metrics(t, tracking_errors(result)[0], tol)
+        settle, last10, success = window_metrics(t, tracking_errors(result)[0], tol, window)
     kappas = [max(abs(a["kappa_range"][0]), abs(a["kappa_range"][1])) for a in per
               if a.get("kappa_range")]
     inputs = [a["max_abs_input"] for a in per if a.get("max_abs_input") is not None]

@@ -28,7 +28,6 @@ from __future__ import annotations
 import time
 
 from ftf_mj.controllers import controller_names
-from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError, Divergence
 
 #: the v1 tasks' control period (s): the learned policy's step
@@ -75,7 +74,7 @@ def make_env(run, task: str):
 def policy_row(run, task: str) -> dict:
     """The metric columns of one episode of the leaderboard policy ``run.controller``."""
     from ftf_mj.leaderboard import registered_policies
-    from ftf_mj.suite import cause_class, window_metrics  # the suite's own definitions
+    from ftf_mj.suite import cause_class, success_test, window_metrics  # the suite's own
 
     entry = registered_policies()[run.controller]
     row: dict = {}
@@ -109,7 +108,7 @@ def policy_row(run, task: str) -> dict:
         metrics = base.episode_metrics(divergence)
     finally:
         env.close()
-    tol = domain_of(run.domain).tracking_tol
+    tol, window = success_test(run)
     status = "diverged"
     if divergence is None:  # the rows' status vocabulary (ftf_mj.sim.metrics.compute_metrics):
         # a completed run converged when every follower's RMS over the metric window is within
@@ -118,7 +117,7 @@ def policy_row(run, task: str) -> dict:
     settle = last10 = None
     success = False
     if divergence is None and t.size:
-        settle, last10, success = window_metrics(t, err, tol)
+        settle, last10, success = window_metrics(t, err, tol, window)
     quantity = None if divergence is None else divergence.get("quantity")
     row.update(status=status, success=int(success),
                cause_class=cause_class(status, quantity, success),

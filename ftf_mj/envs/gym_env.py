@@ -77,9 +77,10 @@ FAULT_MODES = ("paper", "off")
 CONTROLLERS = (None, "paper")
 
 
-def _as_parts(value: Any, name: str) -> tuple[str, ...]:
+def _as_parts(value: Any, name: str, valid: tuple[str, ...] = RANDOMIZE_PARTS
+              ) -> tuple[str, ...]:
     if value is True:
-        return RANDOMIZE_PARTS
+        return valid
     if value is False or value is None:
         return ()
     if isinstance(value, str):
@@ -87,13 +88,13 @@ def _as_parts(value: Any, name: str) -> tuple[str, ...]:
     try:
         parts = tuple(value)
     except TypeError:
-        raise ConfigError(f"{name} must be a bool or a list of {', '.join(RANDOMIZE_PARTS)}, "
+        raise ConfigError(f"{name} must be a bool or a list of {', '.join(valid)}, "
                           f"got {value!r}") from None
-    bad = [p for p in parts if p not in RANDOMIZE_PARTS]
+    bad = [p for p in parts if p not in valid]
     if bad:
         raise ConfigError(f"{name}: unknown part(s) {', '.join(map(repr, bad))}; valid parts: "
-                          f"{', '.join(RANDOMIZE_PARTS)}")
-    return tuple(p for p in RANDOMIZE_PARTS if p in parts)
+                          f"{', '.join(valid)}")
+    return tuple(p for p in valid if p in parts)
 
 
 def resolve_env_scenario(scenario: str | Scenario, overrides: Mapping[str, Any] | None,
@@ -392,6 +393,9 @@ class FtfEnvBase(gym.Env):
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 100}
     DOMAIN: Domain | None = None  # the domain a subclass's scenarios must belong to
     DEFAULT_SCENARIO: str | None = None
+    RANDOMIZE_PARTS: ClassVar[tuple[str, ...]] = RANDOMIZE_PARTS  # what ``randomize`` may draw
+    OBS_BOUND: ClassVar[float] = OBS_BOUND  # the flat observation's Box and clipping bound
+    CONTROLLERS: ClassVar[tuple] = CONTROLLERS  # the laws ``controller=`` may run natively
 
     def __init__(self, scenario: str | Scenario | None = None, *,
                  overrides: Mapping[str, Any] | None = None, duration: float | None = None,
@@ -425,7 +429,7 @@ class FtfEnvBase(gym.Env):
         if faults not in FAULT_MODES:
             raise ConfigError(f"faults must be one of {', '.join(FAULT_MODES)} (random faults: "
                               f"randomize=['initial', 'faults']), got {faults!r}")
-        if controller not in CONTROLLERS:
+        if controller not in self.CONTROLLERS:
             raise ConfigError(f"controller must be None or 'paper' (the only law compiled "
                               f"into the physics; PD and consensus act through "
                               f"ftf_mj.controllers.policies at the control period), got "
@@ -464,7 +468,7 @@ class FtfEnvBase(gym.Env):
                 raise ConfigError(f"{name} must be an integer in 1..{limit}, got {value!r}")
         if faults == "off":
             sc = faults_off(sc)
-        self.randomize = _as_parts(randomize, "randomize")
+        self.randomize = _as_parts(randomize, "randomize", self.RANDOMIZE_PARTS)
         self.scenario = sc  # the resolved scenario of the current episode
         self.base_scenario = sc  # before any per-episode randomisation
         self.kind = sc.kind
@@ -495,7 +499,7 @@ class FtfEnvBase(gym.Env):
         self.metadata = {**type(self).metadata,
                          "render_fps": round(min(1.0 / self.control_period, 1000.0))}
         self.possible_agent_names = agent_names(domain, n)
-        self.feature_names = feature_names(domain, n)
+        self.feature_names = self._feature_names()
         self.n_features = len(self.feature_names)
         self._renderer = None
         self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int)
@@ -512,8 +516,8 @@ class FtfEnvBase(gym.Env):
             {k: spaces.Box(-np.inf, np.inf, shape, self.dtype)
              for k, shape in self.observation_shapes().items()})
         if observation == "flat":
-            self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n * self.n_features,),
-                                                np.float32)
+            self.observation_space = spaces.Box(-self.OBS_BOUND, self.OBS_BOUND,
+                                                (n * self.n_features,), np.float32)
         else:
             self.observation_space = self.dict_space
         self._steps = 0
@@ -547,6 +551,10 @@ class FtfEnvBase(gym.Env):
         style_model(sim.model, sc)
         self._estimator = self._make_estimator(sc, sim.graph)
         return sim
+
+    def _feature_names(self) -> list[str]:
+        """Names of the F columns of one agent's row of the flat observation."""
+        return feature_names(self.domain, self.n_agents)
 
     def _make_estimator(self, sc: Scenario, graph: CommGraph):
         from ftf_mj.controllers.estimator import LeaderEstimator
@@ -654,7 +662,7 @@ class FtfEnvBase(gym.Env):
         if self.observation_mode == "dict":
             return self._last_dict
         rows = self._flat_rows(o)
-        return np.clip(rows, -OBS_BOUND, OBS_BOUND).astype(np.float32).ravel()
+        return np.clip(rows, -self.OBS_BOUND, self.OBS_BOUND).astype(np.float32).ravel()
 
     def dict_observation(self) -> dict[str, np.ndarray]:
         """The dictionary observation of the current time (whatever ``observation`` is)."""
@@ -703,7 +711,8 @@ class FtfEnvBase(gym.Env):
         if unknown:
             raise ConfigError(f"unknown reset option(s) {', '.join(map(repr, unknown))}; valid "
                               f"options: {', '.join(RESET_OPTIONS)}")
-        parts = _as_parts(options.get("randomize", self.randomize), "options['randomize']")
+        parts = _as_parts(options.get("randomize", self.randomize), "options['randomize']",
+                          self.RANDOMIZE_PARTS)
         sc = self._draw_scenario(parts)
         if sc != self.scenario or self.simulation.scenario != sc:
             self._close_renderer()
@@ -895,15 +904,8 @@ class FtfEnvBase(gym.Env):
             else:
                 obs = obs.copy()
             info["divergence"] = divergence
-            if self.reward_mode == "bounded":
-                remaining = self.episode_steps - self._steps + 1
-                reward = self.worst_reward * max(remaining, 1)
-                info.update({"reward_tracking": -1.0, "reward_effort": -self.effort_weight,
-                             "reward_divergence": reward - self.worst_reward})
-            else:
-                reward = -self.divergence_penalty
-                info.update({"reward_tracking": 0.0, "reward_velocity": 0.0,
-                             "reward_control": 0.0, "reward_divergence": reward})
+            reward, terms = self._divergence_reward()
+            info.update(terms)
             self._log["return"] += reward
             info["metrics"] = self._episode_metrics(divergence)
             return obs, float(reward), True, bool(truncated), info
@@ -911,15 +913,7 @@ class FtfEnvBase(gym.Env):
         obs = self._observe(o)
         self._last_obs = obs
         e, ev = self._errors(o)
-        if self.reward_mode == "bounded":
-            terms = {"reward_tracking": -float(np.mean(np.tanh((e / self.tracking_scale) ** 2))),
-                     "reward_effort": -self.effort_weight * float(np.mean(effort))}
-        else:
-            w, h = self.weights, self.control_period
-            terms = {"reward_tracking": -w["tracking"] * float(np.mean(e ** 2)) * h,
-                     "reward_velocity": -w["velocity"] * float(np.mean(ev ** 2)) * h,
-                     "reward_control": -w["control"] * float(
-                         np.mean(np.sum((u / self.action_bound) ** 2, axis=-1))) * h}
+        terms = self._reward_terms(e, ev, u, effort)
         reward = float(sum(terms.values()))
         log = self._log
         log["t"].append(sim.t)
@@ -937,6 +931,35 @@ class FtfEnvBase(gym.Env):
             self._phase = "ended"
             info["metrics"] = self._episode_metrics(None)
         return obs, reward, False, bool(truncated), info
+
+    def _reward_terms(self, e: np.ndarray, ev: np.ndarray, u: np.ndarray, effort: np.ndarray
+                      ) -> dict[str, float]:
+        """The reward's terms of a step (they sum to the reward): tracking errors ``e`` and
+        velocity errors ``ev`` (N,) after it, the designed input ``u`` (N, 2) and ``effort``
+        (N,) = min(||u_i / b||^2 / 2, 1) at its start."""
+        if self.reward_mode == "bounded":
+            return {"reward_tracking": -float(np.mean(np.tanh((e / self.tracking_scale) ** 2))),
+                    "reward_effort": -self.effort_weight * float(np.mean(effort))}
+        w, h = self.weights, self.control_period
+        return {"reward_tracking": -w["tracking"] * float(np.mean(e ** 2)) * h,
+                "reward_velocity": -w["velocity"] * float(np.mean(ev ** 2)) * h,
+                "reward_control": -w["control"] * float(
+                    np.mean(np.sum((u / self.action_bound) ** 2, axis=-1))) * h}
+
+    def _divergence_reward(self) -> tuple[float, dict[str, float]]:
+        """The reward of the step that diverged, and its terms for ``info``."""
+        if self.reward_mode == "bounded":
+            remaining = self.episode_steps - self._steps + 1
+            reward = self.worst_reward * max(remaining, 1)
+            return reward, {"reward_tracking": -1.0, "reward_effort": -self.effort_weight,
+                            "reward_divergence": reward - self.worst_reward}
+        reward = -self.divergence_penalty
+        return reward, {"reward_tracking": 0.0, "reward_velocity": 0.0, "reward_control": 0.0,
+                        "reward_divergence": reward}
+
+    def _metric_window(self, t_end: float) -> float:
+        """Seconds at the episode's end over which the RMS errors of the metrics are taken."""
+        return min(self.domain.metric_window, t_end / 2) if t_end > 0 else 0.0
 
     def tracking_log(self) -> tuple[np.ndarray, np.ndarray]:
         """The episode so far: times (K,) and true tracking errors e_i (K, N), one row per env
@@ -957,7 +980,7 @@ class FtfEnvBase(gym.Env):
         t = np.asarray(log["t"], dtype=float)
         e = np.asarray(log["e"], dtype=float)  # (K, N)
         t_end = float(t[-1])
-        window = min(self.domain.metric_window, t_end / 2) if t_end > 0 else 0.0
+        window = self._metric_window(t_end)
         last = t >= t_end - window
         rms = np.sqrt(np.mean(e[last] ** 2, axis=0))
         worst = float(rms.max())

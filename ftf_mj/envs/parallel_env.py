@@ -42,7 +42,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from ftf_mj.domains.agents import AGENTS
-from ftf_mj.envs.gym_env import OBS_BOUND, RESET_OPTIONS, FtfEnvBase, agent_view, make_env
+from ftf_mj.envs.gym_env import RESET_OPTIONS, FtfEnvBase, agent_view, make_env
 from ftf_mj.errors import ConfigError
 
 _TEAM_INFO = ("reward_tracking", "reward_effort", "reward_velocity", "reward_control",
@@ -102,7 +102,8 @@ class FtfParallelEnv(ParallelEnv):
     def observation_space(self, agent: str) -> spaces.Space:
         self._check_agent(agent)
         if self._flat:
-            return spaces.Box(-OBS_BOUND, OBS_BOUND, (self.env.n_features,), np.float32)
+            bound = self.env.OBS_BOUND
+            return spaces.Box(-bound, bound, (self.env.n_features,), np.float32)
         return spaces.Dict({k: spaces.Box(-np.inf, np.inf, s, self._dtype)
                             for k, s in self._agent_shapes.items()})
 

@@ -461,6 +461,20 @@ def manipulators_vector_env(num_envs: int = 1, **kwargs) -> FtfVectorEnv:
     return FtfVectorEnv(ManipulatorsEnv, num_envs, **kwargs)
 
 
+def formation_ladder_vector_env(num_envs: int = 1, **kwargs) -> FtfVectorEnv:
+    """Vector entry point of the ``ftf_mj/Formation-L<k>-v2`` ids (``FormationLadderEnv``)."""
+    from ftf_mj.envs.ladder_env import FormationLadderEnv
+
+    return FtfVectorEnv(FormationLadderEnv, num_envs, **kwargs)
+
+
+def manipulators_ladder_vector_env(num_envs: int = 1, **kwargs) -> FtfVectorEnv:
+    """Vector entry point of the ``ftf_mj/Manipulators-L<k>-v2`` ids."""
+    from ftf_mj.envs.ladder_env import ManipulatorsLadderEnv
+
+    return FtfVectorEnv(ManipulatorsLadderEnv, num_envs, **kwargs)
+
+
 #: The vector entry point of each registered entry point (``ftf_mj`` registers them with the
 #: ids; ``register_vector_entry_points`` fills in specs registered before that).
 VECTOR_ENTRY_POINTS = ftf_mj._VECTOR
@@ -469,11 +483,13 @@ VECTOR_ENTRY_POINTS = ftf_mj._VECTOR
 def register_vector_entry_points() -> None:
     """Give every registered v1 spec its ``vector_entry_point`` (idempotent; done when
     ``ftf_mj.envs`` is imported)."""
-    for env_id in ftf_mj.TASK_IDS:
+    for env_id in ftf_mj.TASK_IDS + ftf_mj.LADDER_IDS:
         spec = registry.get(env_id)
         if spec is not None and spec.vector_entry_point is None:
             spec.vector_entry_point = VECTOR_ENTRY_POINTS.get(spec.entry_point)
 
 
-__all__ = ["AUTORESET_MODES", "VECTOR_ENTRY_POINTS", "FtfVectorEnv", "formation_vector_env",
-           "manipulators_vector_env", "register_vector_entry_points"]
+__all__ = ["AUTORESET_MODES", "VECTOR_ENTRY_POINTS", "FtfVectorEnv",
+           "formation_ladder_vector_env", "formation_vector_env",
+           "manipulators_ladder_vector_env", "manipulators_vector_env",
+           "register_vector_entry_points"]

@@ -1,0 +1,267 @@
+"""The ladder's Gymnasium tasks: ``ftf_mj/Formation-L<k>-v2`` and ``ftf_mj/Manipulators-L<k>-v2``.
+
+One class per domain (``FormationLadderEnv``, ``ManipulatorsLadderEnv``), the rung an
+argument; the rungs, their draws and the task numbers are ``ftf_mj.ladder``'s. Everything else
+(the simulation, the env-side estimator, the phases of a step the vector env drives, the dict
+observation, rendering, pickling) is ``FtfEnvBase``'s; the class docstring below is the v2
+documentation page.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ftf_mj.config import Scenario
+from ftf_mj.domains.agents import AGENTS
+from ftf_mj.domains.manipulators import MANIPULATORS
+from ftf_mj.envs.gym_env import FtfEnvBase, PendingStep, resolve_env_scenario
+from ftf_mj.errors import ConfigError
+from ftf_mj.families import draw_scenario
+from ftf_mj.ladder import DURATION, FAMILIES, RUNGS, rung_index, task_of
+
+OBS_CLIP = 10.0  # scaled flat observations are clipped to [-10, 10] (the clipped share is counted)
+EFFORT_WEIGHT = 0.1  # w of the reward's effort factor
+
+
+def ladder_feature_names(joints: bool) -> list[str]:
+    """Names of the F columns of one agent's row of the v2 flat observation."""
+    names = ["est_err_x", "est_err_y", "est_err_vx", "est_err_vy",
+             "nb_err_x", "nb_err_y", "nb_err_vx", "nb_err_vy",
+             "vel_x", "vel_y", "est_vx", "est_vy", "last_u1", "last_u2"]
+    if joints:
+        names += ["sin_q1", "sin_q2", "cos_q1", "cos_q2", "qdot1", "qdot2"]
+    return names + ["phase"]
+
+
+class LadderEnv(FtfEnvBase):
+    """The ladder of the fault-tolerant formation benchmark (``ftf_mj.ladder``, docs/ladder.md):
+    rung L0 .. L4 of one domain as a Gymnasium task.
+
+    ## Description
+
+    N = 6 followers track a leader over a directed graph, as in ``FtfEnvBase``: point masses
+    keep a hexagon around Example A's leader (``ftf_mj/Formation-L<k>-v2``), two-link arms
+    track Example B's circle with their tips (``ftf_mj/Manipulators-L<k>-v2``). Every reset
+    draws a new episode of the rung from the reset seed (``ftf_mj.ladder``'s table): the
+    control coefficients g_i = p_i (c_i + 2) with |p_i| in [0.5, 1], the initial shift, and
+    the rung's faults: L0 none; L1 loss of effectiveness and float faults (g_i > 0); L2 L1 with
+    the sign of each g_i drawn; L3 L2 with sign reversals mid-episode; L4 L2 on switching
+    topologies with link losses.
+
+    ## Action Space
+
+    ``Box(-1, 1, (N, 2), float32)``: follower i's designed input u_i = b * action_i (forces in
+    N for point masses, joint torques in N m for arms) before the faults, b =
+    ``action_bound`` (20 N | 200 N m), held for the control period (10 ms). With
+    ``controller="paper"`` or ``"oracle"`` a compiled law runs inside the physics instead and
+    the action is ignored (the references of the leaderboard).
+
+    ## Observation Space
+
+    ``Box(-10, 10, (N * F,), float32)``, row i (``obs.reshape(N, F)``) what follower i may
+    use, scaled by the task's position scale L (1 m | 0.1 m), velocity scale V (1 m/s | 0.3
+    m/s) and joint-velocity scale W (2 rad/s, arms), then clipped to +-10 (the clipped share
+    of the episode's entries is ``info["metrics"]["obs_clipped"]``). z_i is the formation
+    coordinate (position - Delta_i, or the arm's tip), v_i its velocity, (zhat_i, vhat_i)
+    follower i's own estimate of the leader from the paper's distributed estimator run by the
+    env on the broadcasts:
+
+    ===========  ==  ==========================================================================
+    est_err      4   (z_i - zhat_i) / L, (v_i - vhat_i) / V
+    nb_err       4   the mean disagreement with what i hears: sum_j a_ij (z_i - z_j) + a_i0
+                     (z_i - y_0), over sum_j a_ij + a_i0, / L; the same for velocities, / V
+    own          4   v_i / V, vhat_i / V
+    last_u       2   the designed input of the previous step / b (0 after a reset)
+    joints       6   arms only: sin q_i, cos q_i, qdot_i / W
+    phase        1   t / T
+    ===========  ==  ==========================================================================
+
+    F = 15 (point masses) or 21 (arms). ``observation="dict"``: ``FtfEnvBase``'s graph-shaped
+    dictionary (unscaled).
+
+    ## Reward
+
+    Per step, with e_i the tracking error after the step, s = ``tracking_scale`` (0.5 m |
+    0.05 m), effort_i = min(||u_i / b||^2 / 2, 1) at the step's start, w = 0.1::
+
+        reward = mean_i s / (s + e_i) * (1 - w effort_i)            in [0, 1]
+
+    The slope is non-zero at every error (a start 2 m away still earns more by coming
+    closer). A divergence ends the episode (terminated) with reward 0, the worst per-step
+    reward, for that step and, implicitly, every step it no longer plays: diverging never pays.
+    ``info`` holds the terms (``reward_tracking`` = mean s / (s + e_i), ``reward_effort`` the
+    rest), the true fault state and the rest of ``FtfEnvBase``'s info.
+
+    ## Starting State
+
+    The rung's draw: the preset's initial state shifted by (ic_dx, ic_dy), at rest, the
+    controller states (native laws) at their initial values.
+
+    ## Episode End
+
+    ``terminated`` on a divergence (``FtfEnvBase``); ``truncated`` after T = 10 s (1000
+    steps). ``info["metrics"]`` at the end: as ``FtfEnvBase``'s, with the RMS errors over the
+    last 2 s and ``success`` = no divergence and every follower's RMS error there below the
+    tolerance (0.1 m | 0.02 m), plus ``obs_clipped``.
+
+    ## Arguments
+
+    ``rung`` (0..4 or "L0".."L4"; the registered ids fix it) and every argument of
+    ``FtfEnvBase``, whose defaults become the task's: ``scenario`` the ladder preset
+    (``agents-ladder`` | ``manipulators-ladder``), ``dt`` the preset's (1e-3 | 5e-4 s),
+    ``frame_skip`` = 10 ms / dt, ``duration`` 10 s, ``randomize`` ("rung",) (the rung's draw;
+    also "initial", "faults", "graph" of v1), ``reward`` "ratio" (above; "bounded", "cost"
+    are v1's), ``tracking_scale``, ``success_tolerance``, ``action_bound``, ``effort_weight``
+    0.1. ``overrides`` apply to every drawn episode.
+
+    ## Version History
+
+    * v2: the ladder (rungs L0..L4 drawn per episode, cumulative), the task's own dt and
+      presets, the scaled 15/21-feature observation without always-zero entries, the ratio
+      reward in [0, 1] with termination as the divergence charge, the metrics over the last
+      2 s. The v1 tasks (``FtfEnvBase``) stay registered as legacy.
+    """
+
+    RANDOMIZE_PARTS: ClassVar[tuple[str, ...]] = ("rung", "initial", "faults", "graph")
+    OBS_BOUND: ClassVar[float] = OBS_CLIP
+    CONTROLLERS: ClassVar[tuple] = (None, "paper", "oracle")
+
+    def __init__(self, scenario: str | Scenario | None = None, *, rung: int | str = 0,
+                 **kwargs: Any):
+        self.rung = rung_index(rung)
+        self.family = FAMILIES[RUNGS[self.rung]]
+        self.ladder = task_of(self.DOMAIN)
+        scenario = self.ladder.preset if scenario is None else scenario
+        user = dict(kwargs)
+        if "reward" in user and user["reward"] not in ("ratio", "bounded", "cost"):
+            raise ConfigError(f"reward must be 'ratio', 'bounded' or 'cost', got "
+                              f"{user['reward']!r}")
+        defaults = {"dt": None, "duration": DURATION, "randomize": ("rung",),
+                    "tracking_scale": self.ladder.tracking_scale,
+                    "success_tolerance": self.ladder.tolerance,
+                    "action_bound": self.ladder.action_bound, "effort_weight": EFFORT_WEIGHT}
+        merged = {**defaults, **user}
+        self._ratio = merged.get("reward", "ratio") == "ratio"
+        if self._ratio:
+            merged["reward"] = "bounded"  # validated by the base; the ratio terms are ours
+        if "frame_skip" not in merged:
+            sc = resolve_env_scenario(scenario, merged.get("overrides"), None, merged["dt"])
+            merged["frame_skip"] = max(1, round(self.ladder.control_period / sc.sim.dt))
+        self._draw_args = (merged.get("overrides"), merged["duration"], merged["dt"])
+        super().__init__(scenario, **merged)
+        self._init_args = (scenario, {"rung": self.rung, **user})
+        self.reward_mode = "ratio" if self._ratio else self.reward_mode
+        self.worst_reward = 0.0 if self._ratio else self.worst_reward
+        self._last_input = np.zeros((self.n_agents, 2))
+        self._clipped = [0, 0]  # clipped entries, all entries of the episode's observations
+
+    # -- the rung's draw --------------------------------------------------------------------
+    def _draw_scenario(self, parts: tuple[str, ...]) -> Scenario:
+        base = self.base_scenario
+        if "rung" in parts:
+            _, drawn = draw_scenario(self.family, self.domain.name, "medium", self.np_random)
+            overrides, duration, dt = self._draw_args
+            drawn = resolve_env_scenario(drawn, overrides, duration, dt)
+            if self.faults == "off":
+                from ftf_mj.envs.gym_env import faults_off
+
+                drawn = faults_off(drawn)
+            self.base_scenario = drawn
+        try:
+            return super()._draw_scenario(parts)
+        finally:
+            self.base_scenario = base
+
+    # -- observation ------------------------------------------------------------------------
+    def _feature_names(self) -> list[str]:
+        return ladder_feature_names(self.domain.joint_observation)
+
+    def _flat_rows(self, o) -> np.ndarray:
+        task = self.ladder
+        z = np.asarray(o.position) - self._offset_arr
+        v = np.asarray(o.velocity)
+        xhat = self._est_state["xhat"]
+        lead = np.asarray(o.leader)
+        lp, lv = task.position_scale, task.velocity_scale
+        # sum_j a_ij (z_i - z_j) + a_i0 (z_i - y_0), over the in-weight (0 if i hears nobody)
+        weight = self._adjacency.sum(axis=1) + self._pinning
+        scale = np.where(weight > 0, 1.0 / np.maximum(weight, 1e-300), 0.0)[:, None]
+        zv = np.concatenate([z, v], axis=1)
+        nb = (self._adjacency.sum(axis=1)[:, None] * zv - self._adjacency @ zv
+              + self._pinning[:, None] * (zv - lead.reshape(self.n_agents, 4)))
+        nb = nb * scale
+        parts = [(z - xhat[:, 0]) / lp, (v - xhat[:, 1]) / lv, nb[:, :2] / lp, nb[:, 2:] / lv,
+                 v / lv, xhat[:, 1] / lv, self._last_input / self.action_bound]
+        if self.domain.joint_observation:
+            q, qdot = np.asarray(o.q), np.asarray(o.qdot)
+            parts += [np.sin(q), np.cos(q), qdot / task.joint_velocity_scale]
+        parts.append(np.full((self.n_agents, 1), o.t / (self.episode_steps
+                                                        * self.control_period)))
+        return np.concatenate(parts, axis=1)
+
+    def _observe(self, o):
+        obs = super()._observe(o)
+        if self.observation_mode == "flat":
+            self._clipped[0] += int(np.count_nonzero(np.abs(obs) >= self.OBS_BOUND))
+            self._clipped[1] += obs.size
+        return obs
+
+    # -- reward and metrics -----------------------------------------------------------------
+    def _reward_terms(self, e, ev, u, effort) -> dict[str, float]:
+        if not self._ratio:
+            return super()._reward_terms(e, ev, u, effort)
+        s = self.tracking_scale
+        tracking = s / (s + np.asarray(e))
+        reward = float(np.mean(tracking * (1.0 - self.effort_weight * effort)))
+        tracking_mean = float(np.mean(tracking))
+        return {"reward_tracking": tracking_mean, "reward_effort": reward - tracking_mean}
+
+    def _divergence_reward(self) -> tuple[float, dict[str, float]]:
+        if not self._ratio:
+            return super()._divergence_reward()
+        return 0.0, {"reward_tracking": 0.0, "reward_effort": 0.0, "reward_divergence": 0.0}
+
+    def _metric_window(self, t_end: float) -> float:
+        return min(self.ladder.success_window, t_end)
+
+    def _episode_metrics(self, divergence: dict | None) -> dict:
+        metrics = super()._episode_metrics(divergence)
+        clipped, total = self._clipped
+        metrics["obs_clipped"] = clipped / total if total else 0.0
+        return metrics
+
+    # -- the step ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._last_input = np.zeros((self.n_agents, 2))
+        self._clipped = [0, 0]
+        return super().reset(seed=seed, options=options)
+
+    def finish_step(self, step: PendingStep):
+        if step.u is not None:
+            self._last_input = np.asarray(step.u, dtype=float)
+        return super().finish_step(step)
+
+
+class FormationLadderEnv(LadderEnv):
+    """``ftf_mj/Formation-L<k>-v2``: the point-mass team of Example A on rung k
+    (documentation: ``LadderEnv``)."""
+
+    DOMAIN = AGENTS
+    DEFAULT_SCENARIO = "agents-ladder"
+
+
+class ManipulatorsLadderEnv(LadderEnv):
+    """``ftf_mj/Manipulators-L<k>-v2``: the six arms of Example B on rung k (documentation:
+    ``LadderEnv``)."""
+
+    DOMAIN = MANIPULATORS
+    DEFAULT_SCENARIO = "manipulators-ladder"
+
+
+#: The ladder class of each domain (by ``Domain.name``).
+LADDER_CLASSES = {cls.DOMAIN.name: cls for cls in (FormationLadderEnv, ManipulatorsLadderEnv)}
+
+__all__ = ["LADDER_CLASSES", "OBS_CLIP", "FormationLadderEnv", "LadderEnv",
+           "ManipulatorsLadderEnv", "ladder_feature_names"]
