@@ -104,6 +104,7 @@ from ftf_mj.families import (  # noqa: F401
     register,
     run_rng,
 )
+from ftf_mj.scores import wilson_interval  # noqa: F401  (the suite's name since the atlas)
 from ftf_mj.sim.batch import batch_rollout
 from ftf_mj.sim.io import atomic_path, write_json
 from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
@@ -371,17 +372,6 @@ def percentiles(values, q=(10, 50, 90)) -> list[float | None]:
     if not vals:
         return [None] * len(q)
     return [float(p) for p in np.percentile(vals, q)]
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float] | None:
-    """Wilson score interval of a success rate (95 % for the default z): unlike the normal
-    approximation it stays inside [0, 1] and is not empty at 0/n or n/n, which the atlas has."""
-    if n <= 0:
-        return None
-    p, z2 = successes / n, z * z
-    center = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return max(0.0, center - half), min(1.0, center + half)
 
 
 def summarize(rows: list[dict]) -> dict:
