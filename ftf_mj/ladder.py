@@ -27,9 +27,8 @@ Every episode (both domains, T = 10 s) draws, in this order (U uniform, U{a..b} 
 parameter        distribution                              rungs
 ===============  ========================================  ===================================
 ic_dx, ic_dy     U(-s, s), s = the domain's medium shift    all (Example A 0.5 m, B 0.05 m)
-p1 .. p6         U(0.5, 1) (L0, L1) | +-U(0.5, 1) (L2-L4)   all: g_i = p_i (c_i(x, t) + 2),
-                                                            c_i the preset's cos(.) term
-loss_n, _phi,    U{1..3} followers, phi U(0.3, 0.8),        L1-L4
+p1 .. p6         U(0.5, 1) (L0, L1) | +-U(0.5, 1) (L2-L4)   all: g_i = p_i (cos t + 2)
+loss_n, _phi,    U{1..3} followers, phi U(0.5, 0.9),        L1-L4
 loss_onset       onset U(1, 4) s
 float_n, _psi,   U{1..3} followers, psi = float_sign x      L1-L4 (unit: 1 N | 4 N m,
 float_sign,      float_psi x unit, float_psi U(0.5, 2),     ``LadderTask.float_unit``)
@@ -99,7 +98,7 @@ TASKS = {
                             position_scale=1.0, velocity_scale=1.0, joint_velocity_scale=1.0,
                             float_unit=1.0),
     MANIPULATORS.name: LadderTask(preset="manipulators-ladder", control_period=0.01,
-                                  success_window=2.0, tolerance=0.02, tracking_scale=0.05,
+                                  success_window=2.0, tolerance=0.04, tracking_scale=0.05,
                                   action_bound=200.0, position_scale=0.1, velocity_scale=0.3,
                                   joint_velocity_scale=2.0, float_unit=4.0),
 }
@@ -119,7 +118,7 @@ def _coefficients(signed: bool) -> dict:
     return {f"p{i}": Signed(0.5, 1.0, signed=signed) for i in range(1, N_FOLLOWERS + 1)}
 
 
-_FAULTS = {"loss_n": Integers(1, 3), "loss_phi": Uniform(0.3, 0.8), "loss_onset": Uniform(1, 4),
+_FAULTS = {"loss_n": Integers(1, 3), "loss_phi": Uniform(0.5, 0.9), "loss_onset": Uniform(1, 4),
            "float_n": Integers(1, 3), "float_psi": Uniform(0.5, 2.0), "float_sign": Sign(),
            "float_onset": Uniform(1, 4)}
 _FLIPS = {"flip_n": Integers(1, 3), "flip_t": Uniform(3, 5)}

@@ -62,7 +62,7 @@ from ftf_mj.viz.figures import write_figures
 
 SUBCOMMANDS = {"compare": "ftf_mj.compare", "sweep": "ftf_mj.campaign",
                "replay": "ftf_mj.viz.replay", "suite": "ftf_mj.suite",
-               "leaderboard": "ftf_mj.leaderboard"}
+               "leaderboard": "ftf_mj.leaderboard.cli"}
 EXIT_CODES = ("exit codes: 0 run completed (whatever its status), 2 bad input (one line on "
               "stderr), 130 interrupted (Ctrl-C; what was finished is saved)")
 #: Default memory budget of one run's recorded trajectory (``--max-memory``), GiB.

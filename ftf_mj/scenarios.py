@@ -190,33 +190,38 @@ LADDER_P = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 
 @register("agents-ladder")
 def agents_ladder() -> Scenario:
-    """Example A's team as the ladder's task: g_i = p_i (cos(|x|^2) + 2), |g_i| in [0.5, 3],
-    10 s episodes; the law's gains retuned for that coefficient (docs/ladder.md)."""
+    """Example A's team and leader as the ladder's task: a coefficient g_i = p_i (cos t + 2)
+    (|g_i| in [0.5, 3], the ``paper_arms`` form), no unknown drift, 10 s episodes; the law's
+    gains retuned for that plant (docs/ladder.md)."""
     base = agents()
     return dataclasses.replace(
         base, name="agents-ladder",
-        description="the ladder's point-mass task: Example A's team and leader, |p_i| in "
-                    "[0.5, 1] with g_i = p_i (cos(|x|^2) + 2), 10 s",
+        description="the ladder's point-mass task: Example A's team and leader, g_i = p_i "
+                    "(cos t + 2) with |p_i| in [0.5, 1], disturbances, no drift, 10 s",
         sim=SimConfig(duration=10.0, dt=1e-3, integrator="RK4", record_every=10),
-        faults=FaultConfig(coefficient=CoefficientSpec(kind="shifted_agents", offset=2.0,
+        faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_arms", offset=2.0,
                                                        p=LADDER_P), faults=()),
+        plant=dataclasses.replace(base.plant, drift=False),
         gains=dataclasses.replace(base.gains, k1=1.0, k2=10.0, k_kappa=0.2, gamma_eps=2.0))
 
 
 @register("manipulators-ladder")
 def manipulators_ladder() -> Scenario:
     """Example B's arms as the ladder's task: g_i = p_i (cos t + 2), |g_i| in [0.5, 3], 10 s
-    episodes; the law's gains retuned for that coefficient (docs/ladder.md)."""
+    episodes at Example B's dt; the gains of the first Example B preset, which survive the
+    ladder's sign reversals at this dt where stiffer sets do not (docs/ladder.md)."""
     base = manipulators()
     return dataclasses.replace(
         base, name="manipulators-ladder",
         description="the ladder's arm task: Example B's arms and circle, |p_i| in [0.5, 1] "
                     "with g_i = p_i (cos t + 2), 10 s",
-        sim=SimConfig(duration=10.0, dt=5e-4, integrator="RK4", record_every=20),
+        sim=SimConfig(duration=10.0, dt=2e-4, integrator="RK4", record_every=50),
         faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_arms", offset=2.0,
                                                        p=LADDER_P), faults=()),
-        gains=dataclasses.replace(base.gains, k_s=39.36, alpha_x=3.98, k_kappa=1.063,
-                                  gamma_eps=0.5673))
+        gains=TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0,
+                             lambda_a=10.0, gamma_eps=1.0, k_kappa=2.0, delta0=0.05,
+                             delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
+                             singular_tol=1e-3))
 
 
 # -- a heterogeneous team (docs/mixed.md) -----------------------------------------------------

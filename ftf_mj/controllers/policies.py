@@ -170,10 +170,11 @@ class PaperPolicy:
 
     def __init__(self, env=None):
         self.env = env
-        if env is not None and getattr(env.unwrapped, "controller", None) != "paper":
-            raise ConfigError("PaperPolicy needs an env made with controller='paper' (the "
-                              "law runs inside the physics): gym.make(env_id, "
-                              "controller='paper') or PaperPolicy.make_env(env_id)")
+        law = self.CONTROLLER
+        if env is not None and getattr(env.unwrapped, "controller", None) != law:
+            raise ConfigError(f"{type(self).__name__} needs an env made with controller="
+                              f"{law!r} (the law runs inside the physics): gym.make(env_id, "
+                              f"controller={law!r}) or {type(self).__name__}.make_env(env_id)")
         self._shape = None if env is None else env.action_space.shape
 
     @classmethod
@@ -192,6 +193,14 @@ class PaperPolicy:
         if self._shape is None:
             raise ConfigError("make PaperPolicy with PaperPolicy.for_env(env)")
         return np.zeros(self._shape, dtype=np.float32)
+
+
+class OraclePolicy(PaperPolicy):
+    """The oracle (``ftf_mj.controllers.oracle``: the paper's structure with the true fault
+    known) running compiled inside the physics: the upper reference of the score."""
+
+    CONTROLLER = "oracle"
+    env_kwargs = {"controller": "oracle"}
 
 
 class SampledPaperPolicy(ControllerPolicy):
@@ -260,5 +269,6 @@ class ConsensusPolicy(ControllerPolicy):
         super().__init__(scenario, self.CONTROLLER, **kwargs)
 
 
-__all__ = ["ConsensusPolicy", "ControllerPolicy", "PDPolicy", "PaperPolicy", "Policy",
+__all__ = ["ConsensusPolicy", "ControllerPolicy", "OraclePolicy", "PDPolicy", "PaperPolicy",
+           "Policy",
            "RandomPolicy", "SampledPaperPolicy", "ZeroPolicy", "observation_from_env"]
