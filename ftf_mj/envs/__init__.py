@@ -6,6 +6,8 @@
 ``parallel_env(name, **kw)``            PettingZoo ParallelEnv, one agent per follower
 ``formation_v1``, ``manipulators_v1``   PettingZoo modules (``env``, ``raw_env``,
                                         ``parallel_env``)
+``formation_l0_v2`` .. ``l4``,          PettingZoo modules of the ladder's ids
+``manipulators_l0_v2`` .. ``l4``        (``ftf_mj/Formation-L<k>-v2``, ...)
 ``dm_environment(name, **kw)``          dm_env.Environment face
 ``FtfVectorEnv`` (``make_vec``)         K simulations stepped natively together
                                         (``vectorization_mode="vector_entry_point"``)
@@ -37,13 +39,40 @@ from ftf_mj.envs.gym_env import (
 
 # The factory shadows its module's name on purpose (``ftf_mj.envs.parallel_env(...)``):
 # importing it here, after the submodule, binds the name to the function.
-from ftf_mj.envs.parallel_env import FtfParallelEnv, aec_env, parallel_env
+from ftf_mj.envs.parallel_env import (
+    FtfParallelEnv,
+    aec_env,
+    make_task_env,
+    parallel_env,
+    task_module,
+)
 from ftf_mj.envs.vector_env import FtfVectorEnv, register_vector_entry_points
 
 register_vector_entry_points()  # make_vec(..., vectorization_mode="vector_entry_point")
+
+
+def _ladder_modules() -> list[str]:
+    """``ftf_mj.envs.formation_l0_v2`` .. ``manipulators_l4_v2``: one PettingZoo module per
+    ladder id, derived from the registered ids (``ftf_mj.LADDER_IDS``)."""
+    import sys
+
+    import ftf_mj
+
+    names = []
+    for task in ftf_mj.LADDER_IDS:
+        name = task.split("/")[-1].lower().replace("-", "_")  # formation_l2_v2
+        module = task_module(task, f"{__name__}.{name}")
+        sys.modules[module.__name__] = module
+        globals()[name] = module
+        names.append(name)
+    return names
+
+
+LADDER_MODULES = _ladder_modules()
 
 __all__ = ["ACTION_BOUND", "OBS_BOUND", "RANDOMIZE_PARTS", "TASK_DEFAULTS", "FormationEnv",
            "FormationEnvV0", "FormationTrackingEnv", "FtfDmEnv", "FtfEnvBase", "FtfParallelEnv",
            "FtfVectorEnv",
            "ManipulatorsEnv", "ManipulatorsEnvV0", "aec_env", "agent_view", "dm_environment",
-           "feature_names", "graph_from_observation", "make_env", "parallel_env"]
+           "feature_names", "graph_from_observation", "make_env", "make_task_env",
+           "parallel_env", *LADDER_MODULES]

@@ -55,8 +55,14 @@ class FtfParallelEnv(ParallelEnv):
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "name": "ftf_mj_v1",
                                 "is_parallelizable": True}
 
-    def __init__(self, scenario: str = AGENTS.name, *, max_cycles: int | None = None,
-                 render_mode: str | None = None, **kwargs):
+    def __init__(self, scenario: str | None = None, *, task: str | None = None,
+                 max_cycles: int | None = None, render_mode: str | None = None, **kwargs):
+        if task is not None:  # a registered id: its class and registered kwargs
+            if scenario is not None:
+                kwargs["scenario"] = scenario
+            self._init_task(task, max_cycles, render_mode, kwargs)
+            return
+        scenario = AGENTS.name if scenario is None else scenario
         if max_cycles is not None:
             if not isinstance(max_cycles, int) or isinstance(max_cycles, bool) or max_cycles < 1:
                 raise ConfigError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
@@ -70,8 +76,26 @@ class FtfParallelEnv(ParallelEnv):
         if render_mode not in (None, "rgb_array", "human"):
             raise ConfigError(f"render_mode must be None, 'rgb_array' or 'human', got "
                               f"{render_mode!r}")
-        self.env: FtfEnvBase = make_env(
-            scenario, render_mode="rgb_array" if render_mode else None, **kwargs)
+        self._init_env(make_env(scenario, render_mode="rgb_array" if render_mode else None,
+                                **kwargs), render_mode)
+
+    def _init_task(self, task: str, max_cycles: int | None, render_mode: str | None,
+                   kwargs: dict) -> None:
+        if render_mode not in (None, "rgb_array", "human"):
+            raise ConfigError(f"render_mode must be None, 'rgb_array' or 'human', got "
+                              f"{render_mode!r}")
+        kwargs = {**kwargs, "render_mode": "rgb_array" if render_mode else None}
+        env = make_task_env(task, **kwargs)
+        if max_cycles is not None:
+            if not isinstance(max_cycles, int) or isinstance(max_cycles, bool) or max_cycles < 1:
+                raise ConfigError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
+            if "duration" in kwargs:
+                raise ConfigError("give either max_cycles= or duration=, not both")
+            env = make_task_env(task, **{**kwargs, "duration": max_cycles * env.control_period})
+        self._init_env(env, render_mode)
+
+    def _init_env(self, env: FtfEnvBase, render_mode: str | None) -> None:
+        self.env: FtfEnvBase = env
         self.render_mode = render_mode
         self.max_cycles = self.env.episode_steps
         self._viewer = None
@@ -201,6 +225,41 @@ class FtfParallelEnv(ParallelEnv):
         self.env.close()
 
 
+def make_task_env(task: str, **kwargs) -> FtfEnvBase:
+    """The env of a registered id (its entry point with the registered kwargs, then
+    ``kwargs``), without ``gym.make``'s wrappers."""
+    import importlib
+
+    import ftf_mj
+
+    if task not in ftf_mj.ENV_SPECS:
+        raise ConfigError(f"unknown task {task!r}; tasks: {', '.join(ftf_mj.ENV_SPECS)}")
+    entry, registered, _ = ftf_mj.ENV_SPECS[task]
+    module, name = entry.split(":")
+    return getattr(importlib.import_module(module), name)(**{**registered, **kwargs})
+
+
+def task_module(task: str, module_name: str):
+    """A PettingZoo module (``env``, ``raw_env``, ``parallel_env``) of a registered id, as
+    ``ftf_mj.envs.formation_l2_v2`` of ``ftf_mj/Formation-L2-v2``."""
+    import types
+
+    module = types.ModuleType(module_name, f"PettingZoo module of ``{task}`` (PettingZoo's "
+                              f"layout: ``parallel_env(**kw)``, ``raw_env(**kw)``, ``env``).")
+
+    def parallel(**kwargs) -> FtfParallelEnv:
+        return FtfParallelEnv(task=task, **kwargs)
+
+    def raw(**kwargs):
+        from pettingzoo.utils.conversions import parallel_to_aec
+
+        return parallel_to_aec(FtfParallelEnv(task=task, **kwargs))
+
+    module.parallel_env, module.raw_env, module.env, module.TASK = parallel, raw, raw, task
+    module.__all__ = ["env", "parallel_env", "raw_env"]
+    return module
+
+
 def parallel_env(scenario_name: str = AGENTS.name, **kwargs) -> FtfParallelEnv:
     """The PettingZoo ParallelEnv of a scenario preset (e.g. ``"manipulators-paper"``)."""
     return FtfParallelEnv(scenario_name, **kwargs)
@@ -213,4 +272,4 @@ def aec_env(scenario_name: str = AGENTS.name, **kwargs):
     return parallel_to_aec(FtfParallelEnv(scenario_name, **kwargs))
 
 
-__all__ = ["FtfParallelEnv", "aec_env", "parallel_env"]
+__all__ = ["FtfParallelEnv", "aec_env", "make_task_env", "parallel_env", "task_module"]
