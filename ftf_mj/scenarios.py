@@ -84,9 +84,11 @@ def agents() -> Scenario:
         kind="agents",
         description="Example A: six point masses, hexagon around the nonlinear leader, faults "
                     "with unknown but fixed signs (documented deviations)",
-        # dt = 1e-3: the law runs inside MuJoCo and its states are integrated by RK4 with the
-        # plant; record_every = 10 keeps one sample every 10 ms.
-        sim=SimConfig(duration=30.0, dt=1e-3, integrator="RK4", record_every=10),
+        # dt = 5e-4: the law runs inside MuJoCo and its states are integrated by RK4 with the
+        # plant; 1e-3 was at RK4's edge (46 % of 500 suite `nominal` runs failed, a 120 s run
+        # diverged at 64 s), 5e-4 holds (docs/scenarios.md); record_every = 20 keeps one sample
+        # every 10 ms.
+        sim=SimConfig(duration=30.0, dt=5e-4, integrator="RK4", record_every=20),
         graph=GraphConfig(preset="default"),
         faults=FaultConfig(coefficient=CoefficientSpec(kind="shifted_agents", offset=1.2),
                            faults=(FaultSpec(kind="paper"),)),
@@ -98,7 +100,10 @@ def agents() -> Scenario:
         # 1 -> 12, delta(t) = 0.05 exp(-0.02 t) (integrable, as the theory requires, and slow
         # enough that delta(60 s) = 0.015 keeps the robust term's slope within the 1 ms step)
         # and the local estimate's acceleration fed forward; eps_hat(0) = 1 (not given).
-        gains=FormationGains(k1=0.8, k2=80.0, k_kappa=0.007, gamma_eps=12.0, gamma_theta=10.0,
+        # k1 0.8 -> 1.2: at dt = 5e-4 the printed 0.8 left 2 of 64 suite `loss` runs above the
+        # tolerance (follower 1, |g phi| down to 0.004, still settling at 30 s); 1.2 converges
+        # all 64, and the 64 of `nominal` and `paper` as 0.8 did.
+        gains=FormationGains(k1=1.2, k2=80.0, k_kappa=0.007, gamma_eps=12.0, gamma_theta=10.0,
                              delta0=0.05, delta_decay=0.02, nussbaum="paper", feedforward=True),
         initial=AgentsInitial(kappa=0.0, theta_hat=0.0, eps_hat=1.0, estimate="zero"),
     )

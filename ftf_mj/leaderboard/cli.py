@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from ftf_mj.errors import ConfigError
+from ftf_mj.leaderboard import calibration
 from ftf_mj.leaderboard.evaluate import (
     evaluate,
     load_plugins,
@@ -53,6 +54,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, help="write the records (one per task and policy)")
     p.add_argument("--out", type=Path, help="write the markdown page")
     p.add_argument("--figure", type=Path, help="write the page's figure (PNG)")
+    p.add_argument("--calibration", type=Path,
+                   help="write the ladder's calibration table (markdown)")
     p.add_argument("--import", dest="imports", nargs="*", default=[],
                    help="modules or .py files to import first (they register policies)")
     p.add_argument("--from-store", type=Path, help="draw the page from a store, play nothing")
@@ -100,6 +103,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.figure:
             figure([r for r in rows if args.from_store or r["policy"] in asked], args.figure)
             print(f"wrote {args.figure}")
+        if args.calibration:
+            args.calibration.parent.mkdir(parents=True, exist_ok=True)
+            args.calibration.write_text(calibration.markdown(records(rows), command))
+            print(f"wrote {args.calibration}")
         for rec in recs:
             ci = rec["success_ci95"]
             print(f"{rec['task']:<30} {rec['policy']:<20} success {rec['success']:6.1%} "
