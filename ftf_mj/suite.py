@@ -506,8 +506,12 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
     if not paths:
         raise ConfigError(f"no suite_*.csv under {results} (run a family with --out first)")
     groups: dict[tuple, list[dict]] = {}
+    stale: dict[str, int] = {}
     for path in paths:
-        for r in read_rows(path):
+        rows, old = current_rows(read_rows(path))
+        if old:
+            stale[path.name] = old
+        for r in rows:
             groups.setdefault((r["domain"], r["family"], r["level"], r["controller"],
                                r.get("overrides") or ""), []).append(r)
     def name(k):
@@ -559,9 +563,33 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
             what = "levels " + "+".join(levels) if level == "all" else level
             plot_map(rows, family, f"{family} ({what}), {domain}\npaper's law: success rate "
                      f"(n={len(rows)})", Path(figures) / name)
+    if stale:
+        lines += ["Rows of an earlier configuration (another preset or gain set than today's, "
+                  "`config` column), left out of the tables: "
+                  + ", ".join(f"{n} in `{f}`" for f, n in sorted(stale.items())) + ".", ""]
     if json_out is not None:
         Path(json_out).write_text(json.dumps(atlas, indent=1, sort_keys=True) + "\n")
     return "\n".join(lines)
+
+
+def current_rows(rows: list[dict]) -> tuple[list[dict], int]:
+    """(the rows made under today's configuration, the number of the others): a row counts
+    when its ``config`` equals the hash of its run regenerated now (``make_run`` with its
+    family, domain, level, seed, index, controller and overrides)."""
+    keep, old = [], 0
+    for r in rows:
+        try:
+            tag = r.get("overrides") or ""
+            run = make_run(r["family"], r["domain"], r["level"], int(r["seed"]), int(r["index"]),
+                           r["controller"], [t for t in tag.split(";") if t])
+        except (ConfigError, KeyError, ValueError):
+            old += 1
+            continue
+        if run.config == r.get("config"):
+            keep.append(r)
+        else:
+            old += 1
+    return keep, old
 
 
 # -- command line ------------------------------------------------------------------------------

@@ -184,6 +184,17 @@ def test_run_family_end_to_end_resume_cli_report(tmp_path, capsys):
         ".json").exists()
     table = suite.report(tmp_path, figures=tmp_path / "fig", json_out=tmp_path / "atlas.json")
     assert "| loss (`sim.duration=0.2`) | medium | pd | 1 |" in table
+    assert "earlier configuration" not in table
+    # a row of another configuration (a preset changed since) is left out, and said so
+    stored = list(csv.DictReader(open(path)))
+    stored[0]["config"] = "0" * 16
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(stored[0]))
+        w.writeheader()
+        w.writerows(stored)
+    table = suite.report(tmp_path)
+    assert "| paper (`sim.duration=0.2`) | medium | paper | 2 |" in table
+    assert f"1 in `{path.name}`" in table
     assert list((tmp_path / "fig").glob("benchmark_manipulators_loss_medium_*.png"))
     assert suite.main(["nope"]) == 2
     # other overrides are other runs: nothing skipped
