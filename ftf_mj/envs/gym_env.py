@@ -1,5 +1,9 @@
 """Gymnasium tasks on the one simulation core (Sections V-A and V-B of the paper as a benchmark).
 
+**Legacy:** the v1 ids below stay registered, unchanged; the benchmark's tasks are the ladder's
+``ftf_mj/Formation-L<k>-v2`` / ``ftf_mj/Manipulators-L<k>-v2`` (``ftf_mj.envs.ladder_env``,
+``docs/ladder.md``), built on ``FtfEnvBase``.
+
 The environment is a thin face on ``ftf_mj.sim.loop.Simulation``: ``step`` holds the designed
 input for ``frame_skip`` physics steps (``Simulation.step``; faults, plant terms, leader and the
 divergence checks all run there), or, with ``controller="paper"``, lets the paper's law run
@@ -200,7 +204,7 @@ class PendingStep:
 
 class FtfEnvBase(gym.Env):
     """Fault-tolerant distributed formation tracking (Feng & Hu) as a Gymnasium task: the
-    shared base of the two tasks.
+    shared base of the v1 tasks (legacy) and of the ladder's v2 tasks (``LadderEnv``).
 
     Registered as ``ftf_mj/Formation-v1`` (``FormationEnv``, the point-mass formation task)
     and ``ftf_mj/Manipulators-v1`` (``ManipulatorsEnv``, the two-link arm task) with the
