@@ -13,10 +13,14 @@
 ``consensus``           leader-following PD consensus, no estimator (agents, manipulators)
 ``nussbaum-consensus``  Nussbaum-gain consensus, no estimator, unknown direction (agents,
                         manipulators)
+``oracle``              the paper's structure with the true fault inverted instead of N(kappa)
+                        (agents, manipulators; a privileged reference, ``controllers.oracle``)
 ======================  =======================================================================
 
-This module is where every built-in controller is registered; a new one is one decorated
-builder (here, or in the user's own module)::
+The paper's laws register themselves, each with its compiled twin, in their own modules
+(``formation``, ``taskspace``, ``mixed``; ``ftf_mj.controllers.compiled``), as does the
+``oracle``; the baselines are registered here. A new controller is one decorated builder (here,
+or in the user's own module)::
 
     from ftf_mj.controllers import register_controller
     from ftf_mj.domains.agents import AGENTS
@@ -29,11 +33,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ftf_mj.controllers import formation, mixed, oracle, taskspace  # noqa: F401 (registered)
 from ftf_mj.controllers.base import Controller, Observation, State
 from ftf_mj.controllers.baselines import FormationPD, TaskSpacePD
+from ftf_mj.controllers.compiled import native_law_names, native_law_of, register_native_law
 from ftf_mj.controllers.consensus import FormationConsensus, TaskSpaceConsensus
-from ftf_mj.controllers.formation import FormationController
-from ftf_mj.controllers.mixed import KindRows, MixedController
 from ftf_mj.controllers.nussbaum_consensus import NussbaumConsensus, NussbaumConsensusGains
 from ftf_mj.controllers.registry import (
     CONTROLLERS,
@@ -45,40 +49,12 @@ from ftf_mj.controllers.registry import (
     register_controller,
     resolve_controller,
 )
-from ftf_mj.controllers.taskspace import TaskSpaceController
+from ftf_mj.controllers.taskspace import nominal_arm_parameters
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
-from ftf_mj.domains.mixed import MIXED, team_scenarios
 from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
-from ftf_mj.mixed import team_rows
-from ftf_mj.plant import regressor_agents
 
-# -- the paper's laws ----------------------------------------------------------------------------
-
-
-@register_controller(AGENTS.law, domains=(AGENTS,))
-def _paper_formation(scenario, graph):
-    """Feng & Hu, Example A: finite-time leader estimator + Nussbaum formation law."""
-    init = scenario.initial
-    xhat0 = None
-    if init.estimate == "own":
-        xhat0 = np.stack([np.asarray(init.positions, float) - np.asarray(scenario.plant.offsets),
-                          np.asarray(init.velocities, float)], axis=-2)
-    return FormationController(graph, scenario.estimator, scenario.gains,
-                               np.asarray(scenario.plant.offsets), regressor_agents,
-                               theta_hat0=init.theta_hat, eps_hat0=init.eps_hat,
-                               kappa0=init.kappa, xhat0=xhat0)
-
-
-def nominal_arm_parameters(scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Initial estimates (theta_hat(0), a_hat(0)): the Table I values scaled by the scenario's
-    ``theta_hat_scale`` and ``a_hat_factors`` (or ``a_hat_scale``): a deliberately wrong prior."""
-    n = scenario.n_followers
-    theta = theta_physical(scenario.arms) * scenario.initial.theta_hat_scale
-    v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
-    factors = scenario.initial.a_hat_factors or (scenario.initial.a_hat_scale,) * 4
-    a = kinematic_params(link_lengths(scenario.arms), v) * np.asarray(factors, float)
-    return theta, a
+# -- the paper's laws: registered, with their compiled twins, by their own modules ------------
 
 
 def nominal_arm_model(scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -87,29 +63,6 @@ def nominal_arm_model(scenario) -> tuple[np.ndarray, np.ndarray]:
     n = scenario.n_followers
     v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
     return theta_physical(scenario.arms), kinematic_params(link_lengths(scenario.arms), v)
-
-
-@register_controller(MANIPULATORS.law, domains=(MANIPULATORS,))
-def _paper_taskspace(scenario, graph):
-    """Feng & Hu, Example B: task-space estimator + adaptive Nussbaum fault-tolerant law."""
-    theta0, a0 = nominal_arm_parameters(scenario)
-    return TaskSpaceController(graph, scenario.estimator, scenario.gains, theta_hat0=theta0,
-                               a_hat0=a0, kappa0=scenario.initial.kappa,
-                               eps_hat0=scenario.initial.eps_hat,
-                               estimate_from_tip=scenario.initial.chi == "tip")
-
-
-@register_controller(MIXED.law, domains=(MIXED,))
-def _paper_mixed(scenario, graph):
-    """Heterogeneous team: one estimator, Example B's law on the arms, Example A's on the rest.
-
-    The arms run the task-space law and the point masses the formation law (docs/mixed.md)."""
-    arms, agents = team_scenarios(scenario)
-    arm_rows, agent_rows = team_rows(scenario)
-    return MixedController(graph, scenario.estimator,
-                           _paper_taskspace(arms, KindRows(len(arm_rows))),
-                           _paper_formation(agents, KindRows(len(agent_rows))),
-                           arm_rows, agent_rows)
 
 
 # -- baselines ---------------------------------------------------------------------------------
@@ -163,5 +116,5 @@ def _nussbaum_consensus_taskspace(scenario, graph):
 
 __all__ = ["CONTROLLERS", "PAPER", "Controller", "Observation", "State", "controller_names",
            "describe_controllers", "distinct_controllers", "make_controller",
-           "nominal_arm_model", "nominal_arm_parameters", "register_controller",
-           "resolve_controller"]
+           "native_law_names", "native_law_of", "nominal_arm_model", "nominal_arm_parameters",
+           "register_controller", "register_native_law", "resolve_controller"]

@@ -31,6 +31,11 @@ Symbols (paper -> code):
     f_i             regressor(position, velocity)    (..., N, r, n), drift f_i^T theta_i
                                                      (Example A: ftf_mj.plant.regressor_agents)
     N(kappa)        signals["nussbaum"]              ``ftf_mj.controllers.nussbaum``
+
+Compiled (``PAPER_FORMATION`` at the end of this file, ``ftf_mj.controllers.compiled``): the
+state layout in ``act`` (``FORMATION_STATE``), the signals, the law section of the parameter
+block (``L_*``: the gains and the Nussbaum function) and ``formation_kernel``, which
+``tests/test_native.py`` checks against ``FormationController`` to 1e-12.
 """
 
 from __future__ import annotations
@@ -42,36 +47,37 @@ import numpy as np
 
 from ftf_mj.config import EstimatorGains, FormationGains
 from ftf_mj.controllers.base import Observation, State
+from ftf_mj.controllers.compiled import NativeLaw, register_native_law
 from ftf_mj.controllers.estimator import LeaderEstimator, order_major
-from ftf_mj.controllers.nussbaum import get_nussbaum, nussbaum_kernel
+from ftf_mj.controllers.nussbaum import compiled_row, get_nussbaum, nussbaum_kernel
+from ftf_mj.domains.agents import AGENTS
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
 from ftf_mj.native.common import diverge, jit
 from ftf_mj.native.layout import (
     A_ACT,
     A_OFFSET0,
+    ESTIMATOR_STATE,
     H_AGENT,
     H_AGENT_WIDTH,
-    H_KAPPA_MAX,
     H_LAW,
     H_N,
-    H_NUSSBAUM,
-    H_NUSSBAUM_OFFSET,
-    H_NUSSBAUM_SCALE,
     H_UD_STATUS,
-    L_DELTA0,
-    L_DELTA_DECAY,
-    L_FEEDFORWARD,
-    L_GAMMA_EPS,
-    L_GAMMA_THETA,
-    L_K1,
-    L_K2,
-    L_K_KAPPA,
     Q_KAPPA,
     X_XHAT,
+    Fields,
 )
+from ftf_mj.plant import regressor_agents
 
 Regressor = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+#: One follower's controller state in ``act``: the estimator's, then kappa, eps_hat, theta_hat.
+FORMATION_STATE = Fields(*ESTIMATOR_STATE, ("kappa", ()), ("eps_hat", (2,)), ("theta_hat", (2,)))
+#: One follower's signal row.
+FORMATION_SIGNALS = Fields(("nussbaum", ()), ("z1", (2,)), ("z2_tilde", (2,)), ("u_bar", (2,)))
+#: The law section of the parameter block: Eq. (Controller)'s gains, then N(kappa)'s row.
+(L_K1, L_K2, L_K_KAPPA, L_GAMMA_EPS, L_GAMMA_THETA, L_DELTA0, L_DELTA_DECAY, L_FEEDFORWARD,
+ L_NUSSBAUM, L_NUSSBAUM_SCALE, L_KAPPA_MAX, L_NUSSBAUM_OFFSET) = range(12)
 
 
 class FormationController:
@@ -82,8 +88,6 @@ class FormationController:
     """
 
     name = "paper"
-    native = True  # ftf_mj.native compiles exactly this class's arithmetic (a subclass must
-    #                declare it again to run compiled: its overrides are not in the kernel)
     order = 2
 
     def __init__(self, graph: CommGraph, estimator_gains: EstimatorGains,
@@ -174,14 +178,36 @@ class FormationController:
         return u, dstate, signals
 
 
-__all__ = ["FormationController"]
+def formation_gains(law: FormationController) -> tuple[float, ...]:
+    """The law section of the parameter block (``L_*``)."""
+    g = law.gains
+    return (g.k1, g.k2, g.k_kappa, g.gamma_eps, g.gamma_theta, g.delta0, g.delta_decay,
+            float(g.feedforward), *compiled_row(law.nussbaum))
+
+
+def paper_formation(scenario, graph) -> FormationController:
+    """Feng & Hu, Example A: finite-time leader estimator + Nussbaum formation law."""
+    init = scenario.initial
+    xhat0 = None
+    if init.estimate == "own":
+        xhat0 = np.stack([np.asarray(init.positions, float) - np.asarray(scenario.plant.offsets),
+                          np.asarray(init.velocities, float)], axis=-2)
+    return FormationController(graph, scenario.estimator, scenario.gains,
+                               np.asarray(scenario.plant.offsets), regressor_agents,
+                               theta_hat0=init.theta_hat, eps_hat0=init.eps_hat,
+                               kappa0=init.kappa, xhat0=xhat0)
+
+
+__all__ = ["FORMATION_SIGNALS", "FORMATION_STATE", "PAPER_FORMATION", "FormationController",
+           "formation_kernel", "paper_formation"]
 
 
 # -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
 
 @jit
-def formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud):
-    """Eq. (Controller), m = 2, for every follower: u (N, 2), d/dt of kappa, eps_hat, theta_hat."""
+def formation_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud):
+    """Eq. (Controller), m = 2, for every follower: u (N, 2), d/dt of kappa, eps_hat, theta_hat
+    (``q``, ``qd``: unused, the point masses' joints are their outputs)."""
     n = int(P[H_N])
     agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
     law = int(P[H_LAW])
@@ -198,10 +224,11 @@ def formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud):
         row = agent0 + i * width
         base = int(P[row + A_ACT])
         kappa = act[base + 10]
-        if not abs(kappa) <= P[H_KAPPA_MAX]:
+        if not abs(kappa) <= P[law + L_KAPPA_MAX]:
             diverge(ud, status, t, i, Q_KAPPA, kappa)
         # (S11)
-        nu = nussbaum_kernel(P[H_NUSSBAUM], P[H_NUSSBAUM_SCALE], P[H_NUSSBAUM_OFFSET], kappa)
+        nu = nussbaum_kernel(P[law + L_NUSSBAUM], P[law + L_NUSSBAUM_SCALE],
+                             P[law + L_NUSSBAUM_OFFSET], kappa)
         y0, y1 = position[i, 0], position[i, 1]
         v0, v1 = velocity[i, 0], velocity[i, 1]
         th0, th1 = act[base + 13], act[base + 14]
@@ -228,3 +255,9 @@ def formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud):
         dstate[i, 13] = gamma_theta * (f00 * z2_0 + f01 * z2_1)  # (S14)
         dstate[i, 14] = gamma_theta * (f10 * z2_0 + f11 * z2_1)
         signals[i, 0] = nu
+
+
+PAPER_FORMATION = register_native_law(NativeLaw(
+    name=AGENTS.law, domain=AGENTS, reference=FormationController, state=FORMATION_STATE,
+    signals=FORMATION_SIGNALS, kernel=formation_kernel, gains=formation_gains,
+    description=(paper_formation.__doc__ or "").splitlines()[0]), build=paper_formation)

@@ -14,6 +14,10 @@ through ``TaskSpaceController.control`` and ``FormationController.control``, whi
 laws without their own estimator call. The state and signal dicts are the union of the two
 kinds' keys (``ftf_mj.native.mixed_layout``: zero where a kind has no such entry), so the
 runner integrates and records them as any other law's.
+
+Compiled (``PAPER_MIXED``): a law of parts, the two paper laws in the order of the team's kinds
+(arms, point masses); each kind's rows run its part's kernel on its sub-block
+(``ftf_mj.native.mixed_kernels``).
 """
 
 from __future__ import annotations
@@ -24,11 +28,32 @@ import numpy as np
 
 from ftf_mj.config import EstimatorGains
 from ftf_mj.controllers.base import Observation, State
+from ftf_mj.controllers.compiled import NativeLaw, register_native_law
 from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator
+from ftf_mj.controllers.formation import (
+    FORMATION_SIGNALS,
+    FORMATION_STATE,
+    PAPER_FORMATION,
+    paper_formation,
+)
+from ftf_mj.controllers.taskspace import (
+    PAPER_TASKSPACE,
+    TASKSPACE_SIGNALS,
+    TASKSPACE_STATE,
+    paper_taskspace,
+)
+from ftf_mj.domains.mixed import MIXED, team_scenarios
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph
-from ftf_mj.native.layout import AGENTS, ARMS, SIGNAL_FIELDS
-from ftf_mj.native.mixed_layout import SIGNALS, STATE, merge, split
+from ftf_mj.mixed import team_rows
+from ftf_mj.native.layout import AGENTS, ARMS
+from ftf_mj.native.mixed_layout import merge, split, union
+
+_STATE = {ARMS: TASKSPACE_STATE, AGENTS: FORMATION_STATE}  # each kind's law layout
+_SIGNALS = {ARMS: TASKSPACE_SIGNALS, AGENTS: FORMATION_SIGNALS}
+#: The team's state and signal keys with their (larger) shapes per follower.
+STATE = union(tuple(_STATE.values()))
+SIGNALS = union(tuple(_SIGNALS.values()))
 
 _TRAILING = {"xhat": 2, "eta": 1, "xi": 1, "rho": 1}  # axes after the follower axis
 
@@ -68,8 +93,6 @@ class MixedController:
     """
 
     name = "paper"
-    native = True  # ftf_mj.native compiles exactly this class's arithmetic (a subclass must
-    #                declare it again to run compiled: its overrides are not in the kernel)
 
     def __init__(self, graph: CommGraph, estimator_gains: EstimatorGains, arms, agents,
                  arm_rows, agent_rows):
@@ -106,15 +129,34 @@ class MixedController:
             rows = self.rows[code]
             own = {k: _take(v, rows, _TRAILING[k]).copy() for k, v in dest.items()}
             try:
-                u_k, d_k, s_k = law.control(_rows_of(obs, rows), split(state, rows, code), own)
+                u_k, d_k, s_k = law.control(_rows_of(obs, rows),
+                                            split(state, rows, _STATE[code], STATE), own)
             except Divergence as exc:  # the kind's row -> the team's follower number
                 agent = None if exc.agent is None else int(rows[exc.agent - 1]) + 1
                 raise Divergence(exc.cause, t=exc.t, agent=agent, quantity=exc.quantity
                                  ) from None
             u[..., rows, :] = u_k
             dparts.append((rows, d_k))
-            sparts.append((rows, {k: s_k[k] for k in SIGNAL_FIELDS[code]}))
+            sparts.append((rows, {k: s_k[k] for k in _SIGNALS[code]}))
         return u, merge(dparts, n, STATE), merge(sparts, n, SIGNALS)
 
 
-__all__ = ["KindRows", "MixedController"]
+def paper_mixed(scenario, graph) -> MixedController:
+    """Heterogeneous team: one estimator, Example B's law on the arms, Example A's on the rest.
+
+    The arms run the task-space law and the point masses the formation law (docs/mixed.md)."""
+    arms, agents = team_scenarios(scenario)
+    arm_rows, agent_rows = team_rows(scenario)
+    return MixedController(graph, scenario.estimator,
+                           paper_taskspace(arms, KindRows(len(arm_rows))),
+                           paper_formation(agents, KindRows(len(agent_rows))),
+                           arm_rows, agent_rows)
+
+
+PAPER_MIXED = register_native_law(NativeLaw(
+    name=MIXED.law, domain=MIXED, reference=MixedController,
+    parts=(PAPER_TASKSPACE, PAPER_FORMATION),
+    description=(paper_mixed.__doc__ or "").splitlines()[0]), build=paper_mixed)
+
+
+__all__ = ["PAPER_MIXED", "SIGNALS", "STATE", "KindRows", "MixedController", "paper_mixed"]

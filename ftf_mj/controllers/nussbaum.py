@@ -38,6 +38,7 @@ import numpy as np
 
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.native.common import jit
+from ftf_mj.native.layout import NUSSBAUM_CODES
 
 
 @dataclass(frozen=True)
@@ -144,7 +145,16 @@ def get_nussbaum(name: str, scale: float = 1.0) -> NussbaumFunction:
     return NUSSBAUM_FUNCTIONS[name](scale)
 
 
-__all__ = ["NussbaumFunction", "NUSSBAUM_FUNCTIONS", "get_nussbaum"]
+def compiled_row(fn: NussbaumFunction) -> tuple[float, float, float, float]:
+    """(code, scale, kappa_max, offset): ``fn`` in a compiled law's section of the parameter
+    block, read by ``nussbaum_kernel``."""
+    if fn.name not in NUSSBAUM_CODES:
+        raise ConfigError(f"Nussbaum function {fn.name!r} has no compiled kernel; compiled: "
+                          f"{', '.join(NUSSBAUM_CODES)}")
+    return NUSSBAUM_CODES[fn.name], fn.scale, fn.kappa_max, fn.offset
+
+
+__all__ = ["NussbaumFunction", "NUSSBAUM_FUNCTIONS", "compiled_row", "get_nussbaum"]
 
 
 # -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --

@@ -46,6 +46,11 @@ Symbols (paper -> code), arrays with leading axes (..., N):
     k_kappa_i               gains.k_kappa
     delta_ij(t)             gains.delta0 * exp(-gains.delta_decay * t)
     N_i(.)                  ftf_mj.controllers.nussbaum.get_nussbaum(gains.nussbaum, scale)
+
+Compiled (``PAPER_TASKSPACE`` at the end of this file, ``ftf_mj.controllers.compiled``): the
+state layout in ``act`` (``TASKSPACE_STATE``), the signals, the law section of the parameter
+block (``T_*``: the gains, gravity and the Nussbaum function) and ``taskspace_kernel``, which
+``tests/test_native.py`` checks against ``TaskSpaceController`` to 1e-12.
 """
 
 from __future__ import annotations
@@ -59,40 +64,40 @@ import numpy as np
 from ftf_mj import dynamics
 from ftf_mj.config import EstimatorGains, TaskSpaceGains
 from ftf_mj.controllers.base import Observation, State
+from ftf_mj.controllers.compiled import NativeLaw, register_native_law
 from ftf_mj.controllers.estimator import LeaderEstimator
-from ftf_mj.controllers.nussbaum import get_nussbaum, nussbaum_kernel
+from ftf_mj.controllers.nussbaum import compiled_row, get_nussbaum, nussbaum_kernel
+from ftf_mj.domains.manipulators import MANIPULATORS
+from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
 from ftf_mj.native.common import diverge, jit
 from ftf_mj.native.layout import (
     A_ACT,
+    ESTIMATOR_STATE,
     H_AGENT,
     H_AGENT_WIDTH,
-    H_KAPPA_MAX,
     H_LAW,
     H_N,
-    H_NUSSBAUM,
-    H_NUSSBAUM_OFFSET,
-    H_NUSSBAUM_SCALE,
     H_UD_STATUS,
     Q_J_HAT,
     Q_KAPPA,
-    T_ALPHA_R,
-    T_ALPHA_X,
-    T_DELTA0,
-    T_DELTA_DECAY,
-    T_GAMMA_EPS,
-    T_GAMMA_THETA,
-    T_GRAVITY,
-    T_K_KAPPA,
-    T_K_S,
-    T_LAMBDA_A,
-    T_SINGULAR_TOL,
     X_XHAT,
+    Fields,
 )
 
 N_THETA = 5  # dynamic parameters of the two-link arm (Section V-B)
 N_A = 4  # kinematic parameters (l1 v1, l2 v1, l1 v2, l2 v2)
+
+#: One arm's controller state in ``act``: the estimator's, then the law's.
+TASKSPACE_STATE = Fields(*ESTIMATOR_STATE, ("int_sx", (2,)), ("kappa", ()), ("eps_hat", (2,)),
+                         ("theta_hat", (N_THETA,)), ("a_hat", (N_A,)))
+#: One arm's signal row.
+TASKSPACE_SIGNALS = Fields(("nussbaum", ()), ("e_x", (2,)), ("s", (2,)), ("det_J_hat", ()))
+#: The law section of the parameter block: the gains, gravity, then N(kappa)'s row.
+(T_ALPHA_X, T_ALPHA_R, T_K_S, T_GAMMA_THETA, T_LAMBDA_A, T_GAMMA_EPS, T_K_KAPPA, T_DELTA0,
+ T_DELTA_DECAY, T_SINGULAR_TOL, T_GRAVITY, T_NUSSBAUM, T_NUSSBAUM_SCALE, T_KAPPA_MAX,
+ T_NUSSBAUM_OFFSET) = range(15)
 
 
 def check_gains(gains: TaskSpaceGains, *, strict: bool = True) -> list[str]:
@@ -154,8 +159,6 @@ class TaskSpaceController:
     """
 
     name = "paper"
-    native = True  # ftf_mj.native compiles exactly this class's arithmetic (a subclass must
-    #                declare it again to run compiled: its overrides are not in the kernel)
 
     def __init__(self, graph: CommGraph, estimator_gains: EstimatorGains, gains: TaskSpaceGains,
                  theta_hat0: np.ndarray, a_hat0: np.ndarray, kappa0: float | np.ndarray | None
@@ -309,7 +312,35 @@ class TaskSpaceController:
         return tau, dstate, signals
 
 
-__all__ = ["TaskSpaceController", "check_gains"]
+def taskspace_gains(law: TaskSpaceController) -> tuple[float, ...]:
+    """The law section of the parameter block (``T_*``)."""
+    g = law.gains
+    return (g.alpha_x, g.alpha_r, g.k_s, g.gamma_theta, g.lambda_a, g.gamma_eps, g.k_kappa,
+            g.delta0, g.delta_decay, g.singular_tol, law.g, *compiled_row(law.nussbaum))
+
+
+def nominal_arm_parameters(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Initial estimates (theta_hat(0), a_hat(0)): the Table I values scaled by the scenario's
+    ``theta_hat_scale`` and ``a_hat_factors`` (or ``a_hat_scale``): a deliberately wrong prior."""
+    n = scenario.n_followers
+    theta = theta_physical(scenario.arms) * scenario.initial.theta_hat_scale
+    v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
+    factors = scenario.initial.a_hat_factors or (scenario.initial.a_hat_scale,) * 4
+    a = kinematic_params(link_lengths(scenario.arms), v) * np.asarray(factors, float)
+    return theta, a
+
+
+def paper_taskspace(scenario, graph) -> TaskSpaceController:
+    """Feng & Hu, Example B: task-space estimator + adaptive Nussbaum fault-tolerant law."""
+    theta0, a0 = nominal_arm_parameters(scenario)
+    return TaskSpaceController(graph, scenario.estimator, scenario.gains, theta_hat0=theta0,
+                               a_hat0=a0, kappa0=scenario.initial.kappa,
+                               eps_hat0=scenario.initial.eps_hat,
+                               estimate_from_tip=scenario.initial.chi == "tip")
+
+
+__all__ = ["PAPER_TASKSPACE", "TASKSPACE_SIGNALS", "TASKSPACE_STATE", "TaskSpaceController",
+           "check_gains", "nominal_arm_parameters", "paper_taskspace", "taskspace_kernel"]
 
 
 # -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
@@ -392,9 +423,10 @@ def taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
         # (B77): u = Y theta_hat - J_hat^T K_s J_hat s - diag(s_delta) eps_hat
         u1 = (yth1 - (j11 * ks_js1 + j21 * ks_js2)) - sd1 * act[base + 13]
         u2 = (yth2 - (j12 * ks_js1 + j22 * ks_js2)) - sd2 * act[base + 14]
-        if not abs(kappa) <= P[H_KAPPA_MAX]:
+        if not abs(kappa) <= P[law + T_KAPPA_MAX]:
             diverge(ud, status, t, i, Q_KAPPA, kappa)
-        nu = nussbaum_kernel(P[H_NUSSBAUM], P[H_NUSSBAUM_SCALE], P[H_NUSSBAUM_OFFSET], kappa)
+        nu = nussbaum_kernel(P[law + T_NUSSBAUM], P[law + T_NUSSBAUM_SCALE],
+                             P[law + T_NUSSBAUM_OFFSET], kappa)
         u[i, 0] = nu * u1  # (B7)
         u[i, 1] = nu * u2
         dstate[i, 10] = s_x0  # d/dt int s_x
@@ -413,3 +445,10 @@ def taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
         signals[i, 1], signals[i, 2] = e_x0, e_x1
         signals[i, 3], signals[i, 4] = sv1, sv2
         signals[i, 5] = det
+
+
+PAPER_TASKSPACE = register_native_law(NativeLaw(
+    name=MANIPULATORS.law, domain=MANIPULATORS, reference=TaskSpaceController,
+    state=TASKSPACE_STATE, signals=TASKSPACE_SIGNALS, kernel=taskspace_kernel,
+    gains=taskspace_gains, description=(paper_taskspace.__doc__ or "").splitlines()[0]),
+    build=paper_taskspace)

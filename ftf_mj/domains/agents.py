@@ -77,7 +77,8 @@ def viewpoint(n: int):
 AGENTS = register_domain(Domain(
     name="agents", prefix="agent", joints=("x", "y"), inputs=("fx", "fy"),
     input_labels=("x", "y"), input_unit="N", error_unit="", law="paper-formation",
-    native_code=layout.AGENTS, metric_window=5.0, tracking_tol=0.05, joint_observation=False,
+    native_code=layout.AGENTS, native_kernels="ftf_mj.native.kernels",
+    metric_window=5.0, tracking_tol=0.05, joint_observation=False,
     scene_fields=(), config_types=(("plant", AgentsPlant), ("reference", LeaderConfig),
                                    ("gains", FormationGains), ("initial", AgentsInitial)),
     build_spec=build_spec, locate=locate, offsets=offsets,

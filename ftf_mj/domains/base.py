@@ -4,7 +4,8 @@ A domain owns its scene builder and element names, its actuator layout, its read
 followers' output: positions, or task-space tip positions), its error against the leader, the
 metric window and tolerance, the registry name of its law (``law``; the controller alias
 ``"paper"`` resolves to it), the figure set and the drawing of its followers (frames, links,
-marker size, camera), and its compiled law (a kernel code of ``ftf_mj.native``). The runner,
+marker size, camera), and its compiled world (a domain code of ``ftf_mj.native.layout`` and
+the module of world kernels the engine plugin composes with a law). The runner,
 the metrics, the envs, the suite, the campaigns and the viz ask the scenario's domain
 (``domain_of``) and never test a kind string.
 
@@ -41,7 +42,10 @@ class Domain:
     error_unit: str  # unit of the tracking error ("" for the formation's dimensionless units)
     # -- the law and the metrics
     law: str  # registry name of the domain's law (what controller "paper" resolves to)
-    native_code: int  # the compiled law's domain code (ftf_mj.native.layout)
+    native_code: int  # the compiled world's domain code (ftf_mj.native.layout)
+    native_kernels: str  # module of the compiled world: plant_force(P, t, qpos, qvel, qfrc, ud)
+    #                      and the template control(P, ..., ctrl, ud, law0, law1) that runs the
+    #                      faults, leader and the law's kernels (ftf_mj.native.plugin)
     metric_window: float  # seconds at the end of a run over which RMS errors are taken
     tracking_tol: float  # RMS error below which a run counts as converged
     joint_observation: bool  # whether the output differs from the joints (record q, qdot)

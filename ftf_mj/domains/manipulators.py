@@ -159,7 +159,8 @@ def viewpoint(n: int):
 MANIPULATORS = register_domain(Domain(
     name="manipulators", prefix="arm", joints=("shoulder", "elbow"), inputs=("tau1", "tau2"),
     input_labels=("τ1", "τ2"), input_unit="N m", error_unit=" m", law="paper-taskspace",
-    native_code=layout.ARMS, metric_window=10.0, tracking_tol=0.02, joint_observation=True,
+    native_code=layout.ARMS, native_kernels="ftf_mj.native.kernels",
+    metric_window=10.0, tracking_tol=0.02, joint_observation=True,
     scene_fields=("arms", "plant.scale", "reference"),
     config_types=(("plant", ArmsPlant), ("reference", CircleConfig), ("gains", TaskSpaceGains),
                   ("initial", ArmsInitial)),

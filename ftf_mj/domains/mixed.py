@@ -270,7 +270,8 @@ def viewpoint(n: int):
 MIXED = register_domain(MixedDomain(
     name="mixed", prefix="", joints=("q1", "q2"), inputs=("u1", "u2"),
     input_labels=("u1", "u2"), input_unit="N m | N", error_unit=" m", law="paper-mixed",
-    native_code=layout.MIXED, metric_window=10.0, tracking_tol=0.02, joint_observation=True,
+    native_code=layout.MIXED, native_kernels="ftf_mj.native.mixed_kernels",
+    metric_window=10.0, tracking_tol=0.02, joint_observation=True,
     scene_fields=("arms", "plant", "reference"),
     config_types=(("plant", MixedPlant), ("reference", CircleConfig), ("gains", MixedGains),
                   ("initial", MixedInitial)),

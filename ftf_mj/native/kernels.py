@@ -15,12 +15,14 @@ kernel                      numpy reference                            paper
 ``nussbaum_kernel``         ``ftf_mj.controllers.nussbaum``            (S11), (B7)
 ==========================  =========================================  =======================
 
-``control`` is the control callback's work at one integrator stage (faults, leader, then by
-mode: measure, estimate, control), ``act_dot`` the act-dynamics callback's.
+``control`` is the world's work at one integrator stage (faults, leader, then by mode:
+measure, estimate and the law's kernel, which it receives as an argument: the engine plugin of
+a (domain, law) pair is compiled with that law inside, ``ftf_mj.native.plugin``);
+``write_act_dot`` and ``input_forces`` are the plugin's act_dot and actuator-force steps.
 
 ``tests/test_native.py`` checks every output against the reference on random states to 1e-12
 relative. The kernels read the parameter block ``P`` (``ftf_mj.native.layout``) and plain
-arrays; ``ftf_mj.native.callbacks`` maps MuJoCo's raw pointers onto those arrays. The estimator
+arrays; ``ftf_mj.native.engine`` maps MuJoCo's raw pointers onto those arrays. The estimator
 kernel is written for the paper's order m = 2 in the plane (n = 2), the case of both examples.
 
 Information pattern: follower i's law reads its own measurements, the leader only where
@@ -33,9 +35,9 @@ from __future__ import annotations
 
 import math
 
+import numba
+
 from ftf_mj.controllers.estimator import estimator_kernel, refresh_broadcasts
-from ftf_mj.controllers.formation import formation_kernel
-from ftf_mj.controllers.taskspace import taskspace_kernel
 from ftf_mj.native.common import diverge, jit, sign
 from ftf_mj.native.layout import (
     A_ACT,
@@ -74,6 +76,7 @@ from ftf_mj.native.layout import (
     H_MODE,
     H_N,
     H_NSIGNAL,
+    H_NU,
     H_PERIOD,
     H_PLANT,
     H_REF,
@@ -89,6 +92,7 @@ from ftf_mj.native.layout import (
     H_UD_SIGNAL,
     H_UD_STATUS,
     H_UD_ZOH,
+    MAX_CTRL,
     P_FC,
     P_FV,
     P_ON1,
@@ -119,6 +123,9 @@ from ftf_mj.native.layout import (
     Z_NEXT,
     ZOH,
 )
+
+#: the functions that receive a law's kernel as an argument (``ftf_mj.native.engine``)
+template = numba.njit(cache=False, fastmath=False, error_model="numpy")
 
 # -- faults: gain g phi and bias g psi per follower input ------------------------------------
 
@@ -336,9 +343,10 @@ def measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, 
 # -- one control evaluation ------------------------------------------------------------------------
 
 
-@jit
-def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
-    """Measure, estimate, control: write ctrl and the state derivatives (userdata)."""
+@template
+def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, kernel):
+    """Measure, estimate, control (the law's ``kernel``): write ctrl and the state derivatives
+    (userdata)."""
     n = int(P[H_N])
     size = int(P[H_STATE])
     nsig = int(P[H_NSIGNAL])
@@ -356,10 +364,7 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
     if not inputs_finite(P, t, act, position, velocity, ud):
         return False
     estimator_kernel(P, t, act, lead, dstate, ud)
-    if P[H_DOMAIN] == AGENTS:
-        formation_kernel(P, t, position, velocity, act, dstate, u, signals, ud)
-    else:
-        taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud)
+    kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud)
     return write_ctrl(P, t, u, ctrl, ud)
 
 
@@ -434,9 +439,11 @@ def markers(P, lead, mocap_pos):
         mocap_pos[3 * m + 2] = P[row + A_BASE_Z] + lead[0, 1] / P[pl + P_SCALE + 1]
 
 
-@jit
-def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud):
-    """The control callback's work at one integrator stage: faults, leader, law (by mode)."""
+@template
+def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0,
+            law1):
+    """The world at one integrator stage: faults, leader, then the law ``law0`` (by mode;
+    ``law1``: unused, a team of kinds' second law, ``ftf_mj.native.mixed_kernels``)."""
     n = int(P[H_N])
     scratch = int(P[H_UD_SCRATCH]) + 10 * n
     lead = ud[scratch:scratch + 6].reshape((3, 2))
@@ -451,7 +458,7 @@ def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl
     if mode != EXTERNAL:
         refresh_broadcasts(P, t, act, ud)  # stale broadcasts' sample-and-hold (comm faults)
     if mode == CONTINUOUS:
-        if not law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
+        if not law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, law0):
             freeze(P, ctrl, ud)
     elif mode == ZOH:
         zoh = int(P[H_UD_ZOH])
@@ -461,7 +468,7 @@ def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl
             due = due and ud[zoh + Z_LAST] >= ud[zoh + Z_NEXT] - 0.25 * dt
         ud[zoh + Z_LAST] = t
         if due:
-            if law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
+            if law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, law0):
                 # one explicit Euler update of the controller states over the period
                 n, size = int(P[H_N]), int(P[H_STATE])
                 agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
@@ -476,20 +483,47 @@ def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl
 
 
 @jit
-def act_dot(P, actuator, act_dot_, ud):
-    """The act-dynamics callback's work for one user-dynamics actuator; returns its first entry."""
-    if actuator == int(P[H_LEADER_ACTUATOR]):
+def no_law(P, t, position, velocity, q, qd, act, dstate, u, signals, ud):
+    """The law slot of a plugin without a compiled law (external ctrl): never called."""
+    return
+
+
+@jit
+def write_act_dot(P, act_dot, ud):
+    """The derivatives of the leader's state and (continuous mode) the followers' controller
+    states into ``act_dot`` (zero-order hold: the states change only at samples)."""
+    if int(P[H_LEADER_ACTUATOR]) >= 0:
         adr, out = int(P[H_LEADER_ACT]), int(P[H_UD_LEADER])
         for k in range(4):
-            act_dot_[adr + k] = ud[out + k]
-        return ud[out]
-    first = int(P[H_FIRST_LAW_ACTUATOR])
-    i = actuator - first
-    if first < 0 or i < 0 or i >= int(P[H_N]) or P[H_MODE] != CONTINUOUS:
-        return 0.0  # zero-order hold: the states change only at samples
+            act_dot[adr + k] = ud[out + k]
+    if int(P[H_FIRST_LAW_ACTUATOR]) < 0 or P[H_MODE] != CONTINUOUS:
+        return
     size = int(P[H_STATE])
-    adr = int(P[int(P[H_AGENT]) + i * int(P[H_AGENT_WIDTH]) + A_ACT])
-    dst = int(P[H_UD_DSTATE]) + i * size
-    for k in range(size):
-        act_dot_[adr + k] = ud[dst + k]
-    return ud[dst]
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    dst = int(P[H_UD_DSTATE])
+    for i in range(int(P[H_N])):
+        adr = int(P[agent0 + i * width + A_ACT])
+        for k in range(size):
+            act_dot[adr + k] = ud[dst + i * size + k]
+
+
+@jit
+def input_forces(P, ctrl, force, ud):
+    """The followers' inputs' actuator force g phi ctrl + g psi, as MuJoCo computes a built-in
+    actuator's (``gain * ctrl``, then ``+ bias``; every ctrl read as 0 when one is NaN or
+    beyond mjMAXVAL, MuJoCo's bad-ctrl rule)."""
+    n = int(P[H_N])
+    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
+    gain, bias = int(P[H_UD_GAIN]), int(P[H_UD_BIAS])
+    bad = False
+    for k in range(int(P[H_NU])):
+        x = ctrl[k]
+        if x != x or x > MAX_CTRL or x < -MAX_CTRL:
+            bad = True
+            break
+    for i in range(n):
+        row = agent0 + i * width
+        for d in range(2):
+            a = int(P[row + A_CTRL0 + d])
+            c = 0.0 if bad else ctrl[a]
+            force[a] = ud[gain + a] * c + ud[bias + a]

@@ -1,18 +1,20 @@
 """The data a native ftf_mj scene carries: parameters in the model, scratch in the data.
 
-Everything the compiled callbacks need is data of the ``MjModel``, in its first custom numeric
-field ``ftf_mj`` (the *parameter block*): the domain, the scene's addresses, the graph, the
-gains, the fault schedule, the plant terms and the reference. A callback recognises an ftf_mj
-model by the block's magic number and returns at once for any other model. Per-simulation
-scratch lives in ``mjData.userdata`` (sized by the model's ``nuserdata``): the fault gains and
-biases of the current integrator stage, the controller state derivatives (copied into
-``act_dot`` by the act-dynamics callback), diagnostic signals, the plant force, the sample
-clock of the zero-order-hold mode and the status word that reports a divergence.
+Everything the engine plugin (``ftf_mj.native.engine``) needs is data of the ``MjModel``, in a
+custom numeric field (``ftf_mj``, the first numeric of a scene: the *parameter block*) that
+names the plugin instance it belongs to (``H_INSTANCE``): the domain, the scene's addresses,
+the graph, the law's gains (its own section, laid out by the law's file), the fault schedule,
+the plant terms and the reference. Per-simulation scratch lives in ``mjData.userdata`` (sized by
+the model's ``nuserdata``): the fault gains and biases of the current integrator stage, the
+controller state derivatives (copied into ``act_dot`` by the plugin), diagnostic signals, the
+plant force, the sample clock of the zero-order-hold mode and the status word that reports a
+divergence.
 
-The controller state of follower i is ``act[act_adr_i : act_adr_i + S]`` (one user-dynamics
-actuator per follower, ``actdim = S``), laid out as ``STATE_FIELDS`` of its domain. The leader
-of Example A is a user-dynamics actuator too (``actdim = 4``: position, velocity), so MuJoCo's
-integrator integrates it with the plant.
+The controller state of follower i is ``act[act_adr_i : act_adr_i + S]`` (one plugin actuator
+per follower, ``actdim = S``), laid out as the law's ``state`` fields (``Fields``; the
+estimator's ``xhat, eta, xi, rho`` first, at ``X_XHAT`` ...). The leader of Example A is a
+plugin actuator too (``actdim = 4``: position, velocity), so MuJoCo's integrator integrates it
+with the plant.
 
 All indices here are plain integers shared by the Python packer and the numba kernels.
 """
@@ -37,9 +39,12 @@ H_AGENT, H_AGENT_WIDTH, H_ADJ, H_EST, H_LAW, H_FAULT, H_PLANT, H_REF = range(8, 
 H_UD_STATUS, H_UD_GAIN, H_UD_BIAS, H_UD_COEF, H_UD_DSTATE, H_UD_SIGNAL = range(16, 22)
 H_UD_PLANT, H_UD_ZOH, H_UD_LEADER, H_NUSERDATA, H_NSIGNAL = range(22, 27)
 H_LEADER_ACT, H_LEADER_ACTUATOR, H_FIRST_LAW_ACTUATOR, H_DT = range(27, 31)
-H_NUSSBAUM, H_NUSSBAUM_SCALE, H_KAPPA_MAX, H_NUSSBAUM_OFFSET, H_MAX_CTRL = range(31, 36)
+H_MAX_CTRL = 35  # (31-34: unused; a law's Nussbaum function is in its own law section)
 H_NU, H_NQ, H_NV, H_NA, H_NSITE, H_NBODY, H_NMOCAP, H_UD_SCRATCH = range(36, 44)
 H_COMM, H_UD_COMM = 44, 45  # 0: no communication faults (the fixed graph: H_ADJ, A_PINNING)
+# the plugin instance the block belongs to (its id in the model), and the keyframe that
+# ``mj_resetData`` restores (-1: none yet; ``ftf_mj.sim.loop.Simulation`` sets it to "initial")
+H_INSTANCE, H_RESET_KEY = 46, 47
 HEADER = 48
 
 # -- one row per follower ------------------------------------------------------------------------
@@ -52,13 +57,7 @@ AGENT_WIDTH = 20
 E_KAPPA1, E_KAPPA2, E_KAPPA_ETA, E_KAPPA_XI, E_KAPPA_RHO, E_ALPHA, E_BETA, E_GAMMA = range(8)
 EST_WIDTH = 8
 
-# -- law gains (per domain) ------------------------------------------------------------------------
-# agents: Eq. (Controller)
-L_K1, L_K2, L_K_KAPPA, L_GAMMA_EPS, L_GAMMA_THETA, L_DELTA0, L_DELTA_DECAY, L_FEEDFORWARD = range(8)
-# arms: Eqs. (CController)-(KDAdaptiveLaw)
-(T_ALPHA_X, T_ALPHA_R, T_K_S, T_GAMMA_THETA, T_LAMBDA_A, T_GAMMA_EPS, T_K_KAPPA, T_DELTA0,
- T_DELTA_DECAY, T_SINGULAR_TOL, T_GRAVITY) = range(11)
-LAW_WIDTH = 12
+# -- the law section (H_LAW): each compiled law lays out its own gains (its file) ------------------
 
 # -- faults: [enabled, coefficient kind, offset, n specs, row width], then one row per spec -------
 F_ENABLED, F_COEF_KIND, F_COEF_OFFSET, F_NSPEC, F_WIDTH = range(5)
@@ -110,71 +109,76 @@ Q_CTRL, Q_KAPPA, Q_J_HAT, Q_STATE, Q_MEASUREMENT = 1, 2, 3, 4, 5
 Z_NEXT, Z_LAST = 0, 1  # zero-order hold: next sample time, time of the last control call
 ZOH_WIDTH = 2
 
-# -- controller state per follower (act) and its signals -----------------------------------------
-#: field -> (offset, shape) inside one follower's act block
-STATE_FIELDS = {
-    AGENTS: {"xhat": (0, (2, 2)), "eta": (4, (2,)), "xi": (6, (2,)), "rho": (8, (2,)),
-             "kappa": (10, ()), "eps_hat": (11, (2,)), "theta_hat": (13, (2,))},
-    ARMS: {"xhat": (0, (2, 2)), "eta": (4, (2,)), "xi": (6, (2,)), "rho": (8, (2,)),
-           "int_sx": (10, (2,)), "kappa": (12, ()), "eps_hat": (13, (2,)),
-           "theta_hat": (15, (5,)), "a_hat": (20, (4,))},
-}
-STATE_SIZE = {AGENTS: 15, ARMS: 24}
-#: diagnostic signals per follower written by the law: name -> (offset, shape)
-SIGNAL_FIELDS = {
-    AGENTS: {"nussbaum": (0, ()), "z1": (1, (2,)), "z2_tilde": (3, (2,)), "u_bar": (5, (2,))},
-    ARMS: {"nussbaum": (0, ()), "e_x": (1, (2,)), "s": (3, (2,)), "det_J_hat": (5, ())},
-}
-SIGNAL_SIZE = {AGENTS: 7, ARMS: 6}
 LEADER_SIZE = 4  # Example A's leader in act: position (2), velocity (2)
 
 # indices into the offsets tuple of ``ftf_mj.native.mjstruct.Offsets.as_array``
-(O_NNUMERIC, O_NUSERDATA, O_NUMERIC_ADR, O_NUMERIC_SIZE, O_NUMERIC_DATA, O_TIME, O_QPOS, O_QVEL,
- O_ACT, O_ACT_DOT, O_CTRL, O_QFRC_PASSIVE, O_USERDATA, O_SITE_XPOS, O_CVEL, O_SUBTREE_COM,
- O_MOCAP_POS) = range(17)
+(O_NNUMERIC, O_NUSERDATA, O_NUMERIC_ADR, O_NUMERIC_SIZE, O_NUMERIC_DATA, O_KEY_TIME, O_KEY_QPOS,
+ O_KEY_QVEL, O_KEY_ACT, O_KEY_MPOS, O_KEY_MQUAT, O_KEY_CTRL, O_TIME, O_QPOS, O_QVEL, O_ACT,
+ O_ACT_DOT, O_CTRL, O_QFRC_PASSIVE, O_USERDATA, O_SITE_XPOS, O_CVEL, O_SUBTREE_COM, O_MOCAP_POS,
+ O_MOCAP_QUAT, O_ACTUATOR_FORCE, O_PLUGIN_DATA) = range(27)
 
 # offsets of the fixed sections of the estimator part (shared by both domains)
 X_XHAT, X_ETA, X_XI, X_RHO = 0, 4, 6, 8
 
 
-def unpack_state(block: np.ndarray, domain) -> dict[str, np.ndarray]:
-    """(..., N, S) act blocks -> the law's state dict (copies), shapes (..., N, *shape).
-    ``domain``: a domain code, or one per follower row (a mixed team)."""
-    if isinstance(domain, tuple):
-        from ftf_mj.native.mixed_layout import unpack_rows
-        return unpack_rows(block, domain)
-    out = {}
-    for name, (offset, shape) in STATE_FIELDS[domain].items():
-        size = int(np.prod(shape)) if shape else 1
-        part = block[..., offset:offset + size]
-        out[name] = part.reshape(block.shape[:-1] + shape).copy()
-    return out
+class Fields:
+    """A block's named fields in order (a follower's controller state in ``act``, or its
+    signal row): ``Fields(("xhat", (2, 2)), ("kappa", ()), ...)``. Offsets follow the order;
+    ``size`` is the total. ``unpack`` / ``pack`` convert (..., N, size) rows to and from the
+    dict of (..., N, *shape) arrays the numpy laws use."""
+
+    def __init__(self, *entries: tuple[str, tuple[int, ...]]):
+        self.entries = tuple((str(name), tuple(int(n) for n in shape)) for name, shape in entries)
+        self.offsets: dict[str, tuple[int, tuple[int, ...]]] = {}
+        start = 0
+        for name, shape in self.entries:
+            if name in self.offsets:
+                raise ValueError(f"field {name!r} declared twice")
+            self.offsets[name] = (start, shape)
+            start += int(np.prod(shape)) if shape else 1
+        self.size = start
+
+    def __repr__(self) -> str:
+        return f"Fields{self.entries!r}"
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Fields) and other.entries == self.entries
+
+    def __hash__(self) -> int:
+        return hash(self.entries)
+
+    def items(self):
+        return self.offsets.items()
+
+    def __contains__(self, name) -> bool:
+        return name in self.offsets
+
+    def __iter__(self):
+        return iter(self.offsets)
+
+    def unpack(self, block: np.ndarray) -> dict[str, np.ndarray]:
+        """(..., N, size) rows -> {name: (..., N, *shape)} (copies)."""
+        out = {}
+        for name, (offset, shape) in self.offsets.items():
+            size = int(np.prod(shape)) if shape else 1
+            part = block[..., offset:offset + size]
+            out[name] = part.reshape(block.shape[:-1] + shape).copy()
+        return out
+
+    def pack(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        """The inverse of ``unpack``: (..., N, size)."""
+        name, shape = self.entries[0]
+        first = np.shape(values[name])
+        lead = first[:len(first) - len(shape)]  # (..., N)
+        block = np.zeros(lead + (self.size,))
+        for name, (offset, shape) in self.offsets.items():
+            size = int(np.prod(shape)) if shape else 1
+            block[..., offset:offset + size] = np.reshape(values[name], lead + (size,))
+        return block
 
 
-def pack_state(state: dict[str, np.ndarray], domain) -> np.ndarray:
-    """The inverse of ``unpack_state``: (..., N, S)."""
-    if isinstance(domain, tuple):
-        from ftf_mj.native.mixed_layout import pack_rows
-        return pack_rows(state, domain)
-    fields = STATE_FIELDS[domain]
-    lead = np.shape(state["kappa"])  # (..., N)
-    block = np.zeros(lead + (STATE_SIZE[domain],))
-    for name, (offset, shape) in fields.items():
-        size = int(np.prod(shape)) if shape else 1
-        block[..., offset:offset + size] = np.reshape(state[name], lead + (size,))
-    return block
-
-
-def unpack_signals(block: np.ndarray, domain) -> dict[str, np.ndarray]:
-    """(..., N, nsignal) signal rows -> dict of (..., N, *shape) arrays."""
-    if isinstance(domain, tuple):
-        from ftf_mj.native.mixed_layout import unpack_signal_rows
-        return unpack_signal_rows(block, domain)
-    out = {}
-    for name, (offset, shape) in SIGNAL_FIELDS[domain].items():
-        size = int(np.prod(shape)) if shape else 1
-        out[name] = block[..., offset:offset + size].reshape(block.shape[:-1] + shape).copy()
-    return out
+#: The estimator's part of every compiled law's state (E0)-(Fb), m = 2, n = 2: first in act.
+ESTIMATOR_STATE = (("xhat", (2, 2)), ("eta", (2,)), ("xi", (2,)), ("rho", (2,)))
 
 
 class Block:

@@ -7,13 +7,14 @@ every integrator stage ``control`` runs, in the order of ``ftf_mj.native.kernels
   coefficient g_i and fault masks), the shared leader x_d(t) (``leader`` on the team block),
   each kind's markers;
 * the law (``law`` below): each kind measures its rows (task-space tip or position), *one*
-  ``estimator_kernel`` on the team block (its whole graph, every follower's act), then each
-  kind's law kernel (``taskspace_kernel`` for the arms, ``formation_kernel`` for the point
-  masses) on its sub-block and rows; then the checks and ctrl, as ``kernels.law``.
+  ``estimator_kernel`` on the team block (its whole graph, every follower's act), then kind
+  k's law kernel (the k-th part of the team's compiled law, ``law0`` / ``law1``: the
+  task-space law for the arms, the formation law for the point masses) on its sub-block and
+  rows; then the checks and ctrl, as ``kernels.law``.
 
-``plant_force`` adds each kind's plant terms. The act-dynamics callback is the homogeneous
-``kernels.act_dot`` on the team block (every follower's state has the same size there). The
-numpy reference is ``ftf_mj.controllers.mixed.MixedController`` (tests/test_mixed.py checks
+``plant_force`` adds each kind's plant terms. The act_dot step is the homogeneous
+``kernels.write_act_dot`` on the team block (every follower's state has the same size there).
+The numpy reference is ``ftf_mj.controllers.mixed.MixedController`` (tests/test_mixed.py checks
 the two agree to 1e-12 relative).
 """
 
@@ -22,13 +23,11 @@ from __future__ import annotations
 import math
 
 from ftf_mj.controllers.estimator import estimator_kernel, refresh_broadcasts
-from ftf_mj.controllers.formation import formation_kernel
-from ftf_mj.controllers.taskspace import taskspace_kernel
 from ftf_mj.native import kernels
 from ftf_mj.native.common import jit
+from ftf_mj.native.kernels import template
 from ftf_mj.native.layout import (
     A_ACT,
-    AGENTS,
     CONTINUOUS,
     EXTERNAL,
     H_AGENT,
@@ -84,10 +83,10 @@ def plant_force(P, t, qpos, qvel, qfrc, ud):
         kernels.plant_force(S, t, qpos, qvel, qfrc, ud)
 
 
-@jit
-def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
-    """Measure (per kind), estimate (the team), control (per kind): ctrl and d/dt of the
-    states; the checks of ``kernels.law``."""
+@template
+def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, law0, law1):
+    """Measure (per kind), estimate (the team), control (kind k: ``law<k>``): ctrl and d/dt
+    of the states; the checks of ``kernels.law``."""
     n = int(P[H_N])
     size = int(P[H_STATE])
     status = int(P[H_UD_STATUS])
@@ -112,22 +111,22 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
     for k in range(n_teams(P)):
         S, a, c, domain = team(P, k)
         ok = ud[status + U_CODE] == 0.0
-        if domain == AGENTS:
-            formation_kernel(S, t, position[a:a + c], velocity[a:a + c], act, dstate[a:a + c],
-                             u[a:a + c], signals[a:a + c], ud)
+        if k == 0:
+            law0(S, t, position[a:a + c], velocity[a:a + c], q[a:a + c], qd[a:a + c], act,
+                 dstate[a:a + c], u[a:a + c], signals[a:a + c], ud)
         else:
-            taskspace_kernel(S, t, position[a:a + c], velocity[a:a + c], q[a:a + c],
-                             qd[a:a + c], act, dstate[a:a + c], u[a:a + c], signals[a:a + c],
-                             ud)
+            law1(S, t, position[a:a + c], velocity[a:a + c], q[a:a + c], qd[a:a + c], act,
+                 dstate[a:a + c], u[a:a + c], signals[a:a + c], ud)
         if ok and ud[status + U_CODE] != 0.0:  # the kind's row -> the team's follower
             ud[status + U_AGENT] += a
     return kernels.write_ctrl(P, t, u, ctrl, ud)
 
 
-@jit
-def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud):
+@template
+def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0,
+            law1):
     """``kernels.control`` for a mixed team: per-kind faults and markers, the leader x_d(t),
-    then the law by mode."""
+    then the law by mode (kind k's rows: ``law<k>``)."""
     n = int(P[H_N])
     scratch = int(P[H_UD_SCRATCH]) + 10 * n
     lead = ud[scratch:scratch + 6].reshape((3, 2))
@@ -142,7 +141,8 @@ def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl
     if mode != EXTERNAL:
         refresh_broadcasts(P, t, act, ud)
     if mode == CONTINUOUS:
-        if not law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
+        if not law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, law0,
+                   law1):
             kernels.freeze(P, ctrl, ud)
     elif mode == ZOH:  # as kernels.control
         zoh = int(P[H_UD_ZOH])
@@ -152,7 +152,8 @@ def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl
             due = due and ud[zoh + Z_LAST] >= ud[zoh + Z_NEXT] - 0.25 * dt
         ud[zoh + Z_LAST] = t
         if due:
-            if law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud):
+            if law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, law0,
+                   law1):
                 size = int(P[H_STATE])
                 agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
                 dst = int(P[H_UD_DSTATE])

@@ -1,24 +1,24 @@
-"""A mixed team's parameter block and controller state: per-follower domain, one estimator.
+"""A mixed team's parameter block and controller state: per-follower kind, one estimator.
 
 The block of a mixed scene (``H_DOMAIN = MIXED``) is an ordinary block for the whole team
 (header, one row per follower, the graph, the estimator gains, the leader x_d(t)) whose law
 section (``H_LAW``) is the *team table*: one row per kind of follower, pointing at a complete
-sub-block of that kind (its own header, rows, law gains, Nussbaum function, fault section,
-plant terms), written by ``ftf_mj.native.mixed_scene``. The kernels of
-``ftf_mj.native.mixed_kernels`` run the estimator on the team's block and every per-kind part
-(faults, plant terms, measurement, law, markers) on its sub-block, on the kind's rows.
+sub-block of that kind (its own header, rows, law gains, fault section, plant terms), written
+by ``ftf_mj.native.mixed_scene``. The kernels of ``ftf_mj.native.mixed_kernels`` run the
+estimator on the team's block and every per-kind part (faults, plant terms, measurement, law,
+markers) on its sub-block, on the kind's rows.
 
-Every follower's act block has ``STATE_SIZE`` entries (the larger kind's); a point mass uses
-the first ``STATE_SIZE[AGENTS]`` in Example A's layout, the rest stay 0. As a Python dict the
-team's state is the union of the two kinds' keys at the larger shape (``STATE``), zero where a
-kind has no such entry (a point mass's a_hat, int_sx, theta_hat[2:]); the signals likewise.
+Every follower's act block has the larger kind's size; a follower uses the leading part in its
+kind's law layout (``Fields``), the rest stays 0. As a Python dict the team's state is the
+union of the kinds' keys at the larger shape (``union``), zero where a kind has no such entry
+(a point mass's a_hat, int_sx, theta_hat[2:]); the signals likewise (``RowFields``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ftf_mj.native import layout as L
+from ftf_mj.native.layout import Fields
 
 # -- the team table (the law section of a mixed block) ---------------------------------------
 M_NTEAMS = 0
@@ -26,26 +26,15 @@ TEAM_HEADER = 1
 T_START, T_FIRST, T_COUNT, T_DOMAIN = range(4)  # sub-block start (absolute), rows, kind
 TEAM_WIDTH = 4
 
-STATE_SIZE = max(L.STATE_SIZE[L.ARMS], L.STATE_SIZE[L.AGENTS])
-SIGNAL_SIZE = max(L.SIGNAL_SIZE[L.ARMS], L.SIGNAL_SIZE[L.AGENTS])
 
-
-def _union(fields: dict[int, dict]) -> dict[str, tuple[int, ...]]:
+def union(kinds: tuple[Fields, ...]) -> dict[str, tuple[int, ...]]:
+    """The team's keys with their (larger) shapes per follower, in the kinds' order."""
     out: dict[str, tuple[int, ...]] = {}
-    for domain in (L.ARMS, L.AGENTS):
-        for name, (_, shape) in fields[domain].items():
+    for fields in kinds:
+        for name, (_, shape) in fields.items():
             old = out.get(name)
             out[name] = shape if old is None or (shape and shape[0] > old[0]) else old
     return out
-
-
-#: The team's state and signal keys with their (larger) shapes per follower.
-STATE = _union(L.STATE_FIELDS)
-SIGNALS = _union(L.SIGNAL_FIELDS)
-
-
-def rows_of(codes: tuple[int, ...], domain: int) -> np.ndarray:
-    return np.flatnonzero(np.asarray(codes) == domain)
 
 
 def merge(parts: list[tuple[np.ndarray, dict]], n: int, shapes: dict) -> dict[str, np.ndarray]:
@@ -62,12 +51,9 @@ def merge(parts: list[tuple[np.ndarray, dict]], n: int, shapes: dict) -> dict[st
     return out
 
 
-def split(values: dict[str, np.ndarray], rows: np.ndarray, domain: int,
-          fields: dict | None = None, shapes: dict | None = None) -> dict[str, np.ndarray]:
-    """The team's dict -> kind ``domain``'s dict on ``rows`` (its own keys and shapes;
-    ``fields``/``shapes``: ``layout.SIGNAL_FIELDS``/``SIGNALS`` for signals)."""
-    fields = (L.STATE_FIELDS if fields is None else fields)[domain]
-    shapes = STATE if shapes is None else shapes
+def split(values: dict[str, np.ndarray], rows: np.ndarray, fields: Fields,
+          shapes: dict) -> dict[str, np.ndarray]:
+    """The team's dict -> one kind's dict on ``rows`` (its own keys and shapes)."""
     out = {}
     for key, (_, shape) in fields.items():
         full = np.asarray(values[key])
@@ -76,40 +62,33 @@ def split(values: dict[str, np.ndarray], rows: np.ndarray, domain: int,
     return out
 
 
-def unpack_rows(block: np.ndarray, codes: tuple[int, ...]) -> dict[str, np.ndarray]:
-    """(..., N, STATE_SIZE) act blocks of a mixed team -> the team's state dict."""
-    parts = []
-    for domain in (L.ARMS, L.AGENTS):
-        rows = rows_of(codes, domain)
-        if rows.size:
-            part = block[..., rows, :L.STATE_SIZE[domain]]
-            parts.append((rows, L.unpack_state(part, domain)))
-    return merge(parts, len(codes), STATE)
+class RowFields:
+    """The rows of a team of kinds: row i laid out as ``rows[i]`` (a kind's ``Fields``), all
+    padded to the largest ``size``; ``unpack`` / ``pack`` as ``Fields`` do, on the union."""
+
+    def __init__(self, rows: tuple[Fields, ...]):
+        self.rows = tuple(rows)
+        self.kinds = tuple(dict.fromkeys(self.rows))  # distinct, in order of first row
+        self.size = max(f.size for f in self.kinds)
+        self.shapes = union(self.kinds)
+        self._rows = [np.flatnonzero([r == k for r in self.rows]) for k in self.kinds]
+
+    def unpack(self, block: np.ndarray) -> dict[str, np.ndarray]:
+        """(..., N, size) rows -> the team's dict."""
+        parts = [(rows, kind.unpack(block[..., rows, :kind.size]))
+                 for kind, rows in zip(self.kinds, self._rows)]
+        return merge(parts, len(self.rows), self.shapes)
+
+    def pack(self, values: dict[str, np.ndarray]) -> np.ndarray:
+        """The inverse of ``unpack``: (..., N, size)."""
+        key = next(iter(self.shapes))
+        full = np.shape(values[key])
+        lead = full[:len(full) - 1 - len(self.shapes[key])]
+        block = np.zeros(lead + (len(self.rows), self.size))
+        for kind, rows in zip(self.kinds, self._rows):
+            block[..., rows, :kind.size] = kind.pack(split(values, rows, kind, self.shapes))
+        return block
 
 
-def pack_rows(state: dict[str, np.ndarray], codes: tuple[int, ...]) -> np.ndarray:
-    """The inverse of ``unpack_rows``: (..., N, STATE_SIZE)."""
-    lead = np.shape(state["kappa"])[:-1]
-    block = np.zeros(lead + (len(codes), STATE_SIZE))
-    for domain in (L.ARMS, L.AGENTS):
-        rows = rows_of(codes, domain)
-        if rows.size:
-            block[..., rows, :L.STATE_SIZE[domain]] = L.pack_state(
-                split(state, rows, domain), domain)
-    return block
-
-
-def unpack_signal_rows(block: np.ndarray, codes: tuple[int, ...]) -> dict[str, np.ndarray]:
-    """(..., N, SIGNAL_SIZE) signal rows of a mixed team -> the team's signal dict."""
-    parts = []
-    for domain in (L.ARMS, L.AGENTS):
-        rows = rows_of(codes, domain)
-        if rows.size:
-            part = block[..., rows, :L.SIGNAL_SIZE[domain]]
-            parts.append((rows, L.unpack_signals(part, domain)))
-    return merge(parts, len(codes), SIGNALS)
-
-
-__all__ = ["M_NTEAMS", "SIGNALS", "SIGNAL_SIZE", "STATE", "STATE_SIZE", "T_COUNT", "T_DOMAIN",
-           "T_FIRST", "T_START", "TEAM_HEADER", "TEAM_WIDTH", "merge", "pack_rows", "split",
-           "unpack_rows", "unpack_signal_rows"]
+__all__ = ["M_NTEAMS", "T_COUNT", "T_DOMAIN", "T_FIRST", "T_START", "TEAM_HEADER", "TEAM_WIDTH",
+           "RowFields", "merge", "split", "union"]

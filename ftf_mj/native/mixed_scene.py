@@ -1,8 +1,9 @@
 """Compile a mixed team into a native scene: the team's block with one sub-block per kind.
 
 ``compile_mixed_scene`` is ``compile_scene`` for a ``mixed`` scenario (it dispatches here).
-The MuJoCo parts are the same (user gain/bias inputs, one user-dynamics actuator per follower
-with ``actdim = mixed_layout.STATE_SIZE``, nuserdata, the keyframe); the parameter block is
+The MuJoCo parts are the same (the team's plugin instance, its input actuators, one state
+actuator per follower with the larger kind's state size, nuserdata, the keyframe); the
+parameter block is
 the team's (``ftf_mj.native.mixed_layout``): header, rows, graph, estimator gains, x_d(t),
 and as its law section the team table, pointing at each kind's sub-block. A sub-block is
 exactly the block ``ftf_mj.native.scene`` writes for a homogeneous scene of that kind (its
@@ -32,8 +33,11 @@ from ftf_mj.native.scene import (
     _fault_section,
     _n_stale,
     _userdata,
+    add_state_actuator,
+    add_team,
     comm_section,
     compile_with_block,
+    estimator_row,
     header,
 )
 from ftf_mj.reference import LeaderConfig
@@ -92,13 +96,26 @@ def _kind_block(sub, sub_law, model, index, team_h: np.ndarray, team_rows_: np.n
     return block
 
 
-def _team_block(scenario, graph, law, model, index, mode: int, nu: int
+def row_fields(scenario, native) -> tuple[X.RowFields | None, X.RowFields | None]:
+    """The team's state and signal rows: each follower laid out as its kind's part of the
+    compiled law ``native`` (arms first, as the team table), or (None, None) without one."""
+    if native is None:
+        return None, None
+    arm_rows, agent_rows = team_rows(scenario)
+    counts = (len(arm_rows), len(agent_rows))
+    return tuple(X.RowFields(tuple(f for part, c in zip(native.parts, counts)
+                                   for f in (getattr(part, which),) * c))
+                 for which in ("state", "signals"))
+
+
+def _team_block(scenario, graph, law, native, model, index, mode: int, nu: int
                 ) -> tuple[np.ndarray, NativeLayout]:
     n = scenario.n_followers
     arm_rows, agent_rows = team_rows(scenario)
     kinds = team_scenarios(scenario)
     codes = tuple([L.ARMS] * len(arm_rows) + [L.AGENTS] * len(agent_rows))
-    size, nsig = X.STATE_SIZE, X.SIGNAL_SIZE
+    state, signals = row_fields(scenario, native)
+    size, nsig = (0, 0) if state is None else (state.size, signals.size)
     ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
     b = L.Block()
     h = b.header
@@ -136,9 +153,7 @@ def _team_block(scenario, graph, law, model, index, mode: int, nu: int
     b.add(L.H_ADJ, np.asarray(graph.adjacency, float))
     est = np.zeros(L.EST_WIDTH)
     if law is not None:
-        eg = law.estimator.gains
-        est[:] = (*eg.kappa, eg.kappa_eta, eg.kappa_xi, eg.kappa_rho, eg.alpha, eg.beta,
-                  eg.gamma)
+        est[:] = estimator_row(law)
     b.add(L.H_EST, est)
     table = np.zeros(X.TEAM_HEADER + 2 * X.TEAM_WIDTH)
     table[X.M_NTEAMS] = 2
@@ -163,34 +178,36 @@ def _team_block(scenario, graph, law, model, index, mode: int, nu: int
         b.parts.append(block)
         b.size += block.size
     inputs = index.actuator_ids.copy() if index is not None else np.zeros((n, 2), int)
-    return b.array(), NativeLayout(codes, mode, n, size, nsig, act_adr, -1, ud, inputs)
+    return b.array(), NativeLayout(codes, mode, n, size, nsig, act_adr, -1, ud, inputs, state,
+                                   signals)
 
 
-def compile_mixed_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
+def compile_mixed_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None, native=None
                         ) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
-    """``compile_scene`` for a mixed team (``law``: a ``MixedController`` or None)."""
-    from ftf_mj.controllers.mixed import MixedController
-
+    """``compile_scene`` for a mixed team (``law``: a controller whose compiled law
+    ``native`` has one part per kind, or None)."""
     code = MODES[mode]
-    if code != L.EXTERNAL and not isinstance(law, MixedController):
-        raise ConfigError(f"the native law of a mixed team is the paper's mixed controller "
-                          f"(paper-mixed), not {type(law).__name__}")
+    if native is not None and len(native.parts) != 2:
+        raise ConfigError(f"the compiled law of a mixed team has one part per kind (arms, "
+                          f"point masses), not {native.name!r}")
     n = scenario.n_followers
     team = domain_of(scenario)
-    for act in list(spec.actuators):  # force = g phi ctrl + g psi (user gain/bias callbacks)
-        act.gaintype = mujoco.mjtGain.mjGAIN_USER
-        act.biastype = mujoco.mjtBias.mjBIAS_USER
-    if code != L.EXTERNAL:
+    plugin, plug = add_team(spec, team, native)
+    for act in list(spec.actuators):  # force = g phi ctrl + g psi, computed by the plugin
+        plug(act)
+    state, signals = row_fields(scenario, native)
+    size, nsig = (0, 0) if state is None else (state.size, signals.size)
+    if native is not None:
         for i in range(n):
-            spec.add_actuator(name=team.element(i, "law"), target=team.element(i, team.joints[0]),
-                              trntype=mujoco.mjtTrn.mjTRN_JOINT, dyntype=mujoco.mjtDyn.mjDYN_USER,
-                              actdim=X.STATE_SIZE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
-                              gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
+            add_state_actuator(spec, plug, team.element(i, "law"),
+                               team.element(i, team.joints[0]), size)
     nu = len(spec.actuators)
-    nuserdata = _userdata(n, nu, X.STATE_SIZE, X.SIGNAL_SIZE, _n_stale(graph))[1]
+    nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))[1]
+    law = law if native is not None else None
     return compile_with_block(
-        spec, team, n, nuserdata,
-        lambda model, index: _team_block(scenario, graph, law, model, index, code, nu))
+        spec, team, n, nuserdata, plugin,
+        lambda model, index: _team_block(scenario, graph, law, native, model, index, code,
+                                         nu))
 
 
 __all__ = ["compile_mixed_scene"]

@@ -1,6 +1,6 @@
-"""Where MuJoCo keeps what the native callbacks read: offsets of ``mjModel``/``mjData`` fields.
+"""Where MuJoCo keeps what the engine plugin reads: offsets of ``mjModel``/``mjData`` fields.
 
-A native callback receives raw ``mjModel*`` / ``mjData*`` pointers. The offsets of the fields it
+A plugin callback receives raw ``mjModel*`` / ``mjData*`` pointers. The offsets of the fields it
 reads (array pointers such as ``mjData.qpos``, sizes such as ``mjModel.nnumeric``, the scalar
 ``mjData.time``) depend on the MuJoCo build, so they are found here once per process by probing
 small models: an array field is the 64-bit word of the struct that equals the array's address as
@@ -22,13 +22,17 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-#: mjModel sizes (int) read by the callbacks.
+from ftf_mj.native.plugin_abi import register_plugin
+
+#: mjModel sizes (int) read by the plugin.
 MODEL_SIZES = ("nnumeric", "nuserdata")
-#: mjModel arrays read by the callbacks.
-MODEL_ARRAYS = ("numeric_adr", "numeric_size", "numeric_data")
-#: mjData arrays read or written by the callbacks.
+#: mjModel arrays read by the plugin (the keyframe's: ``reset`` restores the closed loop's t = 0).
+MODEL_ARRAYS = ("numeric_adr", "numeric_size", "numeric_data", "key_time", "key_qpos",
+                "key_qvel", "key_act", "key_mpos", "key_mquat", "key_ctrl")
+#: mjData arrays read or written by the plugin (``plugin_data``: ``init`` stores the data's
+#: own address there, for ``reset``, which MuJoCo hands only the plugin's data).
 DATA_ARRAYS = ("qpos", "qvel", "act", "act_dot", "ctrl", "qfrc_passive", "userdata", "site_xpos",
-               "cvel", "subtree_com", "mocap_pos")
+               "cvel", "subtree_com", "mocap_pos", "mocap_quat", "actuator_force", "plugin_data")
 
 _PAGE = 4096
 _MAX_BYTES = 1 << 22  # never read more than 4 MiB of a struct
@@ -36,14 +40,20 @@ _MAX_BYTES = 1 << 22  # never read more than 4 MiB of a struct
 _PROBE_XML = """
 <mujoco>
   <size nuserdata="{nuser}"/>
+  <extension><plugin plugin="{plugin}"><instance name="probe"/></plugin></extension>
   <custom>{numerics}</custom>
   <worldbody>
     {bodies}
     <body name="mocap" mocap="true"><geom size="0.1" contype="0" conaffinity="0"/></body>
   </worldbody>
   <actuator>{actuators}</actuator>
+  <keyframe><key time="0.5"/></keyframe>
 </mujoco>
 """
+#: A do-nothing engine plugin instantiated in the probe models, so that ``mjData.plugin_data``
+#: is not empty (registered at the first probe; its callbacks are never called in a step).
+PROBE_PLUGIN = "ftf_mj.probe"
+_probe_plugin: list = []
 
 
 class ProbeError(RuntimeError):
@@ -64,8 +74,16 @@ def _probe_model(n_bodies: int, n_balls: int, n_numeric: int, n_user: int, n_act
     actuators = "".join(f'<general joint="j{i % n_bodies}" dyntype="user" actdim="{i + 2}" '
                         f'gainprm="0"/>' for i in range(n_act))
     actuators += "".join(f'<motor joint="s{i % n_bodies}"/>' for i in range(n_motors))
+    _register_probe_plugin()
     return mujoco.MjModel.from_xml_string(_PROBE_XML.format(
-        nuser=n_user, numerics=numerics, bodies=bodies, actuators=actuators))
+        nuser=n_user, numerics=numerics, bodies=bodies, actuators=actuators,
+        plugin=PROBE_PLUGIN))
+
+
+def _register_probe_plugin() -> None:
+    """Register ``PROBE_PLUGIN`` once per process (ctypes callbacks that do nothing)."""
+    if not _probe_plugin:
+        _probe_plugin.append(register_plugin(PROBE_PLUGIN, python=True))
 
 
 def _read(address: int, nbytes: int) -> bytes:

@@ -57,3 +57,9 @@ def load_i32(address):
 def load_f64(address):
     """The double at ``address`` (e.g. ``mjData.time``)."""
     return as_f64_pointer(address)[0]
+
+
+@numba.njit(cache=True, inline="always")
+def i64(address, n):
+    """int64 array view of ``n`` elements at ``address`` (e.g. ``mjData.plugin_data``)."""
+    return numba.carray(as_i64_pointer(address), n)

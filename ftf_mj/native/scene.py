@@ -1,17 +1,20 @@
 """Compile a scenario into a native ftf_mj scene: the MJCF world plus the law as MuJoCo parts.
 
-``compile_scene`` takes the scene spec of ``ftf_mj.sim.scene`` and adds what the callbacks of
-``ftf_mj.native.callbacks`` need, as MuJoCo's own parts:
+``compile_scene`` takes the scene spec of ``ftf_mj.sim.scene`` and adds what the engine plugin
+(``ftf_mj.native.engine``) needs, as MuJoCo's own parts:
 
-* the followers' inputs become ``gaintype="user" biastype="user"`` actuators (force =
-  g phi ctrl + g psi, evaluated at every integrator stage);
-* with the native law, one ``dyntype="user"`` actuator per follower (``actdim`` = the state
-  size, zero gain, no force) whose ``act`` holds the controller state, and for Example A one
-  more (``actdim = 4``) for the leader;
+* one instance ``team`` of the (domain, law) pair's plugin (``ftf_mj.native.plugin``:
+  ``<extension><plugin plugin="ftf_mj.<domain>.<law>"><instance name="team"/>``);
+* the followers' inputs become actuators of that instance (force = g phi ctrl + g psi,
+  evaluated at every integrator stage);
+* with the native law, one actuator of the instance per follower (``actdim`` = the law's
+  state size, no force) whose ``act`` holds the controller state, and for Example A one more
+  (``actdim = 4``) for the leader;
 * ``nuserdata`` for the per-data scratch, the parameter block as the custom numeric
-  ``ftf_mj`` (the first numeric of the model), and the keyframe ``initial`` (qpos, qvel and
-  act at t = 0, controller states included): ``mj_resetDataKeyframe(model, data, 0)`` restarts
-  the whole closed loop.
+  ``ftf_mj`` (the first numeric of the model; its ``H_INSTANCE`` names the instance), and the
+  keyframe ``initial`` (qpos, qvel and act at t = 0, controller states included), which
+  ``mj_resetData`` and a new ``MjData`` restore once it is armed (``arm_reset``), as
+  ``mj_resetDataKeyframe(model, data, 0)`` does.
 
 The block is written after compiling (it holds the compiled model's addresses); its size is
 known before (it depends only on the scenario's sizes).
@@ -19,20 +22,25 @@ known before (it depends only on the scenario's sizes).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-from ftf_mj.controllers.nussbaum import NussbaumFunction
+from ftf_mj.controllers.compiled import NativeLaw, native_law_of
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector, paper_p
 from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
+from ftf_mj.native.mixed_layout import RowFields
+from ftf_mj.native.plugin import plugin_for
 from ftf_mj.sim.scene import SceneIndex, index_scene
 
 MODES = {"external": L.EXTERNAL, "continuous": L.CONTINUOUS, "zoh": L.ZOH}
+#: The plugin instance of a scene's team.
+TEAM = "team"
 
 
 @dataclass(frozen=True)
@@ -48,18 +56,63 @@ class NativeLayout:
     leader_act: int  # first act entry of the leader (-1: analytic reference)
     userdata: dict[str, int]  # section -> start in userdata
     inputs: np.ndarray  # (N, 2) actuator ids of the followers' inputs
+    state: L.Fields | RowFields | None = None  # a follower's act block (None: no law)
+    signals: L.Fields | RowFields | None = None  # a follower's signal row
+    plugin: str = ""  # the engine plugin the scene instantiates
+
+    def unpack_state(self, block: np.ndarray) -> dict[str, np.ndarray]:
+        """(..., N, state_size) act blocks -> the law's state dict (copies)."""
+        return {} if self.state is None else self.state.unpack(block)
+
+    def pack_state(self, state: dict[str, np.ndarray]) -> np.ndarray:
+        """The inverse of ``unpack_state``."""
+        return self.state.pack(state)
+
+    def unpack_signals(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """(..., N, n_signals) signal rows -> dict of (..., N, *shape) arrays."""
+        return {} if self.signals is None else self.signals.unpack(rows)
 
 
-def _law_kind(law) -> int:
-    from ftf_mj.controllers.formation import FormationController
-    from ftf_mj.controllers.taskspace import TaskSpaceController
+def native_law(team, law) -> NativeLaw | None:
+    """The compiled law of controller ``law`` on domain ``team`` (None for None); a
+    ConfigError names the controller when it has none."""
+    if law is None:
+        return None
+    native = native_law_of(team, law)
+    if native is None:
+        raise ConfigError(f"controller {type(law).__name__} has no compiled law for "
+                          f"{team.name} (ftf_mj.controllers.compiled.register_native_law)")
+    return native
 
-    if isinstance(law, FormationController):
-        return L.AGENTS
-    if isinstance(law, TaskSpaceController):
-        return L.ARMS
-    raise ConfigError(f"the native law runs the paper's controllers only, not "
-                      f"{type(law).__name__}")
+
+def add_team(spec: mujoco.MjSpec, team, native: NativeLaw | None):
+    """Declare the (domain, law) pair's plugin and its instance ``TEAM`` in ``spec``; returns
+    ``plug(actuator)``, which makes an actuator one of the instance's."""
+    plugin = plugin_for(team, native)
+    spec.activate_plugin(plugin)
+    spec.add_plugin(name=TEAM, plugin_name=plugin, active=True)
+
+    def plug(actuator):
+        actuator.plugin.plugin_name = plugin
+        actuator.plugin.name = TEAM
+        actuator.plugin.active = True
+        return actuator
+
+    return plugin, plug
+
+
+def add_state_actuator(spec: mujoco.MjSpec, plug, name: str, target: str, size: int):
+    """An actuator of the team's instance with ``size`` act entries (a controller's or the
+    leader's state) and no force."""
+    return plug(spec.add_actuator(name=name, target=target, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                                  actdim=size))
+
+
+def arm_reset(model: mujoco.MjModel, key: int = 0) -> None:
+    """From now on ``mj_resetData`` (and a new ``MjData``) restore keyframe ``key`` of the
+    model: the closed loop's t = 0 (``ftf_mj.native.engine.reset``)."""
+    adr = model.numeric_adr[0]
+    model.numeric_data[adr + L.H_RESET_KEY] = key
 
 
 def _userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0
@@ -75,13 +128,6 @@ def _userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0
         out[name] = start
         start += width
     return out, start
-
-
-def _nussbaum_row(fn: NussbaumFunction) -> tuple[float, float, float, float]:
-    if fn.name not in L.NUSSBAUM_CODES:
-        raise ConfigError(f"Nussbaum function {fn.name!r} has no compiled kernel; compiled: "
-                          f"{', '.join(L.NUSSBAUM_CODES)}")
-    return L.NUSSBAUM_CODES[fn.name], fn.scale, fn.kappa_max, fn.offset
 
 
 def _fault_section(scenario, index: SceneIndex) -> np.ndarray:
@@ -149,15 +195,18 @@ def header(h: np.ndarray, scenario, domain: int, n: int, mode: int, size: int, n
             h[slot] = ud[key]
     h[L.H_NUSERDATA] = nuserdata
     h[L.H_LEADER_ACT] = h[L.H_LEADER_ACTUATOR] = h[L.H_FIRST_LAW_ACTUATOR] = -1
+    h[L.H_INSTANCE] = h[L.H_RESET_KEY] = -1
 
 
 def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex | None,
            mode: int, nu: int) -> tuple[np.ndarray, NativeLayout]:
     """The parameter block (addresses 0 when ``model`` is None: only its size matters)."""
-    domain = domain_of(scenario).native_code
+    team = domain_of(scenario)
+    domain = team.native_code
     arms = domain == L.ARMS
     n = scenario.n_followers
-    size, nsig = L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain]
+    native = native_law(team, law)
+    size, nsig = _sizes(native)
     ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
     b = L.Block()
     h = b.header
@@ -197,23 +246,12 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
     b.add(L.H_AGENT, rows)
     b.add(L.H_ADJ, np.asarray(graph.adjacency, float))
     est = np.zeros(L.EST_WIDTH)
-    law_row = np.zeros(L.LAW_WIDTH)
+    law_row = np.zeros(0)
     if law is not None:
-        eg = law.estimator.gains
-        est[:] = (*eg.kappa, eg.kappa_eta, eg.kappa_xi, eg.kappa_rho, eg.alpha, eg.beta,
-                  eg.gamma)
-        g = law.gains
-        (h[L.H_NUSSBAUM], h[L.H_NUSSBAUM_SCALE], h[L.H_KAPPA_MAX],
-         h[L.H_NUSSBAUM_OFFSET]) = _nussbaum_row(law.nussbaum)
-        if arms:
-            law_row[:11] = (g.alpha_x, g.alpha_r, g.k_s, g.gamma_theta, g.lambda_a,
-                            g.gamma_eps, g.k_kappa, g.delta0, g.delta_decay, g.singular_tol,
-                            law.g)
-        else:
-            law_row[:8] = (g.k1, g.k2, g.k_kappa, g.gamma_eps, g.gamma_theta, g.delta0,
-                           g.delta_decay, float(g.feedforward))
+        est[:] = estimator_row(law)
+        law_row = np.asarray(native.gains(law), dtype=float).ravel()
     b.add(L.H_EST, est)
-    b.add(L.H_LAW, law_row)
+    b.add(L.H_LAW, law_row)  # the law's own section (its file lays it out)
     b.add(L.H_FAULT, _fault_section(scenario, index) if index is not None
           else np.zeros(L.FAULT_HEADER + len(scenario.faults.faults)
                         * (L.SPEC_FIELDS + 2 * n)))
@@ -239,7 +277,19 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
         b.add(L.H_COMM, comm_section(graph.schedule, n))
     inputs = index.actuator_ids.copy() if index is not None else np.zeros((n, 2), int)
     return b.array(), NativeLayout(domain, mode, n, size, nsig, act_adr, int(leader_act), ud,
-                                   inputs)
+                                   inputs, None if native is None else native.state,
+                                   None if native is None else native.signals)
+
+
+def estimator_row(law) -> tuple[float, ...]:
+    """The estimator section: the gains of the law's ``LeaderEstimator`` (E0)-(Fb)."""
+    eg = law.estimator.gains
+    return (*eg.kappa, eg.kappa_eta, eg.kappa_xi, eg.kappa_rho, eg.alpha, eg.beta, eg.gamma)
+
+
+def _sizes(native: NativeLaw | None) -> tuple[int, int]:
+    """(state size, signal size) per follower of a homogeneous law (0, 0 without one)."""
+    return (0, 0) if native is None else (native.state.size, native.signals.size)
 
 
 def _law_name(scenario, i: int) -> str:
@@ -251,47 +301,40 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
     """Turn ``spec`` (the scenario's scene) into a native ftf_mj model.
 
     ``mode``: "external" (ctrl written from outside; faults, plant terms and leader inside),
-    "continuous" or "zoh" (the native ``law``, a FormationController / TaskSpaceController
-    whose gains and Nussbaum function are compiled into the block).
+    "continuous" or "zoh" (``law``: a controller with a compiled law,
+    ``ftf_mj.controllers.compiled``, whose gains are compiled into the block).
     """
-    if domain_of(scenario).native_code == L.MIXED:  # one team of two kinds
-        from ftf_mj.native.mixed_scene import compile_mixed_scene
-        return compile_mixed_scene(scenario, graph, spec, mode, law)
     code = MODES[mode]
-    if code != L.EXTERNAL:
-        if law is None:
-            raise ConfigError("the native law needs the paper's controller")
-        if _law_kind(law) != domain_of(scenario).native_code:
-            raise ConfigError("controller and scenario kind do not match")
-    n = scenario.n_followers
     team = domain_of(scenario)
-    domain = team.native_code
-    arms = domain == L.ARMS
-    inputs = list(spec.actuators)
-    for act in inputs:  # force = g phi ctrl + g psi, from the user gain/bias callbacks
-        act.gaintype = mujoco.mjtGain.mjGAIN_USER
-        act.biastype = mujoco.mjtBias.mjBIAS_USER
-    if code != L.EXTERNAL:
+    if code != L.EXTERNAL and law is None:
+        raise ConfigError("the native law needs a controller with a compiled law")
+    native = native_law(team, law if code != L.EXTERNAL else None)
+    if team.native_code == L.MIXED:  # one team of two kinds
+        from ftf_mj.native.mixed_scene import compile_mixed_scene
+        return compile_mixed_scene(scenario, graph, spec, mode, law, native)
+    n = scenario.n_followers
+    arms = team.native_code == L.ARMS
+    plugin, plug = add_team(spec, team, native)
+    for act in list(spec.actuators):  # force = g phi ctrl + g psi, computed by the plugin
+        plug(act)
+    size, nsig = _sizes(native)
+    if native is not None:
         for i in range(n):
-            spec.add_actuator(name=_law_name(scenario, i), target=team.element(i, team.joints[0]),
-                              trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                              dyntype=mujoco.mjtDyn.mjDYN_USER,
-                              actdim=L.STATE_SIZE[domain], gaintype=mujoco.mjtGain.mjGAIN_FIXED,
-                              gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
+            add_state_actuator(spec, plug, _law_name(scenario, i),
+                               team.element(i, team.joints[0]), size)
     if not arms:
-        spec.add_actuator(name="leader/state", target="agent1/x",
-                          trntype=mujoco.mjtTrn.mjTRN_JOINT, dyntype=mujoco.mjtDyn.mjDYN_USER,
-                          actdim=L.LEADER_SIZE, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
-                          gainprm=[0.0] * 10, biastype=mujoco.mjtBias.mjBIAS_NONE)
+        add_state_actuator(spec, plug, "leader/state", team.element(0, team.joints[0]),
+                           L.LEADER_SIZE)
     nu = len(spec.actuators)
-    nuserdata = _userdata(n, nu, L.STATE_SIZE[domain], L.SIGNAL_SIZE[domain], _n_stale(graph))[1]
+    nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))[1]
     return compile_with_block(
-        spec, team, n, nuserdata,
-        lambda model, index: _block(scenario, graph, law, model, index, code, nu))
+        spec, team, n, nuserdata, plugin,
+        lambda model, index: _block(scenario, graph, law if native else None, model, index,
+                                    code, nu))
 
 
-def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, make_block
-                       ) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
+def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, plugin: str,
+                       make_block) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
     """Compile ``spec`` with room for the parameter block, then write the block into it.
 
     ``make_block(model, index)`` returns (block, layout); called first with (None, None) for
@@ -305,9 +348,15 @@ def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, make_b
     spec.add_key(name="initial")
     model = spec.compile()
     index = index_scene(model, team, n)
+    inputs = index.actuator_ids.ravel()
+    if not (np.array_equal(model.actuator_ctrladr[inputs], inputs)
+            and np.array_equal(model.actuator_outadr[inputs], inputs)):
+        raise ConfigError("the followers' inputs must be scalar actuators (ctrl and force at "
+                          "their own ids)")
     block, native = make_block(model, index)
+    block[L.H_INSTANCE] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PLUGIN, TEAM)
     model.numeric_data[model.numeric_adr[0]:model.numeric_adr[0] + block.size] = block
-    return model, native, index
+    return model, dataclasses.replace(native, plugin=plugin), index
 
 
-__all__ = ["NativeLayout", "compile_scene"]
+__all__ = ["TEAM", "NativeLayout", "add_team", "arm_reset", "compile_scene", "native_law"]

@@ -1,22 +1,23 @@
 """The one runner: a scenario's world in MuJoCo, stepped by ``mj_step``, recorded, checked.
 
 ``Simulation`` holds one scenario's compiled world (``ftf_mj.native.scene``): the followers'
-faults (user actuator gain/bias), the plant terms (``mjcb_passive``), the leader and, with
-the native law, the paper's estimator and controller, all evaluated by MuJoCo's native
-callbacks at every integrator stage (``ftf_mj.native.callbacks``), the controller states in
-``act``. ``rollout`` drives it:
+faults (their actuators' gain and bias), the plant terms, the leader and, with a compiled law
+(the paper's, or any registered with ``ftf_mj.controllers.compiled``), the estimator and
+controller, all evaluated by the scene's MuJoCo engine plugin at every integrator stage
+(``ftf_mj.native.engine``), the controller states in ``act``. ``rollout`` drives it:
 
-* **native law** (``sim.law = "native"``, the paper's controller): ``mj_step(model, data,
-  nstep=record_every)`` between recorded frames, nothing in Python per step. At each frame:
-  ``mj_forward`` (the callbacks evaluate ctrl, signals and derivatives at the frame's time),
-  record, check the status word and MuJoCo's warnings.
+* **native law** (``sim.law = "native"``, a controller with a compiled law):
+  ``mj_step(model, data, nstep=record_every)`` between recorded frames, nothing in Python per
+  step. At each frame: ``mj_forward`` (the plugin evaluates ctrl, signals and derivatives at
+  the frame's time), record, check the status word and MuJoCo's warnings.
 * **a Python controller** (the numpy reference law with ``sim.law = "numpy"``, the PD and
   consensus baselines, a user's own): sampled once per control period. At a sample:
   ``obs = sim.observe()``; ``u, dstate, signals = controller(obs, state)``; ``ctrl = u``
   (held); ``mj_step(nstep=steps_per_control)``; ``state += period * dstate`` (explicit Euler).
 
 Any ``mj_step`` loop a user writes on ``Simulation.model`` / ``.data`` (or on
-``ftf_mj.make_model``) runs the same closed loop; ``rollout`` only adds the recording and
+``ftf_mj.make_model``, or on a new ``MjData(model)``, or after ``mj_resetData``, which restore
+the keyframe ``initial``) runs the same closed loop; ``rollout`` only adds the recording and
 the checks.
 
 Divergence is never silent: MuJoCo's auto-reset is disabled in the scene; the compiled law
@@ -38,13 +39,13 @@ import numpy as np
 
 from ftf_mj.config import Scenario
 from ftf_mj.controllers.base import Controller, Observation, State
+from ftf_mj.controllers.compiled import native_law_of
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph, build_graph
-from ftf_mj.native import callbacks
 from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
-from ftf_mj.native.scene import compile_scene
+from ftf_mj.native.scene import arm_reset, compile_scene
 from ftf_mj.reference import make_reference
 
 #: Set to stop every rollout running in this process at its next frame, as Ctrl-C does (threads
@@ -158,13 +159,15 @@ class StepFrame:
 
 def native_law(scenario: Scenario, controller) -> bool:
     """Whether ``controller`` runs compiled inside MuJoCo for this scenario: ``sim.law`` asks
-    for it and the controller's own class declares ``native = True``."""
-    return scenario.sim.law == "native" and type(controller).__dict__.get("native", False)
+    for it and a compiled law is registered for exactly its class on the scenario's domain
+    (``ftf_mj.controllers.compiled``)."""
+    return scenario.sim.law == "native" and native_law_of(domain_of(scenario),
+                                                         controller) is not None
 
 
 class Simulation:
-    """One scenario's world. ``law``: the paper's controller to run natively inside MuJoCo
-    (None: ctrl is written from outside, by ``step``).
+    """One scenario's world. ``law``: a controller with a compiled law to run natively inside
+    MuJoCo (None: ctrl is written from outside, by ``step``).
 
     ``reset()`` restores the keyframe ``initial`` (plant, leader and controller states at
     t = 0); ``observe()`` and ``step(u)`` serve Python controllers and the envs.
@@ -174,7 +177,6 @@ class Simulation:
         self.scenario = scenario
         self.graph = graph if graph is not None else build_graph(
             scenario.graph, scenario.n_followers, scenario.sim.seed)
-        callbacks.install()
         mode = "external" if law is None else scenario.sim.control
         self.law = law
         self.model, self.native, self.index = compile_scene(
@@ -224,7 +226,7 @@ class Simulation:
         mujoco.mj_forward(m, d)
         if self.law is not None:
             state = self.law.initial_state(self.observe())
-            block = L.pack_state(state, self.native.domain)
+            block = self.native.pack_state(state)
             for i, adr in enumerate(self.native.act_adr):
                 d.act[adr:adr + self.native.state_size] = block[i]
         m.key_qpos[0] = d.qpos
@@ -232,9 +234,10 @@ class Simulation:
         m.key_act[0] = d.act
         m.key_time[0] = 0.0
         m.key_ctrl[0] = 0.0
+        arm_reset(m, 0)  # mj_resetData and a new MjData now start the closed loop at t = 0
 
     def reset(self, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None) -> None:
-        """Back to the keyframe ``initial`` (t = 0), kinematics and callbacks evaluated;
+        """Back to the keyframe ``initial`` (t = 0), kinematics and the plugin evaluated;
         ``qpos``/``qvel`` (N, 2) replace the followers' joint state (an external controller's
         episode start; the native law's states stay the keyframe's)."""
         m, d = self.model, self.data
@@ -277,14 +280,14 @@ class Simulation:
 
     def controller_state(self) -> State:
         """The native law's state (from ``act``), as the numpy law's dict."""
-        return L.unpack_state(self.data.act[self._act_index], self.native.domain)
+        return self.native.unpack_state(self.data.act[self._act_index])
 
     def signals(self) -> State:
         """The native law's diagnostic signals of the last control evaluation."""
         s0 = self._ud["signal"]
         k = self.native.n_signals
         rows = self.data.userdata[s0:s0 + self.n * k].reshape(self.n, k)
-        return L.unpack_signals(rows, self.native.domain)
+        return self.native.unpack_signals(rows)
 
     # -- measurement ------------------------------------------------------------------------
     def observe(self) -> Observation:
@@ -305,7 +308,7 @@ class Simulation:
 
     def frame(self) -> StepFrame:
         """Gain, bias, coefficient and ctrl of the follower inputs and the plant force, as the
-        callbacks evaluated them at the current time (after ``mj_forward``)."""
+        plugin evaluated them at the current time (after ``mj_forward``)."""
         d, ud = self.data, self._ud
         ids = self._input_ids
         plant = d.userdata[ud["plant"]:ud["plant"] + 2 * self.n].reshape(self.n, 2).copy()
@@ -322,7 +325,7 @@ class Simulation:
 
     def advance(self, nstep: int) -> None:
         """``nstep`` physics steps, then the checks and ``mj_forward`` (kinematics, sensors
-        and callbacks at the new time)."""
+        and the plugin at the new time)."""
         mujoco.mj_step(self.model, self.data, nstep=nstep)
         self.check()
         mujoco.mj_forward(self.model, self.data)
@@ -473,8 +476,9 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
             graph: CommGraph | None = None) -> RunResult:
     """Run ``scenario`` for its duration with ``controller`` (default: the scenario's own).
 
-    The paper's law with ``sim.law = "native"`` runs compiled inside MuJoCo; any other
-    controller is sampled by this loop once per control period. Returns a RunResult;
+    A controller with a compiled law (the paper's, ``ftf_mj.controllers.compiled``) with
+    ``sim.law = "native"`` runs compiled inside MuJoCo; any other controller is sampled by this
+    loop once per control period. Returns a RunResult;
     divergence and Ctrl-C end the run with that status, never a traceback.
     ``callback(k, values)`` (optional) receives every recorded frame (e.g. a live viewer).
     """
