@@ -125,8 +125,9 @@ BASELINE_DOMAINS = ("agents", "manipulators")
 
 
 def test_only_a_class_that_declares_it_runs_compiled():
-    """``native = True`` on the class whose arithmetic the kernel reproduces; a subclass that
-    overrides something is run from Python unless it declares it again."""
+    """A compiled law is registered for the exact class whose arithmetic its kernel
+    reproduces (``register_native_law``); a subclass that overrides something is run from
+    Python unless it is declared again."""
     sc = get_scenario("agents")
     graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
     law = make_controller(sc, graph, PAPER)

@@ -168,14 +168,13 @@ def _kernel_case(sim, rng, t):
             ud[u + L.W_SOURCE + row] = slot + 1
     dstate = np.zeros((n, size))
     estimator_kernel(P, t, act, lead, dstate, ud)
-    state = L.unpack_state(act[sim.native.act_adr[:, None] + np.arange(size)],
-                           sim.native.domain)
+    state = sim.native.unpack_state(act[sim.native.act_adr[:, None] + np.arange(size)])
     state = {k: state[k] for k in ("xhat", "eta", "xi", "rho")}
     estimator = sim.law.estimator
     leader = np.broadcast_to(lead[:2], (n, 2, 2))
     broadcast = schedule.broadcast(state, held, t) if schedule.stale else None
     want = estimator.derivative(state, leader, t, broadcast)
-    got = L.unpack_state(dstate, sim.native.domain)
+    got = sim.native.unpack_state(dstate)
     return got, want
 
 
@@ -195,7 +194,7 @@ def test_compiled_estimator_follows_the_schedule(name):
             assert err <= RTOL, (t, key, err)
     # and the graph does matter: the derivative at 2.5 (1 -> 4 lost) differs from the nominal
     nominal = make_controller(short(name, 1.0), build_graph(GraphConfig(), 6, 0)).estimator
-    state = L.unpack_state(rng.normal(size=(6, sim.native.state_size)), sim.native.domain)
+    state = sim.native.unpack_state(rng.normal(size=(6, sim.native.state_size)))
     state = {k: state[k] for k in ("xhat", "eta", "xi", "rho")}
     leader = np.broadcast_to(rng.normal(size=(2, 2)), (6, 2, 2))
     lost = sim.law.estimator.derivative(state, leader, 2.5, state)

@@ -142,7 +142,7 @@ def test_compiled_mixed_law_equals_the_numpy_law(sets):
         state = sim.controller_state()
         for key in state:
             state[key] = state[key] + rng.normal(size=state[key].shape) * 0.3
-        block = L.pack_state(state, sim.native.domain)  # a point mass's padding stays zero
+        block = sim.native.pack_state(state)  # a point mass's padding stays zero
         for i, a in enumerate(sim.native.act_adr):
             sim.data.act[a:a + size] = block[i]
         mujoco.mj_forward(sim.model, sim.data)
@@ -150,7 +150,7 @@ def test_compiled_mixed_law_equals_the_numpy_law(sets):
         assert sim.data.userdata[ud["status"]] == 0.0
         _close(sim.data.ctrl[sim.index.actuator_ids], u, "ctrl")
         rows = sim.data.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in L.unpack_state(rows, sim.native.domain).items():
+        for key, value in sim.native.unpack_state(rows).items():
             _close(value, dstate[key], key)
         for key, value in sim.signals().items():
             _close(value, signals[key], key)

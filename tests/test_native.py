@@ -5,8 +5,8 @@ the numpy law on the same observation to 1e-12 relative (the same formulas, comp
 order of a few additions differs), for both examples, both sign conventions and every compiled
 Nussbaum function; the fault gain/bias of every kind and the plant terms equal the numpy
 injector / plant. Loop checks: a plain ``mj_step`` loop on ``ftf_mj.make_model`` and
-``mujoco.rollout`` with two threads reproduce ``rollout``'s trajectory exactly; a Gymnasium
-MuJoCo env in the same process is untouched by the global callbacks.
+``mujoco.rollout`` with two threads reproduce ``rollout``'s trajectory exactly (the engine
+plugin itself, user callbacks, resets and other models: tests/test_plugin.py).
 """
 
 import zlib
@@ -77,7 +77,7 @@ def test_compiled_law_equals_the_numpy_law(name, sets):
         assert sim.data.userdata[ud["status"]] == 0.0
         assert_close(sim.data.ctrl[sim.index.actuator_ids], u, "ctrl")
         rows = sim.data.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in L.unpack_state(rows, sim.native.domain).items():
+        for key, value in sim.native.unpack_state(rows).items():
             assert_close(value, dstate[key], key)
         for key, value in sim.signals().items():
             assert_close(value, signals[key], key)
@@ -144,7 +144,7 @@ def test_compiled_plant_terms_equal_the_numpy_plant(name):
 
 @pytest.mark.parametrize("name", ["agents", "manipulators"])
 def test_a_plain_mj_step_loop_reproduces_rollout(name):
-    """ftf_mj.make_model + a user's own loop == rollout, bit for bit (same callbacks, same
+    """ftf_mj.make_model + a user's own loop == rollout, bit for bit (same plugin, same
     steps; rollout's extra mj_forward before each frame changes no state)."""
     sc = short(name, 0.3)
     result = rollout(sc)
@@ -175,35 +175,6 @@ def test_mujoco_rollout_with_two_threads_reproduces_rollout():
     q = states[:, every - 1::every, 1:1 + model.nq][:, :, qpos_adr]
     for b in range(4):
         np.testing.assert_array_equal(q[b, :-1], result.trajectory["q"][1:])
-
-
-def test_other_mujoco_models_are_untouched():
-    """The callbacks are global: Gymnasium's Reacher-v5 in the same process runs bit-identically
-    with and without them installed."""
-    gym = pytest.importorskip("gymnasium")
-    pytest.importorskip("gymnasium.envs.mujoco.reacher_v5")
-    from ftf_mj.native import callbacks
-
-    def episode():
-        env = gym.make("Reacher-v5")
-        obs, _ = env.reset(seed=3)
-        out = [obs]
-        rng = np.random.default_rng(0)
-        for _ in range(200):
-            out.append(env.step(rng.uniform(-1, 1, 2))[0])
-        env.close()
-        return np.array(out)
-
-    for name in ("control", "passive", "act_gain", "act_bias", "act_dyn"):
-        getattr(mujoco, f"set_mjcb_{name}")(None)
-    without = episode()
-    callbacks.install()
-    assert callbacks.installed()
-    with_them = episode()
-    np.testing.assert_array_equal(with_them, without)
-    model, data = ftf_mj.make_model(short("agents", 0.1))  # and ftf_mj's still work after
-    mujoco.mj_step(model, data, nstep=10)
-    assert np.all(np.isfinite(data.qpos)) and data.ctrl.any()
 
 
 @pytest.mark.parametrize("integrator", ["RK4", "Euler"])

@@ -9,12 +9,12 @@
 ``paper-formation``     Example A's finite-time estimator + Nussbaum formation law (agents)
 ``paper-taskspace``     Example B's task-space estimator + adaptive Nussbaum law (manipulators)
 ``paper-mixed``         one estimator over a team of both; each follower its kind's law (mixed)
+``oracle``              the paper's estimator and law with the true fault inverted instead of
+                        N(kappa) (agents, manipulators; privileged, ``controllers.oracle``)
 ``pd``                  PD + the leader estimator, nominal direction (agents, manipulators)
 ``consensus``           leader-following PD consensus, no estimator (agents, manipulators)
 ``nussbaum-consensus``  Nussbaum-gain consensus, no estimator, unknown direction (agents,
                         manipulators)
-``oracle``              the paper's structure with the true fault inverted instead of N(kappa)
-                        (agents, manipulators; a privileged reference, ``controllers.oracle``)
 ======================  =======================================================================
 
 The paper's laws register themselves, each with its compiled twin, in their own modules

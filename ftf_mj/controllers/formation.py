@@ -178,11 +178,15 @@ class FormationController:
         return u, dstate, signals
 
 
-def formation_gains(law: FormationController) -> tuple[float, ...]:
-    """The law section of the parameter block (``L_*``)."""
-    g = law.gains
+def formation_row(g: FormationGains) -> tuple[float, ...]:
+    """The gains' part of the law section (``L_K1`` .. ``L_FEEDFORWARD``)."""
     return (g.k1, g.k2, g.k_kappa, g.gamma_eps, g.gamma_theta, g.delta0, g.delta_decay,
-            float(g.feedforward), *compiled_row(law.nussbaum))
+            float(g.feedforward))
+
+
+def formation_gains(law: FormationController) -> tuple[float, ...]:
+    """The law section of the parameter block (``L_*``): the gains, then N(kappa)'s row."""
+    return formation_row(law.gains) + compiled_row(law.nussbaum)
 
 
 def paper_formation(scenario, graph) -> FormationController:
@@ -199,7 +203,7 @@ def paper_formation(scenario, graph) -> FormationController:
 
 
 __all__ = ["FORMATION_SIGNALS", "FORMATION_STATE", "PAPER_FORMATION", "FormationController",
-           "formation_kernel", "paper_formation"]
+           "formation_gains", "formation_kernel", "formation_row", "paper_formation"]
 
 
 # -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --

@@ -312,11 +312,15 @@ class TaskSpaceController:
         return tau, dstate, signals
 
 
-def taskspace_gains(law: TaskSpaceController) -> tuple[float, ...]:
-    """The law section of the parameter block (``T_*``)."""
-    g = law.gains
+def taskspace_row(g: TaskSpaceGains, gravity: float) -> tuple[float, ...]:
+    """The gains' part of the law section (``T_ALPHA_X`` .. ``T_GRAVITY``)."""
     return (g.alpha_x, g.alpha_r, g.k_s, g.gamma_theta, g.lambda_a, g.gamma_eps, g.k_kappa,
-            g.delta0, g.delta_decay, g.singular_tol, law.g, *compiled_row(law.nussbaum))
+            g.delta0, g.delta_decay, g.singular_tol, gravity)
+
+
+def taskspace_gains(law: TaskSpaceController) -> tuple[float, ...]:
+    """The law section of the parameter block (``T_*``): the gains, then N(kappa)'s row."""
+    return taskspace_row(law.gains, law.g) + compiled_row(law.nussbaum)
 
 
 def nominal_arm_parameters(scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -340,7 +344,8 @@ def paper_taskspace(scenario, graph) -> TaskSpaceController:
 
 
 __all__ = ["PAPER_TASKSPACE", "TASKSPACE_SIGNALS", "TASKSPACE_STATE", "TaskSpaceController",
-           "check_gains", "nominal_arm_parameters", "paper_taskspace", "taskspace_kernel"]
+           "check_gains", "nominal_arm_parameters", "paper_taskspace", "taskspace_gains",
+           "taskspace_kernel", "taskspace_row"]
 
 
 # -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
