@@ -438,20 +438,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "leaderboard.png")
     p.add_argument("--json", type=Path, help="also write the per-episode rows as JSON")
     p.add_argument("--import", dest="imports", nargs="*", default=[],
-                   help="modules to import first (they register their policies)")
+                   help="modules to import first, dotted names or .py paths (they register "
+                        "their policies, and compiled laws)")
     p.add_argument("--from-json", type=Path, help="re-render the page from saved rows")
     p.add_argument("--no-frames", action="store_true",
                    help="do not render the scene frames (docs/figures/scene_*.png)")
     args = p.parse_args(argv)
-    import importlib
-    import runpy
+    from ftf_mj.run import import_modules  # the CLI's loader (a .py file as its own module)
 
     _builtin()
-    for mod in args.imports:
-        if mod.endswith(".py"):
-            runpy.run_path(mod, run_name="ftf_mj_leaderboard_plugin")
-        else:
-            importlib.import_module(mod)
+    import_modules(args.imports)
     if args.from_json:
         rows = json.loads(args.from_json.read_text())
         args.seeds = sorted({r["seed"] for r in rows})

@@ -12,6 +12,7 @@ Examples::
     python -m ftf_mj.run manipulators --viewer             # MuJoCo's viewer, the law inside
     python -m ftf_mj.run agents --video run.mp4            # a headless video of an episode
     python -m ftf_mj.run compare manipulators
+    python -m ftf_mj.run agents --import examples.native_controller --controller native-pd
     python -m ftf_mj.run sweep campaign.toml
     python -m ftf_mj.run replay runs/agents/<stamp>
     python -m ftf_mj.run suite --list                      # the benchmark's scenario families
@@ -37,6 +38,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
+import importlib.util
 import math
 import os
 import sys
@@ -130,6 +132,9 @@ def scenario_parser(prog: str = "python -m ftf_mj.run") -> argparse.ArgumentPars
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
+                   help="import a module first (a dotted name, or a path to a .py file), e.g. "
+                        "one that registers its own controller or compiled law (repeatable)")
     p.add_argument("--duration", type=float, help="simulated seconds")
     p.add_argument("--dt", type=float, help="time step (s), plant and controller")
     p.add_argument("--seed", type=int, help="seed (random graphs, randomised draws)")
@@ -158,8 +163,30 @@ def parse_edges(text: str) -> tuple[tuple[int, int], ...]:
     return tuple(edges)
 
 
+def import_modules(names) -> None:
+    """``--import``: each a dotted module name or a path to a ``.py`` file (ConfigError if it
+    cannot be imported), so that what it registers is known before the scenario resolves."""
+    for name in names:
+        try:
+            if name.endswith(".py") or os.sep in name:
+                path = Path(name).resolve()
+                spec = importlib.util.spec_from_file_location(path.stem, path)
+                if spec is None or not path.is_file():
+                    raise ImportError(f"no such file {name}")
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[path.stem] = module
+                spec.loader.exec_module(module)
+            else:
+                if "" not in sys.path and os.getcwd() not in sys.path:  # as python -m does
+                    sys.path.insert(0, os.getcwd())
+                importlib.import_module(name)
+        except ImportError as exc:
+            raise ConfigError(f"--import {name}: {exc}") from None
+
+
 def resolve_scenario(args: argparse.Namespace, name: str | None = None):
-    """Preset + CLI flags + --set overrides -> a validated Scenario."""
+    """Preset + CLI flags + --set overrides -> a validated Scenario (after ``--import``)."""
+    import_modules(getattr(args, "imports", ()))
     sc = get_scenario(name or args.scenario)
     sets = []
     if args.duration is not None:
@@ -303,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
             return importlib.import_module(SUBCOMMANDS[argv[0]]).main(argv[1:])
         args = scenario_parser().parse_args(argv)
         if args.list:
+            import_modules(args.imports)
             print(list_everything())
             return 0
         if not args.scenario:

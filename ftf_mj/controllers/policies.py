@@ -6,7 +6,8 @@ A ``Policy`` maps an env observation to an action; ``reset()`` starts a new epis
   law; as a policy it is the **model-based reference**, not a 100 Hz policy: it needs the env
   made with ``controller="paper"`` (``PaperPolicy.env_kwargs``), where the law runs compiled
   inside the physics at every integrator stage and the env ignores the action
-  (``act`` returns zeros). ``PaperPolicy.make_env(env_id)`` builds that env.
+  (``act`` returns zeros). ``PaperPolicy.make_env(env_id)`` builds that env. ``NativePolicy``
+  does the same for any compiled law by its registry name (the oracle, a user's own).
 * ``ControllerPolicy`` wraps any registered controller sampled once per control period (the
   PD baseline, the consensus baseline, a user's own, or the paper's law sampled, which needs
   a fine control period). It rebuilds the ``Observation`` the controller expects from the
@@ -160,38 +161,64 @@ def _placeholder_graph(scenario: Scenario):
     return build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
 
 
-class PaperPolicy:
-    """Feng & Hu's law as the model-based reference: it runs compiled inside the physics of an
-    env made with ``controller="paper"`` (``env_kwargs``); ``act`` returns the zero action,
-    which that env ignores. Not a 100 Hz policy (the law is continuous-time)."""
+class NativePolicy:
+    """A compiled law (``ftf_mj.controllers.compiled``) as the model-based reference: it runs
+    inside the physics of an env made with ``controller=NAME`` (``env_kwargs(NAME)``); ``act``
+    returns the zero action, which that env ignores. Not a 100 Hz policy (the law is
+    continuous-time). ``NativePolicy.factory("oracle")`` is a leaderboard factory::
 
-    CONTROLLER = "paper"
-    env_kwargs = {"controller": "paper"}
+        register_policy("oracle", NativePolicy.factory("oracle"),
+                        env_kwargs=NativePolicy.env_kwargs_for("oracle"))
+    """
 
-    def __init__(self, env=None):
+    CONTROLLER: str | None = None  # a subclass's fixed law (PaperPolicy: "paper")
+
+    def __init__(self, env=None, controller: str | None = None):
+        self.controller = controller or self.CONTROLLER
+        if self.controller is None:
+            raise ConfigError("NativePolicy needs the registry name of a compiled law")
         self.env = env
-        if env is not None and getattr(env.unwrapped, "controller", None) != "paper":
-            raise ConfigError("PaperPolicy needs an env made with controller='paper' (the "
-                              "law runs inside the physics): gym.make(env_id, "
-                              "controller='paper') or PaperPolicy.make_env(env_id)")
+        if env is not None and getattr(env.unwrapped, "controller", None) != self.controller:
+            raise ConfigError(f"{type(self).__name__} needs an env made with controller="
+                              f"{self.controller!r} (the law runs inside the physics): "
+                              f"gym.make(env_id, controller={self.controller!r}) or "
+                              f"{type(self).__name__}.make_env(env_id)")
         self._shape = None if env is None else env.action_space.shape
 
+    @staticmethod
+    def env_kwargs_for(controller: str) -> dict:
+        """The env kwargs that make the law run inside the physics."""
+        return {"controller": controller}
+
     @classmethod
-    def for_env(cls, env) -> PaperPolicy:
+    def factory(cls, controller: str):
+        """``env -> NativePolicy(env, controller)`` (a leaderboard factory)."""
+        return lambda env: cls(env, controller)
+
+    @classmethod
+    def for_env(cls, env) -> NativePolicy:
         return cls(env)
 
     @classmethod
-    def make_env(cls, env_id: str, **kwargs):
-        """``gym.make(env_id, controller="paper", **kwargs)``."""
-        return gym.make(env_id, **{**cls.env_kwargs, **kwargs})
+    def make_env(cls, env_id: str, controller: str | None = None, **kwargs):
+        """``gym.make(env_id, controller=..., **kwargs)``."""
+        return gym.make(env_id, **{**cls.env_kwargs_for(controller or cls.CONTROLLER), **kwargs})
 
     def reset(self) -> None:
         pass
 
     def act(self, obs) -> np.ndarray:
         if self._shape is None:
-            raise ConfigError("make PaperPolicy with PaperPolicy.for_env(env)")
+            raise ConfigError(f"make {type(self).__name__} with .for_env(env)")
         return np.zeros(self._shape, dtype=np.float32)
+
+
+class PaperPolicy(NativePolicy):
+    """Feng & Hu's law as the model-based reference: ``NativePolicy`` of ``controller="paper"``
+    (``env_kwargs``)."""
+
+    CONTROLLER = "paper"
+    env_kwargs = {"controller": "paper"}
 
 
 class SampledPaperPolicy(ControllerPolicy):
@@ -260,5 +287,5 @@ class ConsensusPolicy(ControllerPolicy):
         super().__init__(scenario, self.CONTROLLER, **kwargs)
 
 
-__all__ = ["ConsensusPolicy", "ControllerPolicy", "PDPolicy", "PaperPolicy", "Policy",
-           "RandomPolicy", "SampledPaperPolicy", "ZeroPolicy", "observation_from_env"]
+__all__ = ["ConsensusPolicy", "ControllerPolicy", "NativePolicy", "PDPolicy", "PaperPolicy",
+           "Policy", "RandomPolicy", "SampledPaperPolicy", "ZeroPolicy", "observation_from_env"]

@@ -47,6 +47,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ftf_mj.config import Scenario, override, set_fields
+from ftf_mj.controllers.compiled import native_law_names
+from ftf_mj.controllers.registry import PAPER
 from ftf_mj.domains import Domain, domain_of
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
@@ -74,7 +76,12 @@ RESET_OPTIONS = ("randomize", "qpos", "qvel")
 OBSERVATIONS = ("flat", "dict")
 REWARDS = ("bounded", "cost")
 FAULT_MODES = ("paper", "off")
-CONTROLLERS = (None, "paper")
+
+
+def native_controllers(domain: Domain) -> list[str | None]:
+    """The env's ``controller`` values on ``domain``: None (the action drives the inputs),
+    ``"paper"`` and every compiled law registered for it (``ftf_mj.controllers.compiled``)."""
+    return [None, PAPER] + native_law_names(domain)
 
 
 def _as_parts(value: Any, name: str) -> tuple[str, ...]:
@@ -229,7 +236,9 @@ class FtfEnvBase(gym.Env):
     With ``controller="paper"`` the paper's law (estimator + Nussbaum fault-tolerant controller)
     runs compiled inside the physics at every integrator stage, the continuous-time closed loop
     of the paper, and the action is **ignored**: the env is then the model-based reference,
-    not a 100 Hz policy (``ftf_mj.controllers.policies.PaperPolicy`` selects it).
+    not a 100 Hz policy (``ftf_mj.controllers.policies.PaperPolicy`` selects it). Any other
+    compiled law runs the same way by its registry name (``controller="oracle"``, a user's own
+    registered with ``ftf_mj.controllers.register_native_law``; ``NativePolicy``).
 
     ## Observation Space
 
@@ -347,7 +356,8 @@ class FtfEnvBase(gym.Env):
     faults                  "paper"              "paper": the scenario's faults; "off": g = 1
     randomize               ("initial",)         parts drawn from the reset seed
                                                  (``RANDOMIZE_PARTS``), True = all, False none
-    controller              None                 "paper": the paper's law runs natively inside
+    controller              None                 "paper" (or a compiled law's registry name,
+                                                 e.g. "oracle"): the law runs natively inside
                                                  the physics and actions are ignored
     observation             "flat"               "flat" (Box) or "dict" (graph-shaped Dict)
     reward                  "bounded"            "bounded" (above) or "cost" (v0's)
@@ -425,11 +435,12 @@ class FtfEnvBase(gym.Env):
         if faults not in FAULT_MODES:
             raise ConfigError(f"faults must be one of {', '.join(FAULT_MODES)} (random faults: "
                               f"randomize=['initial', 'faults']), got {faults!r}")
-        if controller not in CONTROLLERS:
-            raise ConfigError(f"controller must be None or 'paper' (the only law compiled "
-                              f"into the physics; PD and consensus act through "
-                              f"ftf_mj.controllers.policies at the control period), got "
-                              f"{controller!r}")
+        if controller not in native_controllers(domain):
+            names = ", ".join(repr(c) for c in native_controllers(domain))
+            raise ConfigError(f"controller must be one of {names} (the laws compiled into the "
+                              f"physics, ftf_mj.controllers.compiled; PD and consensus act "
+                              f"through ftf_mj.controllers.policies at the control period), "
+                              f"got {controller!r}")
         if observation not in OBSERVATIONS:
             raise ConfigError(f"observation must be 'flat' or 'dict', got {observation!r}")
         if reward not in REWARDS:
@@ -736,11 +747,9 @@ class FtfEnvBase(gym.Env):
     def _reset_law_state(self) -> None:
         """The native law's state computed from the (possibly randomised) t = 0 observation,
         as ``Simulation`` does for its keyframe."""
-        from ftf_mj.native import layout as L
-
         sim = self.simulation
         state = sim.law.initial_state(sim.observe())
-        block = L.pack_state(state, sim.native.domain)
+        block = sim.native.pack_state(state)
         size = sim.native.state_size
         for i, adr in enumerate(sim.native.act_adr):
             sim.data.act[adr:adr + size] = block[i]

@@ -185,8 +185,9 @@ def _kernels(domain, law) -> dict[str, object]:
     return out
 
 
-def _sources_hash(domain, law, off: tuple[int, ...]) -> str:
-    digest = hashlib.sha256((repr(off) + _SOURCES_KEY + plugin_name(domain, law)).encode())
+def _sources_hash(domain, law, kernels: dict, off: tuple[int, ...]) -> str:
+    digest = hashlib.sha256((repr(off) + _SOURCES_KEY + plugin_name(domain, law)
+                             + repr(sorted(kernels.items()))).encode())
     files = [importlib.import_module(domain.native_kernels).__file__]
     files += list(law.sources) if law is not None else []
     for name in files:
@@ -241,7 +242,7 @@ def plugin_for(domain, law=None) -> str:
             raise ConfigError(f"a MuJoCo plugin named {name!r} is already registered by "
                               f"someone else in this process")
         off = offsets()
-        funcs = _compile(name, kernels, off, _sources_hash(domain, law, off))
+        funcs = _compile(name, kernels, off, _sources_hash(domain, law, kernels, off))
         register_plugin(name, {f: funcs[f].address for f in _FIELDS},
                         capabilities=ACTUATOR | PASSIVE)
         _PLUGINS[name] = (identity, funcs)
