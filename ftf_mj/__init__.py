@@ -4,15 +4,15 @@ Importing the package registers the Gymnasium ids (``gymnasium.make(ENV_IDS[0])`
 points are strings, so nothing heavy (MuJoCo, the envs) is imported until an env is made.
 
 ``make_model(scenario)`` gives a MuJoCo model and data with the paper's whole closed loop
-inside (faults, plant terms, leader, estimator and controller as compiled callbacks, the
-controller states in ``act``): any ``mujoco.mj_step`` loop, ``mujoco.rollout`` or MuJoCo's
-viewer then runs it::
+inside (faults, plant terms, leader, estimator and controller in the model's own engine
+plugin instance, the controller states in ``act``): any ``mujoco.mj_step`` loop,
+``mujoco.rollout`` or MuJoCo's viewer then runs it::
 
     import mujoco, ftf_mj
     model, data = ftf_mj.make_model("manipulators")
     for _ in range(30_000):
         mujoco.mj_step(model, data)          # 30 s of Example B at dt = 1e-3
-    mujoco.mj_resetDataKeyframe(model, data, 0)   # back to t = 0, controller included
+    mujoco.mj_resetData(model, data)         # back to t = 0, controller included
 """
 
 __version__ = "0.1.0"
@@ -65,10 +65,11 @@ _register_envs()
 
 
 def make_model(scenario="manipulators", overrides=()):
-    """(MjModel, MjData) of a scenario (a preset name or a ``Scenario``) with the paper's law
-    compiled inside, at the keyframe ``initial`` (t = 0). ``overrides``: ``key=value`` strings
-    as the CLI's ``--set``. The native callbacks are installed process-wide; they leave every
-    other MuJoCo model alone."""
+    """(MjModel, MjData) of a scenario (a preset name or a ``Scenario``) with its controller's
+    compiled law inside (the paper's by default), at the keyframe ``initial`` (t = 0).
+    ``overrides``: ``key=value`` strings as the CLI's ``--set``. The closed loop is the model's
+    own MuJoCo engine plugin instance (``ftf_mj.native``): nothing process-wide is installed,
+    and ``mj_resetData`` or a new ``MjData(model)`` start it again at t = 0."""
     # Imported here, not at the top: ``import ftf_mj`` (which every submodule import runs
     # first) stays light, and the simulation modules import this package.
     from ftf_mj.config import apply_overrides
@@ -84,6 +85,26 @@ def make_model(scenario="manipulators", overrides=()):
     law = make_controller(sc, graph)
     if not native_law(sc, law):
         raise ConfigError(f"controller {sc.controller!r} with sim.law = {sc.sim.law!r} has no "
-                          f"compiled kernel; make_model needs the paper's law, sim.law=native")
+                          f"compiled kernel; make_model needs a compiled law, sim.law=native")
     sim = Simulation(sc, graph, law=law)
     return sim.model, sim.data
+
+
+def load_model(path):
+    """(MjModel, MjData) of an MJCF file written by ``--export-xml`` (``Simulation.to_xml``):
+    the ftf_mj engine plugins it declares are registered first (a user's compiled law: import
+    its module before), the data starts at the keyframe ``initial``."""
+    import re
+    from pathlib import Path
+
+    import mujoco
+
+    from ftf_mj.native.plugin import register_named
+    from ftf_mj.native.plugin_abi import compiling
+
+    text = Path(path).read_text()
+    for name in dict.fromkeys(re.findall(r'plugin="(ftf_mj\.[^"]+)"', text)):
+        register_named(name)
+    with compiling():
+        model = mujoco.MjModel.from_xml_path(str(path))
+    return model, mujoco.MjData(model)

@@ -12,7 +12,7 @@ Examples::
     python -m ftf_mj.run manipulators --viewer             # MuJoCo's viewer, the law inside
     python -m ftf_mj.run agents --video run.mp4            # a headless video of an episode
     python -m ftf_mj.run compare manipulators
-    python -m ftf_mj.run agents --import examples.native_controller --controller native-pd
+    python -m ftf_mj.run agents --import my_law.py --controller my-law  # a law of your own
     python -m ftf_mj.run sweep campaign.toml
     python -m ftf_mj.run replay runs/agents/<stamp>
     python -m ftf_mj.run suite --list                      # the benchmark's scenario families
@@ -46,7 +46,7 @@ from pathlib import Path
 
 from ftf_mj import comm
 from ftf_mj.config import GraphConfig, apply_overrides
-from ftf_mj.controllers import controller_names, describe_controllers
+from ftf_mj.controllers import controller_names, describe_controllers, make_controller
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario, list_scenarios
@@ -58,7 +58,7 @@ from ftf_mj.sim.io import (
     default_run_dir,
     save_run,
 )
-from ftf_mj.sim.loop import build_spec, rollout
+from ftf_mj.sim.loop import Simulation, native_law, rollout
 from ftf_mj.sim.metrics import compute_metrics, format_table
 from ftf_mj.viz.figures import write_figures
 
@@ -116,7 +116,8 @@ def scenario_parser(prog: str = "python -m ftf_mj.run") -> argparse.ArgumentPars
     p.add_argument("--out", type=path_arg,
                    help="output directory (default runs/<scenario>/<time>)")
     p.add_argument("--export-xml", type=path_arg, metavar="PATH",
-                   help="write the compiled scene as one MJCF file and exit")
+                   help="write the compiled scene as one MJCF file (the engine plugin it "
+                        "runs with, the parameter block, the keyframe) and exit")
     p.add_argument("--rerun", type=path_arg, metavar="PATH.rrd", help="write a Rerun recording")
     p.add_argument("--rerun-spawn", action="store_true", help="open the Rerun viewer")
     p.add_argument("--plots", action="store_true", help="write the paper's figures as PNGs")
@@ -258,7 +259,7 @@ def run_scenario(args: argparse.Namespace) -> int:
     check_outputs(args)  # first: before any work
     sc = resolve_scenario(args)
     if args.export_xml:
-        atomic_write_bytes(args.export_xml, build_spec(sc).to_xml().encode())
+        atomic_write_bytes(args.export_xml, export_xml(sc).encode())
         print(f"wrote {args.export_xml}")
         return 0
     if args.viewer:
@@ -294,6 +295,14 @@ def run_scenario(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 130
     return 0
+
+
+def export_xml(scenario) -> str:
+    """The scenario's compiled scene as MJCF: with its controller's compiled law when it has
+    one (as ``rollout`` would run it), else the external-ctrl scene."""
+    graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
+    law = make_controller(scenario, graph)
+    return Simulation(scenario, graph, law=law if native_law(scenario, law) else None).to_xml()
 
 
 def open_viewer(scenario) -> int:

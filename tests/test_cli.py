@@ -70,10 +70,15 @@ def test_bad_input_is_one_line_exit_2(argv, match, capsys):
 
 
 def test_export_xml(tmp_path):
+    """The compiled scene, declaring the engine plugin it runs with (registered in this
+    process by the export; a fresh process: ``ftf_mj.load_model``, tests/test_plugin.py)."""
     path = tmp_path / "scene.xml"
     assert main(["manipulators", "--export-xml", str(path)]) == 0
-    m = mujoco.MjModel.from_xml_string(path.read_text())
-    assert m.nu == 12 and m.actuator("arm3/tau2").id >= 0
+    text = path.read_text()
+    assert '<plugin plugin="ftf_mj.manipulators.paper-taskspace">' in text
+    m = mujoco.MjModel.from_xml_string(text)
+    assert m.nplugin == 1 and m.actuator("arm3/tau2").id >= 0
+    assert m.nu == 12 + 6  # the arms' inputs, then one state actuator per arm
 
 
 def test_module_entry_point(tmp_path):

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ftf_mj.native.plugin_abi import register_plugin
+from ftf_mj.native.plugin_abi import compiling, register_plugin
 
 #: mjModel sizes (int) read by the plugin.
 MODEL_SIZES = ("nnumeric", "nuserdata")
@@ -74,13 +74,14 @@ def _probe_model(n_bodies: int, n_balls: int, n_numeric: int, n_user: int, n_act
     actuators = "".join(f'<general joint="j{i % n_bodies}" dyntype="user" actdim="{i + 2}" '
                         f'gainprm="0"/>' for i in range(n_act))
     actuators += "".join(f'<motor joint="s{i % n_bodies}"/>' for i in range(n_motors))
-    _register_probe_plugin()
-    return mujoco.MjModel.from_xml_string(_PROBE_XML.format(
-        nuser=n_user, numerics=numerics, bodies=bodies, actuators=actuators,
-        plugin=PROBE_PLUGIN))
+    register_probe_plugin()
+    with compiling():
+        return mujoco.MjModel.from_xml_string(_PROBE_XML.format(
+            nuser=n_user, numerics=numerics, bodies=bodies, actuators=actuators,
+            plugin=PROBE_PLUGIN))
 
 
-def _register_probe_plugin() -> None:
+def register_probe_plugin() -> None:
     """Register ``PROBE_PLUGIN`` once per process (ctypes callbacks that do nothing)."""
     if not _probe_plugin:
         _probe_plugin.append(register_plugin(PROBE_PLUGIN, python=True))

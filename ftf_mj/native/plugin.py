@@ -35,6 +35,8 @@ from pathlib import Path
 
 import mujoco
 
+from ftf_mj.controllers.compiled import NATIVE_LAWS
+from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.native import mjstruct
 from ftf_mj.native.kernels import no_law
@@ -225,6 +227,23 @@ def _compile(name: str, kernels: dict, off: tuple[int, ...], key: str) -> dict:
     return {f: namespace[f] for f in _FIELDS}
 
 
+def register_named(name: str) -> str:
+    """Register the plugin ``ftf_mj.<domain>[.<law>]`` by its name (e.g. one an exported MJCF
+    declares): the law must be registered in this process (its module imported)."""
+    parts = name.split(".", 2)
+    if len(parts) < 2 or parts[0] != "ftf_mj":
+        raise ConfigError(f"{name!r} is not an ftf_mj plugin (ftf_mj.<domain>[.<law>])")
+    domain = domain_of(parts[1])
+    law = None
+    if len(parts) == 3:
+        law = NATIVE_LAWS.get((domain.name, parts[2]))
+        if law is None:
+            raise ConfigError(f"plugin {name!r}: no compiled law {parts[2]!r} for "
+                              f"{domain.name} in this process (import the module that "
+                              f"registers it)")
+    return plugin_for(domain, law)
+
+
 def plugin_for(domain, law=None) -> str:
     """The engine plugin running ``law`` (a NativeLaw or None) on ``domain``: compiled and
     registered with MuJoCo at the first call in a process; returns its name."""
@@ -249,4 +268,4 @@ def plugin_for(domain, law=None) -> str:
     return name
 
 
-__all__ = ["kernel_sources_key", "offsets", "plugin_for", "plugin_name"]
+__all__ = ["kernel_sources_key", "offsets", "plugin_for", "plugin_name", "register_named"]

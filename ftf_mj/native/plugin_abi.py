@@ -16,6 +16,7 @@ MuJoCo, so a name is registered once per process (``registered`` tells whether i
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import threading
@@ -53,6 +54,11 @@ class MjpPlugin(ctypes.Structure):
                                            "sdf_attribute", "sdf_aabb")])
 
 
+_state: dict = {}
+_lock = threading.RLock()
+_keep: list = []  # what MuJoCo's table points into lives as long as the process
+
+
 def library() -> ctypes.CDLL:
     """The MuJoCo shared library the bindings use."""
     if "lib" not in _state:
@@ -65,11 +71,6 @@ def library() -> ctypes.CDLL:
         lib.mjp_getPlugin.restype = _P
         _state["lib"] = lib
     return _state["lib"]
-
-
-_state: dict = {}
-_lock = threading.Lock()
-_keep: list = []  # what MuJoCo's table points into lives as long as the process
 
 
 def registered(name: str) -> int:
@@ -117,4 +118,32 @@ def register_plugin(name: str, functions: dict[str, int] | None = None, *,
         return library().mjp_registerPlugin(ctypes.byref(plugin))
 
 
-__all__ = ["ACTUATOR", "PASSIVE", "SENSOR", "MjpPlugin", "register_plugin", "registered"]
+_CALLBACKS = ("control", "passive", "act_gain", "act_bias", "act_dyn")
+
+
+@contextlib.contextmanager
+def compiling():
+    """Compile a model with the process's ``mjcb_*`` callbacks unset, then put them back.
+
+    MuJoCo's compiler evaluates the model (``mj_setConst``) and so calls the global callbacks;
+    a Python callback set with ``mujoco.set_mjcb_control`` cannot be called there (the
+    bindings know no Python object for the compiler's own model: "engine error: Python
+    exception raised"), so in MuJoCo 4.2 no model compiles while one is set. ftf_mj's own
+    compiles (the scene, the struct probe) are not the user's business: the user's callbacks
+    are left out of them and are the same objects again afterwards. The callbacks are
+    process-global, so another thread's ``mj_step`` during these milliseconds runs without
+    them (the price of compiling while they are set at all)."""
+    with _lock:
+        saved = {name: getattr(mujoco, f"get_mjcb_{name}")() for name in _CALLBACKS}
+        saved = {name: cb for name, cb in saved.items() if cb is not None}
+        for name in saved:
+            getattr(mujoco, f"set_mjcb_{name}")(None)
+        try:
+            yield
+        finally:
+            for name, cb in saved.items():
+                getattr(mujoco, f"set_mjcb_{name}")(cb)
+
+
+__all__ = ["ACTUATOR", "PASSIVE", "SENSOR", "MjpPlugin", "compiling", "register_plugin",
+           "registered"]

@@ -22,6 +22,7 @@ known before (it depends only on the scenario's sizes).
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 from dataclasses import dataclass
 
@@ -36,6 +37,7 @@ from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
 from ftf_mj.native.mixed_layout import RowFields
 from ftf_mj.native.plugin import plugin_for
+from ftf_mj.native.plugin_abi import compiling, library
 from ftf_mj.sim.scene import SceneIndex, index_scene
 
 MODES = {"external": L.EXTERNAL, "continuous": L.CONTINUOUS, "zoh": L.ZOH}
@@ -346,7 +348,8 @@ def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, plugin
         raise ConfigError("the scene already has custom numerics; ftf_mj's must be the first")
     spec.add_numeric(name="ftf_mj", data=np.zeros(block.size))
     spec.add_key(name="initial")
-    model = spec.compile()
+    with compiling():  # a user's Python mjcb_* would fail MuJoCo's compile (plugin_abi)
+        model = spec.compile()
     index = index_scene(model, team, n)
     inputs = index.actuator_ids.ravel()
     if not (np.array_equal(model.actuator_ctrladr[inputs], inputs)
@@ -359,4 +362,33 @@ def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, plugin
     return model, dataclasses.replace(native, plugin=plugin), index
 
 
-__all__ = ["TEAM", "NativeLayout", "add_team", "arm_reset", "compile_scene", "native_law"]
+def scene_xml(spec: mujoco.MjSpec, model: mujoco.MjModel) -> str:
+    """The compiled scene as one MJCF: ``spec`` (as ``compile_scene`` left it: the plugin and
+    its instance, the actuators, the block's numeric, the keyframe) with the model's parameter
+    block and keyframe ``initial`` written back, every number with 17 significant digits so
+    that the model it compiles to is this one (MuJoCo writes 6 by default, which would round
+    the block). Loading it needs the plugin registered (``ftf_mj.native.plugin.plugin_for``)."""
+    adr, size = model.numeric_adr[0], model.numeric_size[0]
+    spec.numerics[0].data = model.numeric_data[adr:adr + size].tolist()
+    key = spec.keys[0]
+    key.time = float(model.key_time[0])
+    key.qpos, key.qvel, key.act = model.key_qpos[0], model.key_qvel[0], model.key_act[0]
+    key.ctrl = model.key_ctrl[0]
+    lib = library()
+    try:
+        get, put = lib._mjPRIVATE__get_xml_precision, lib._mjPRIVATE__set_xml_precision
+    except AttributeError:
+        raise ConfigError(f"MuJoCo {mujoco.__version__} cannot write XML at full precision; "
+                          f"the parameter block would be rounded") from None
+    get.restype = ctypes.c_int
+    put.argtypes = [ctypes.c_int]
+    previous = get()
+    put(17)
+    try:
+        return spec.to_xml()
+    finally:
+        put(previous)
+
+
+__all__ = ["TEAM", "NativeLayout", "add_team", "arm_reset", "compile_scene", "native_law",
+           "scene_xml"]

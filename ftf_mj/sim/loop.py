@@ -45,7 +45,7 @@ from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
-from ftf_mj.native.scene import arm_reset, compile_scene
+from ftf_mj.native.scene import arm_reset, compile_scene, scene_xml
 from ftf_mj.reference import make_reference
 
 #: Set to stop every rollout running in this process at its next frame, as Ctrl-C does (threads
@@ -179,8 +179,9 @@ class Simulation:
             scenario.graph, scenario.n_followers, scenario.sim.seed)
         mode = "external" if law is None else scenario.sim.control
         self.law = law
+        self.spec = build_spec(scenario)  # compile_scene adds the native parts to it
         self.model, self.native, self.index = compile_scene(
-            scenario, self.graph, build_spec(scenario), mode, law)
+            scenario, self.graph, self.spec, mode, law)
         self.data = mujoco.MjData(self.model)
         self.n = n = scenario.n_followers
         self.dt = scenario.sim.dt
@@ -247,6 +248,11 @@ class Simulation:
         if qvel is not None:
             d.qvel[self.index.dof_adr.ravel()] = np.asarray(qvel, float).ravel()
         mujoco.mj_forward(m, d)
+
+    def to_xml(self) -> str:
+        """The compiled scene as one MJCF (plugin, parameter block and keyframe included;
+        ``ftf_mj.native.scene.scene_xml``)."""
+        return scene_xml(self.spec, self.model)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) joint positions and velocities at t = 0 (the keyframe's)."""
