@@ -48,7 +48,7 @@ def _exponent(obj: Any, *names: str) -> None:
 class SimConfig:
     """Time stepping and where the control law runs.
 
-    ``law = "native"``: the paper's law is a compiled MuJoCo callback and its states live in
+    ``law = "native"``: the paper's law is compiled into the scene's MuJoCo plugin, its states in
     MuJoCo's ``act``, so ``integrator`` integrates plant and controller together
     (``control = "continuous"``: the law is evaluated at every integrator stage, the paper's
     continuous-time closed loop; ``control = "zoh"``: ctrl is held for ``control_period`` and

@@ -49,6 +49,7 @@ from ftf_mj.config import GraphConfig, apply_overrides
 from ftf_mj.controllers import controller_names, describe_controllers, make_controller
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
+from ftf_mj.native.scene import scene_xml
 from ftf_mj.scenarios import get_scenario, list_scenarios
 from ftf_mj.sim.io import (
     atomic_write_bytes,
@@ -302,7 +303,8 @@ def export_xml(scenario) -> str:
     one (as ``rollout`` would run it), else the external-ctrl scene."""
     graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
     law = make_controller(scenario, graph)
-    return Simulation(scenario, graph, law=law if native_law(scenario, law) else None).to_xml()
+    sim = Simulation(scenario, graph, law=law if native_law(scenario, law) else None)
+    return scene_xml(sim.spec, sim.model)
 
 
 def open_viewer(scenario) -> int:

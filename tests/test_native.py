@@ -22,7 +22,6 @@ from ftf_mj.config import CoefficientSpec, FaultConfig, FaultSpec, override
 from ftf_mj.controllers import make_controller
 from ftf_mj.controllers.nussbaum import NUSSBAUM_FUNCTIONS
 from ftf_mj.faults import COEFFICIENT_KINDS, FAULT_KINDS, FaultInjector
-from ftf_mj.native import layout as L
 from ftf_mj.native.layout import NUSSBAUM_CODES
 from ftf_mj.sim.loop import Simulation, rollout
 

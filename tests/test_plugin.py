@@ -23,7 +23,7 @@ from ftf_mj.native import layout as L
 from ftf_mj.native.mjstruct import PROBE_PLUGIN, register_probe_plugin
 from ftf_mj.native.scene import TEAM, compile_scene
 from ftf_mj.run import main
-from ftf_mj.sim.loop import Simulation, build_spec, rollout
+from ftf_mj.sim.loop import Simulation, build_spec
 
 CALLBACKS = ("control", "passive", "act_gain", "act_bias", "act_dyn")
 

@@ -78,12 +78,6 @@ REWARDS = ("bounded", "cost")
 FAULT_MODES = ("paper", "off")
 
 
-def native_controllers(domain: Domain) -> list[str | None]:
-    """The env's ``controller`` values on ``domain``: None (the action drives the inputs),
-    ``"paper"`` and every compiled law registered for it (``ftf_mj.controllers.compiled``)."""
-    return [None, PAPER] + native_law_names(domain)
-
-
 def _as_parts(value: Any, name: str) -> tuple[str, ...]:
     if value is True:
         return RANDOMIZE_PARTS
@@ -236,9 +230,8 @@ class FtfEnvBase(gym.Env):
     With ``controller="paper"`` the paper's law (estimator + Nussbaum fault-tolerant controller)
     runs compiled inside the physics at every integrator stage, the continuous-time closed loop
     of the paper, and the action is **ignored**: the env is then the model-based reference,
-    not a 100 Hz policy (``ftf_mj.controllers.policies.PaperPolicy`` selects it). Any other
-    compiled law runs the same way by its registry name (``controller="oracle"``, a user's own
-    registered with ``ftf_mj.controllers.register_native_law``; ``NativePolicy``).
+    not a 100 Hz policy (``PaperPolicy`` selects it). Any compiled law runs so by its registry
+    name (``controller="oracle"``, a user's ``register_native_law``; ``NativePolicy``).
 
     ## Observation Space
 
@@ -356,9 +349,8 @@ class FtfEnvBase(gym.Env):
     faults                  "paper"              "paper": the scenario's faults; "off": g = 1
     randomize               ("initial",)         parts drawn from the reset seed
                                                  (``RANDOMIZE_PARTS``), True = all, False none
-    controller              None                 "paper" (or a compiled law's registry name,
-                                                 e.g. "oracle"): the law runs natively inside
-                                                 the physics and actions are ignored
+    controller              None                 "paper" (or a compiled law, "oracle"): it runs
+                                                 natively inside the physics, actions ignored
     observation             "flat"               "flat" (Box) or "dict" (graph-shaped Dict)
     reward                  "bounded"            "bounded" (above) or "cost" (v0's)
     tracking_scale          None                 s of the tracking term (None: 1.0 for agents,
@@ -435,12 +427,11 @@ class FtfEnvBase(gym.Env):
         if faults not in FAULT_MODES:
             raise ConfigError(f"faults must be one of {', '.join(FAULT_MODES)} (random faults: "
                               f"randomize=['initial', 'faults']), got {faults!r}")
-        if controller not in native_controllers(domain):
-            names = ", ".join(repr(c) for c in native_controllers(domain))
-            raise ConfigError(f"controller must be one of {names} (the laws compiled into the "
-                              f"physics, ftf_mj.controllers.compiled; PD and consensus act "
-                              f"through ftf_mj.controllers.policies at the control period), "
-                              f"got {controller!r}")
+        if controller not in (names := [None, PAPER] + native_law_names(domain)):
+            raise ConfigError(f"controller must be one of {', '.join(map(repr, names))} (the "
+                              f"laws compiled into the physics; PD and consensus act through "
+                              f"ftf_mj.controllers.policies at the control period), got "
+                              f"{controller!r}")
         if observation not in OBSERVATIONS:
             raise ConfigError(f"observation must be 'flat' or 'dict', got {observation!r}")
         if reward not in REWARDS:
@@ -865,7 +856,7 @@ class FtfEnvBase(gym.Env):
                 step.u = np.asarray(step.frame.ctrl)[self._act_ids]
             else:
                 sim.set_input(u)
-                # the frame of the step's start: the callbacks' gain, bias and plant force of
+                # the frame of the step's start: the plugin's gain, bias and plant force of
                 # the last mj_forward (the end of the previous step, or the reset), at this
                 # very state and time; none of them reads ctrl, so no mj_forward is needed
                 # (``Simulation.step`` runs one; it changes no value)
@@ -876,7 +867,7 @@ class FtfEnvBase(gym.Env):
 
     def end_physics(self, step: PendingStep) -> None:
         """Phase 3 of ``step``, after ``frame_skip`` physics steps: the divergence checks and
-        ``mj_forward`` (kinematics, sensors and callbacks at the new time)."""
+        ``mj_forward`` (kinematics, sensors and the plugin at the new time)."""
         sim = self.simulation
         try:
             sim.check()
@@ -985,7 +976,7 @@ class FtfEnvBase(gym.Env):
     def __getstate__(self) -> dict:
         """What rebuilds the env exactly: the constructor's arguments, the episode's scenario,
         the random generator, MuJoCo's full integration state, the estimator and the logs
-        (the compiled model, its native callbacks and the renderer are rebuilt)."""
+        (the compiled model, its engine plugin instance and the renderer are rebuilt)."""
         sim = self.simulation
         spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
         physics = np.empty(mujoco.mj_stateSize(sim.model, spec))

@@ -6,8 +6,8 @@ of the task with its own MjModel / MjData, random generator and episode. One ``s
 
 1. per member, ``begin_step``: the input (checked) and the frame at the step's start;
 2. the physics of all K members in **one call**: ``frame_skip`` ``mj_step`` s each, over a
-   thread pool of ``nthread`` threads (``mj_step`` releases the GIL; the compiled callbacks
-   are process-global and read only the model and data they are given), or a plain loop
+   thread pool of ``nthread`` threads (``mj_step`` releases the GIL; the compiled plugin
+   reads and writes only the model and data it is given), or a plain loop
    for ``nthread=1``;
 3. per member, ``end_physics``: the divergence checks and ``mj_forward``;
 4. the env-side distributed estimators of all K members in **one batch**

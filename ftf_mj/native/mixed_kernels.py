@@ -1,4 +1,4 @@
-"""The mixed team's compiled callbacks: the homogeneous kernels, dispatched per kind.
+"""The mixed team's compiled world: the homogeneous kernels, per kind.
 
 A mixed block (``ftf_mj.native.mixed_layout``) holds one sub-block per kind of follower. At
 every integrator stage ``control`` runs, in the order of ``ftf_mj.native.kernels.control``:

@@ -1,6 +1,6 @@
 """Typed views of raw addresses inside numba code (the one place that casts integers to pointers).
 
-A native MuJoCo callback receives ``mjModel*`` / ``mjData*`` as integers; ``f64`` / ``i32`` /
+A plugin callback receives ``mjModel*`` / ``mjData*`` as integers; ``f64`` / ``i32`` /
 ``i64`` turn an address into an array view of ``n`` elements, ``load_f64`` ... read one word.
 """
 

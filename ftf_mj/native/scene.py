@@ -75,7 +75,7 @@ class NativeLayout:
         return {} if self.signals is None else self.signals.unpack(rows)
 
 
-def native_law(team, law) -> NativeLaw | None:
+def compiled_law(team, law) -> NativeLaw | None:
     """The compiled law of controller ``law`` on domain ``team`` (None for None); a
     ConfigError names the controller when it has none."""
     if law is None:
@@ -207,7 +207,7 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
     domain = team.native_code
     arms = domain == L.ARMS
     n = scenario.n_followers
-    native = native_law(team, law)
+    native = compiled_law(team, law)
     size, nsig = _sizes(native)
     ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
     b = L.Block()
@@ -310,7 +310,7 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
     team = domain_of(scenario)
     if code != L.EXTERNAL and law is None:
         raise ConfigError("the native law needs a controller with a compiled law")
-    native = native_law(team, law if code != L.EXTERNAL else None)
+    native = compiled_law(team, law if code != L.EXTERNAL else None)
     if team.native_code == L.MIXED:  # one team of two kinds
         from ftf_mj.native.mixed_scene import compile_mixed_scene
         return compile_mixed_scene(scenario, graph, spec, mode, law, native)
@@ -390,5 +390,5 @@ def scene_xml(spec: mujoco.MjSpec, model: mujoco.MjModel) -> str:
         put(previous)
 
 
-__all__ = ["TEAM", "NativeLayout", "add_team", "arm_reset", "compile_scene", "native_law",
+__all__ = ["TEAM", "NativeLayout", "add_team", "arm_reset", "compile_scene", "compiled_law",
            "scene_xml"]

@@ -2,7 +2,7 @@
 
 With the law compiled inside MuJoCo, a simulation's whole closed loop runs in ``mj_step``,
 which releases the GIL, so B simulations advance in parallel threads with nothing shared but
-the read-only compiled callbacks; each member has its own MjModel (its own faults, graph and
+the read-only compiled plugin; each member has its own MjModel (its own faults, graph and
 gains are data of that model) and MjData. Member b's result is ``rollout(scenarios[b])``
 exactly: the same code runs it, and a thread changes no arithmetic (``tests/test_batch.py``
 checks equality with ``==``). Python controllers (baselines, the numpy law) run the same way;

@@ -15,10 +15,9 @@ controller, all evaluated by the scene's MuJoCo engine plugin at every integrato
   ``obs = sim.observe()``; ``u, dstate, signals = controller(obs, state)``; ``ctrl = u``
   (held); ``mj_step(nstep=steps_per_control)``; ``state += period * dstate`` (explicit Euler).
 
-Any ``mj_step`` loop a user writes on ``Simulation.model`` / ``.data`` (or on
-``ftf_mj.make_model``, or on a new ``MjData(model)``, or after ``mj_resetData``, which restore
-the keyframe ``initial``) runs the same closed loop; ``rollout`` only adds the recording and
-the checks.
+Any ``mj_step`` loop on ``Simulation.model`` / ``.data`` (or ``ftf_mj.make_model``; a new
+``MjData`` and ``mj_resetData`` restore the keyframe ``initial``) runs the same closed loop;
+``rollout`` only adds the recording and the checks.
 
 Divergence is never silent: MuJoCo's auto-reset is disabled in the scene; the compiled law
 reports a non-finite or oversized input, kappa beyond its Nussbaum function's range, a singular
@@ -45,7 +44,7 @@ from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
-from ftf_mj.native.scene import arm_reset, compile_scene, scene_xml
+from ftf_mj.native.scene import arm_reset, compile_scene
 from ftf_mj.reference import make_reference
 
 #: Set to stop every rollout running in this process at its next frame, as Ctrl-C does (threads
@@ -159,10 +158,8 @@ class StepFrame:
 
 def native_law(scenario: Scenario, controller) -> bool:
     """Whether ``controller`` runs compiled inside MuJoCo for this scenario: ``sim.law`` asks
-    for it and a compiled law is registered for exactly its class on the scenario's domain
-    (``ftf_mj.controllers.compiled``)."""
-    return scenario.sim.law == "native" and native_law_of(domain_of(scenario),
-                                                         controller) is not None
+    for it and a compiled law is registered for exactly its class (``native_law_of``)."""
+    return bool(scenario.sim.law == "native" and native_law_of(domain_of(scenario), controller))
 
 
 class Simulation:
@@ -179,9 +176,8 @@ class Simulation:
             scenario.graph, scenario.n_followers, scenario.sim.seed)
         mode = "external" if law is None else scenario.sim.control
         self.law = law
-        self.spec = build_spec(scenario)  # compile_scene adds the native parts to it
-        self.model, self.native, self.index = compile_scene(
-            scenario, self.graph, self.spec, mode, law)
+        self.spec = spec = build_spec(scenario)  # with the native parts, for scene_xml
+        self.model, self.native, self.index = compile_scene(scenario, self.graph, spec, mode, law)
         self.data = mujoco.MjData(self.model)
         self.n = n = scenario.n_followers
         self.dt = scenario.sim.dt
@@ -248,11 +244,6 @@ class Simulation:
         if qvel is not None:
             d.qvel[self.index.dof_adr.ravel()] = np.asarray(qvel, float).ravel()
         mujoco.mj_forward(m, d)
-
-    def to_xml(self) -> str:
-        """The compiled scene as one MJCF (plugin, parameter block and keyframe included;
-        ``ftf_mj.native.scene.scene_xml``)."""
-        return scene_xml(self.spec, self.model)
 
     def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) joint positions and velocities at t = 0 (the keyframe's)."""
@@ -482,10 +473,9 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
             graph: CommGraph | None = None) -> RunResult:
     """Run ``scenario`` for its duration with ``controller`` (default: the scenario's own).
 
-    A controller with a compiled law (the paper's, ``ftf_mj.controllers.compiled``) with
-    ``sim.law = "native"`` runs compiled inside MuJoCo; any other controller is sampled by this
-    loop once per control period. Returns a RunResult;
-    divergence and Ctrl-C end the run with that status, never a traceback.
+    A controller with a compiled law (``ftf_mj.controllers.compiled``) with ``sim.law =
+    "native"`` runs inside MuJoCo; any other is sampled by this loop once per control period.
+    Returns a RunResult; divergence and Ctrl-C end the run with that status, never a traceback.
     ``callback(k, values)`` (optional) receives every recorded frame (e.g. a live viewer).
     """
     from ftf_mj.controllers import make_controller

@@ -1,9 +1,9 @@
 """MuJoCo's interactive viewer on a scenario, with the paper's law running inside the physics.
 
-The law is a set of native callbacks, so the viewer's own ``mj_step`` loop runs the closed loop
-as it is: double-click an arm or a point mass, Ctrl + right-drag to push it, and watch the
-estimator and the Nussbaum controller bring it back. Backspace (the viewer's reset) restarts
-at the keyframe ``initial`` when it is selected in the viewer's Simulation panel.
+The law is the model's own engine plugin, so the viewer's own ``mj_step`` loop runs the closed
+loop as it is: double-click an arm or a point mass, Ctrl + right-drag to push it, and watch the
+estimator and the Nussbaum controller bring it back. Backspace (the viewer's reset,
+``mj_resetData``) restarts at the keyframe ``initial``: the plugin's reset restores it.
 """
 
 from __future__ import annotations
