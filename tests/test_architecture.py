@@ -218,8 +218,8 @@ OWN = ("ftf_mj/viz/", "ftf_mj/suite.py", "ftf_mj/campaign/", "ftf_mj/controllers
        "ftf_mj/controllers/policies.py", "ftf_mj/domains/", "ftf_mj/compare.py", "ftf_mj/run.py",
        "ftf_mj/sim/metrics.py", "ftf_mj/sim/batch.py", "ftf_mj/sim/io.py",
        "ftf_mj/sim/trajectory.py", "ftf_mj/controllers/compiled.py",
-       "ftf_mj/controllers/oracle.py", "ftf_mj/native/plugin.py", "ftf_mj/native/plugin_abi.py",
-       "ftf_mj/native/engine.py", "ftf_mj/native/mixed_layout.py")
+       "ftf_mj/controllers/oracle.py", "ftf_mj/controllers/nominal.py", "ftf_mj/native/plugin.py",
+       "ftf_mj/native/plugin_abi.py", "ftf_mj/native/engine.py", "ftf_mj/native/mixed_layout.py")
 HEAVY = ("matplotlib", "ray", "rerun", "torch", "pyarrow")
 LAZY = {("ftf_mj/run.py", "ftf_mj.envs.video"),  # offscreen GL and imageio
         ("ftf_mj/run.py", "ftf_mj.viz.viewer"),  # a display

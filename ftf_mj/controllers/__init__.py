@@ -18,9 +18,9 @@
 ======================  =======================================================================
 
 The paper's laws register themselves, each with its compiled twin, in their own modules
-(``formation``, ``taskspace``, ``mixed``; ``ftf_mj.controllers.compiled``), as does the
-``oracle``; the baselines are registered here. A new controller is one decorated builder (here,
-or in the user's own module)::
+(``formation``, ``taskspace`` with its builder in ``nominal``, ``mixed``;
+``ftf_mj.controllers.compiled``), as does the ``oracle``; the baselines are registered here.
+A new controller is one decorated builder (here, or in the user's own module)::
 
     from ftf_mj.controllers import register_controller
     from ftf_mj.domains.agents import AGENTS
@@ -33,11 +33,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftf_mj.controllers import formation, mixed, oracle, taskspace  # noqa: F401 (registered)
+from ftf_mj.controllers import formation, mixed, nominal, oracle  # noqa: F401 (registered)
 from ftf_mj.controllers.base import Controller, Observation, State
 from ftf_mj.controllers.baselines import FormationPD, TaskSpacePD
 from ftf_mj.controllers.compiled import native_law_names, native_law_of, register_native_law
 from ftf_mj.controllers.consensus import FormationConsensus, TaskSpaceConsensus
+from ftf_mj.controllers.nominal import nominal_arm_model, nominal_arm_parameters
 from ftf_mj.controllers.nussbaum_consensus import NussbaumConsensus, NussbaumConsensusGains
 from ftf_mj.controllers.registry import (
     CONTROLLERS,
@@ -49,20 +50,11 @@ from ftf_mj.controllers.registry import (
     register_controller,
     resolve_controller,
 )
-from ftf_mj.controllers.taskspace import nominal_arm_parameters
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
-from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
 
 # -- the paper's laws: registered, with their compiled twins, by their own modules ------------
-
-
-def nominal_arm_model(scenario) -> tuple[np.ndarray, np.ndarray]:
-    """(theta, a): the Table I gravity and kinematic parameters, unscaled (the baselines'
-    model-based prior)."""
-    n = scenario.n_followers
-    v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
-    return theta_physical(scenario.arms), kinematic_params(link_lengths(scenario.arms), v)
+# (formation, taskspace + nominal, mixed) and the oracle's (oracle)
 
 
 # -- baselines ---------------------------------------------------------------------------------

@@ -36,12 +36,8 @@ from ftf_mj.controllers.formation import (
     PAPER_FORMATION,
     paper_formation,
 )
-from ftf_mj.controllers.taskspace import (
-    PAPER_TASKSPACE,
-    TASKSPACE_SIGNALS,
-    TASKSPACE_STATE,
-    paper_taskspace,
-)
+from ftf_mj.controllers.nominal import paper_taskspace
+from ftf_mj.controllers.taskspace import PAPER_TASKSPACE, TASKSPACE_SIGNALS, TASKSPACE_STATE
 from ftf_mj.domains.mixed import MIXED, team_scenarios
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph

@@ -45,13 +45,13 @@ from ftf_mj.controllers.formation import (
     formation_row,
     paper_formation,
 )
+from ftf_mj.controllers.nominal import paper_taskspace
 from ftf_mj.controllers.nussbaum import NussbaumFunction
 from ftf_mj.controllers.taskspace import (
     T_K_KAPPA,
     TASKSPACE_SIGNALS,
     TASKSPACE_STATE,
     TaskSpaceController,
-    paper_taskspace,
     taskspace_kernel,
     taskspace_row,
 )

@@ -50,7 +50,9 @@ Symbols (paper -> code), arrays with leading axes (..., N):
 Compiled (``PAPER_TASKSPACE`` at the end of this file, ``ftf_mj.controllers.compiled``): the
 state layout in ``act`` (``TASKSPACE_STATE``), the signals, the law section of the parameter
 block (``T_*``: the gains, gravity and the Nussbaum function) and ``taskspace_kernel``, which
-``tests/test_native.py`` checks against ``TaskSpaceController`` to 1e-12.
+``tests/test_native.py`` checks against ``TaskSpaceController`` to 1e-12. The builder, which
+starts theta_hat and a_hat from the scenario's nominal prior, is ``ftf_mj.controllers.nominal``
+(the law's module never sees the arms' true parameters).
 """
 
 from __future__ import annotations
@@ -68,7 +70,6 @@ from ftf_mj.controllers.compiled import NativeLaw, register_native_law
 from ftf_mj.controllers.estimator import LeaderEstimator
 from ftf_mj.controllers.nussbaum import compiled_row, get_nussbaum, nussbaum_kernel
 from ftf_mj.domains.manipulators import MANIPULATORS
-from ftf_mj.dynamics import kinematic_params, link_lengths, theta_physical
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
 from ftf_mj.native.common import diverge, jit
@@ -323,29 +324,8 @@ def taskspace_gains(law: TaskSpaceController) -> tuple[float, ...]:
     return taskspace_row(law.gains, law.g) + compiled_row(law.nussbaum)
 
 
-def nominal_arm_parameters(scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Initial estimates (theta_hat(0), a_hat(0)): the Table I values scaled by the scenario's
-    ``theta_hat_scale`` and ``a_hat_factors`` (or ``a_hat_scale``): a deliberately wrong prior."""
-    n = scenario.n_followers
-    theta = theta_physical(scenario.arms) * scenario.initial.theta_hat_scale
-    v = np.broadcast_to(np.asarray(scenario.plant.scale, float), (n, 2))
-    factors = scenario.initial.a_hat_factors or (scenario.initial.a_hat_scale,) * 4
-    a = kinematic_params(link_lengths(scenario.arms), v) * np.asarray(factors, float)
-    return theta, a
-
-
-def paper_taskspace(scenario, graph) -> TaskSpaceController:
-    """Feng & Hu, Example B: task-space estimator + adaptive Nussbaum fault-tolerant law."""
-    theta0, a0 = nominal_arm_parameters(scenario)
-    return TaskSpaceController(graph, scenario.estimator, scenario.gains, theta_hat0=theta0,
-                               a_hat0=a0, kappa0=scenario.initial.kappa,
-                               eps_hat0=scenario.initial.eps_hat,
-                               estimate_from_tip=scenario.initial.chi == "tip")
-
-
 __all__ = ["PAPER_TASKSPACE", "TASKSPACE_SIGNALS", "TASKSPACE_STATE", "TaskSpaceController",
-           "check_gains", "nominal_arm_parameters", "paper_taskspace", "taskspace_gains",
-           "taskspace_kernel", "taskspace_row"]
+           "check_gains", "taskspace_gains", "taskspace_kernel", "taskspace_row"]
 
 
 # -- the compiled twin (ftf_mj.native: runs inside MuJoCo; tests/test_native.py checks it) --
@@ -452,8 +432,9 @@ def taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
         signals[i, 5] = det
 
 
+# The builder (the scenario's nominal prior for theta_hat(0), a_hat(0)) is registered by
+# ftf_mj.controllers.nominal: this module never sees the arms' true parameters.
 PAPER_TASKSPACE = register_native_law(NativeLaw(
     name=MANIPULATORS.law, domain=MANIPULATORS, reference=TaskSpaceController,
     state=TASKSPACE_STATE, signals=TASKSPACE_SIGNALS, kernel=taskspace_kernel,
-    gains=taskspace_gains, description=(paper_taskspace.__doc__ or "").splitlines()[0]),
-    build=paper_taskspace)
+    gains=taskspace_gains))
