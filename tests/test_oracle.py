@@ -107,3 +107,22 @@ def test_the_oracle_converges_and_tracks_no_worse_than_the_paper(name, duration)
     oracle, paper = results["oracle"], results["paper"]
     assert oracle["status"] == "converged", oracle["status"]
     assert oracle["max_rms_tracking_error"] <= paper["max_rms_tracking_error"]
+
+
+def test_the_oracle_runs_in_compare_and_natively_in_the_env():
+    import gymnasium as gym
+
+    import ftf_mj  # noqa: F401  (registers the ids)
+    from ftf_mj.compare import compare
+    from ftf_mj.controllers.oracle import OracleFormation
+
+    rows, _ = compare(short("agents", 0.3), ["paper", "oracle"])
+    assert [r["controller"] for r in rows] == ["paper", "oracle"]
+    assert rows[1]["status"] != "diverged"
+    env = gym.make("ftf_mj/Formation-v1", controller="oracle", duration=0.1)
+    env.reset(seed=1)
+    for _ in range(10):
+        env.step(env.action_space.sample())  # ignored: the law runs inside the physics
+    sim = env.unwrapped.simulation
+    assert type(sim.law) is OracleFormation and sim.native.plugin == "ftf_mj.agents.oracle"
+    env.close()
