@@ -40,7 +40,7 @@ from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.native import mjstruct
 from ftf_mj.native.kernels import no_law
-from ftf_mj.native.plugin_abi import ACTUATOR, PASSIVE, register_plugin, registered
+from ftf_mj.native.plugin_abi import ACTUATOR, PASSIVE, compiling, register_plugin, registered
 
 _PACKAGE = Path(__file__).resolve().parent.parent  # ftf_mj/
 _COMPILED_DIRS = ("native", "controllers")  # where the package's numba kernels live
@@ -114,7 +114,8 @@ def offsets() -> tuple[int, ...]:
             try:
                 values = tuple(int(v) for v in json.loads(path.read_text()))
             except (OSError, ValueError, TypeError):
-                values = tuple(int(v) for v in mjstruct.probe().as_array())
+                with compiling():  # the probe's own models, not the user's callbacks' business
+                    values = tuple(int(v) for v in mjstruct.probe().as_array())
                 try:
                     _atomic_write(path, json.dumps(list(values)))
                 except OSError:  # a read-only install: probe every time
