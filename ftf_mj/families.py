@@ -130,6 +130,8 @@ class Family:
     components: tuple[str, ...] = ()
     #: domain name -> the preset the runs start from (missing: the domain's own preset)
     presets: tuple[tuple[str, str], ...] = ()
+    #: the domains the family draws for (empty: every registered domain)
+    domains: tuple[str, ...] = ()
     #: success test: RMS over the last ``success_window`` s below the tolerance (None: the
     #: suite's ``SUCCESS_WINDOW`` and the domain's ``tracking_tol``); per domain
     success_window: float | None = None
@@ -545,6 +547,9 @@ def draw_scenario(family: Family | str, domain: str, level: str, rng: np.random.
         raise ConfigError(f"unknown domain {domain!r}; domains: {', '.join(domain_names())}")
     if level not in LEVELS:
         raise ConfigError(f"unknown level {level!r}; levels: {', '.join(LEVELS)}")
+    if fam.domains and domain not in fam.domains:
+        raise ConfigError(f"family {fam.name!r} has no runs for domain {domain!r}; its "
+                          f"domains: {', '.join(fam.domains)}")
     dom = domain_of(domain)
     params = draw_params(fam, domain, level, rng)
     built = fam.build(params, rng, dom)

@@ -187,7 +187,7 @@ def _build_comm(params, rng, domain) -> Draw:
 
 def _rung(name: str, summary: str, levels: dict, build, faults: bool) -> Family:
     return Family(name, summary, _levels(levels), build, duration=DURATION, faults=faults,
-                  presets=tuple((d, t.preset) for d, t in TASKS.items()),
+                  presets=tuple((d, t.preset) for d, t in TASKS.items()), domains=tuple(TASKS),
                   success_window=TASKS[AGENTS.name].success_window,
                   tolerances=tuple((d, t.tolerance) for d, t in TASKS.items()))
 

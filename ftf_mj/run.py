@@ -12,6 +12,7 @@ Examples::
     python -m ftf_mj.run manipulators --viewer             # MuJoCo's viewer, the law inside
     python -m ftf_mj.run agents --video run.mp4            # a headless video of an episode
     python -m ftf_mj.run compare manipulators
+    python -m ftf_mj.run agents --import my_law.py --controller my-law  # a law of your own
     python -m ftf_mj.run sweep campaign.toml
     python -m ftf_mj.run replay runs/agents/<stamp>
     python -m ftf_mj.run suite --list                      # the benchmark's scenario families
@@ -37,6 +38,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
+import importlib.util
 import math
 import os
 import sys
@@ -44,9 +46,10 @@ from pathlib import Path
 
 from ftf_mj import comm
 from ftf_mj.config import GraphConfig, apply_overrides
-from ftf_mj.controllers import controller_names, describe_controllers
+from ftf_mj.controllers import controller_names, describe_controllers, make_controller
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
+from ftf_mj.native.scene import scene_xml
 from ftf_mj.scenarios import get_scenario, list_scenarios
 from ftf_mj.sim.io import (
     atomic_write_bytes,
@@ -56,7 +59,7 @@ from ftf_mj.sim.io import (
     default_run_dir,
     save_run,
 )
-from ftf_mj.sim.loop import build_spec, rollout
+from ftf_mj.sim.loop import Simulation, native_law, rollout
 from ftf_mj.sim.metrics import compute_metrics, format_table
 from ftf_mj.viz.figures import write_figures
 
@@ -114,7 +117,8 @@ def scenario_parser(prog: str = "python -m ftf_mj.run") -> argparse.ArgumentPars
     p.add_argument("--out", type=path_arg,
                    help="output directory (default runs/<scenario>/<time>)")
     p.add_argument("--export-xml", type=path_arg, metavar="PATH",
-                   help="write the compiled scene as one MJCF file and exit")
+                   help="write the compiled scene as one MJCF file (the engine plugin it "
+                        "runs with, the parameter block, the keyframe) and exit")
     p.add_argument("--rerun", type=path_arg, metavar="PATH.rrd", help="write a Rerun recording")
     p.add_argument("--rerun-spawn", action="store_true", help="open the Rerun viewer")
     p.add_argument("--plots", action="store_true", help="write the paper's figures as PNGs")
@@ -130,6 +134,9 @@ def scenario_parser(prog: str = "python -m ftf_mj.run") -> argparse.ArgumentPars
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
+                   help="import a module first (a dotted name, or a path to a .py file), e.g. "
+                        "one that registers its own controller or compiled law (repeatable)")
     p.add_argument("--duration", type=float, help="simulated seconds")
     p.add_argument("--dt", type=float, help="time step (s), plant and controller")
     p.add_argument("--seed", type=int, help="seed (random graphs, randomised draws)")
@@ -158,8 +165,30 @@ def parse_edges(text: str) -> tuple[tuple[int, int], ...]:
     return tuple(edges)
 
 
+def import_modules(names) -> None:
+    """``--import``: each a dotted module name or a path to a ``.py`` file (ConfigError if it
+    cannot be imported), so that what it registers is known before the scenario resolves."""
+    for name in names:
+        try:
+            if name.endswith(".py") or os.sep in name:
+                path = Path(name).resolve()
+                spec = importlib.util.spec_from_file_location(path.stem, path)
+                if spec is None or not path.is_file():
+                    raise ImportError(f"no such file {name}")
+                module = importlib.util.module_from_spec(spec)
+                sys.modules[path.stem] = module
+                spec.loader.exec_module(module)
+            else:
+                if "" not in sys.path and os.getcwd() not in sys.path:  # as python -m does
+                    sys.path.insert(0, os.getcwd())
+                importlib.import_module(name)
+        except ImportError as exc:
+            raise ConfigError(f"--import {name}: {exc}") from None
+
+
 def resolve_scenario(args: argparse.Namespace, name: str | None = None):
-    """Preset + CLI flags + --set overrides -> a validated Scenario."""
+    """Preset + CLI flags + --set overrides -> a validated Scenario (after ``--import``)."""
+    import_modules(getattr(args, "imports", ()))
     sc = get_scenario(name or args.scenario)
     sets = []
     if args.duration is not None:
@@ -231,7 +260,7 @@ def run_scenario(args: argparse.Namespace) -> int:
     check_outputs(args)  # first: before any work
     sc = resolve_scenario(args)
     if args.export_xml:
-        atomic_write_bytes(args.export_xml, build_spec(sc).to_xml().encode())
+        atomic_write_bytes(args.export_xml, export_xml(sc).encode())
         print(f"wrote {args.export_xml}")
         return 0
     if args.viewer:
@@ -269,6 +298,15 @@ def run_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
+def export_xml(scenario) -> str:
+    """The scenario's compiled scene as MJCF: with its controller's compiled law when it has
+    one (as ``rollout`` would run it), else the external-ctrl scene."""
+    graph = build_graph(scenario.graph, scenario.n_followers, scenario.sim.seed)
+    law = make_controller(scenario, graph)
+    sim = Simulation(scenario, graph, law=law if native_law(scenario, law) else None)
+    return scene_xml(sim.spec, sim.model)
+
+
 def open_viewer(scenario) -> int:
     """MuJoCo's viewer on the scenario (blocks); the process then ends at once, because the
     viewer's GL thread can crash or hang at interpreter teardown."""
@@ -303,6 +341,7 @@ def main(argv: list[str] | None = None) -> int:
             return importlib.import_module(SUBCOMMANDS[argv[0]]).main(argv[1:])
         args = scenario_parser().parse_args(argv)
         if args.list:
+            import_modules(args.imports)
             print(list_everything())
             return 0
         if not args.scenario:

@@ -59,7 +59,7 @@ def references(rows: Sequence[dict], task: str) -> tuple[float, float] | None:
     for name in (FLOOR, CEILING):
         by[name] = {r["seed"]: float(r["return"]) for r in rows
                     if r["task"] == task and r["policy"] == name}
-    seeds = sorted(set(by[FLOOR]) & set(by[CEILING]))
+    seeds = sorted(set(by[FLOOR]) & set(by[CEILING]))  # the order records() averages in
     if not seeds:
         return None
     floor = float(np.mean([by[FLOOR][s] for s in seeds]))
@@ -86,9 +86,17 @@ def records(rows: Sequence[dict]) -> list[dict]:
     for task in tasks:
         refs = references(rows, task)
         for policy in dict.fromkeys(r["policy"] for r in rows if r["task"] == task):
-            sel = [r for r in rows if r["task"] == task and r["policy"] == policy]
+            sel = sorted((r for r in rows if r["task"] == task and r["policy"] == policy),
+                         key=lambda r: r["seed"])
             wins = sum(bool(r["success"]) for r in sel)
-            score, score_ci = mean_interval([normalised(r["return"], refs) for r in sel])
+            # the mean score is the score of the mean return (equal in exact arithmetic; in
+            # floating point the references score exactly 0 and 1), its interval the
+            # episodes' scores' half-width around it
+            _, score_ci = mean_interval([normalised(r["return"], refs) for r in sel])
+            score = normalised(float(np.mean([float(r["return"]) for r in sel])), refs)
+            if score_ci is not None:
+                half = (score_ci[1] - score_ci[0]) / 2
+                score_ci = (score - half, score + half)
             ret, ret_ci = mean_interval([float(r["return"]) for r in sel])
             rms = [float(r["rms_tracking_error"]) for r in sel
                    if not r.get("diverged") and r.get("rms_tracking_error") is not None]

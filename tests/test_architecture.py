@@ -125,8 +125,9 @@ BASELINE_DOMAINS = ("agents", "manipulators")
 
 
 def test_only_a_class_that_declares_it_runs_compiled():
-    """``native = True`` on the class whose arithmetic the kernel reproduces; a subclass that
-    overrides something is run from Python unless it declares it again."""
+    """A compiled law is registered for the exact class whose arithmetic its kernel
+    reproduces (``register_native_law``); a subclass that overrides something is run from
+    Python unless it is declared again."""
     sc = get_scenario("agents")
     graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
     law = make_controller(sc, graph, PAPER)
@@ -216,7 +217,9 @@ OWN = ("ftf_mj/viz/", "ftf_mj/suite.py", "ftf_mj/campaign/", "ftf_mj/controllers
        "ftf_mj/controllers/consensus.py", "ftf_mj/controllers/baselines.py",
        "ftf_mj/controllers/policies.py", "ftf_mj/domains/", "ftf_mj/compare.py", "ftf_mj/run.py",
        "ftf_mj/sim/metrics.py", "ftf_mj/sim/batch.py", "ftf_mj/sim/io.py",
-       "ftf_mj/sim/trajectory.py")
+       "ftf_mj/sim/trajectory.py", "ftf_mj/controllers/compiled.py",
+       "ftf_mj/controllers/oracle.py", "ftf_mj/controllers/nominal.py", "ftf_mj/native/plugin.py",
+       "ftf_mj/native/plugin_abi.py", "ftf_mj/native/engine.py", "ftf_mj/native/mixed_layout.py")
 HEAVY = ("matplotlib", "ray", "rerun", "torch", "pyarrow")
 LAZY = {("ftf_mj/run.py", "ftf_mj.envs.video"),  # offscreen GL and imageio
         ("ftf_mj/run.py", "ftf_mj.viz.viewer"),  # a display

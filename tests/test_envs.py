@@ -52,11 +52,11 @@ ROOT = Path(__file__).resolve().parents[1]
 # The README's example for RL users (tests/test_envs.py runs it; the README must quote it).
 README_SNIPPET = '''\
 import gymnasium as gym, ftf_mj
-env = gym.make("ftf_mj/Formation-v1")          # 10 ms control, 500 steps, actions in [-1, 1]
-obs, info = env.reset(seed=0)
-for _ in range(500):
+env = gym.make("ftf_mj/Manipulators-L2-v2")   # actions in [-1, 1] (u = 200 N m x action)
+obs, info = env.reset(seed=0)                   # flat per-follower rows, scaled, in [-10, 10]
+for _ in range(1000):
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-    if terminated or truncated:
+    if terminated or truncated:                 # reward in [0, 1]; a divergence terminates
         obs, info = env.reset()
 env.close()
 '''
@@ -109,7 +109,7 @@ def test_v1_tasks_are_registered_with_their_defaults():
 
 @pytest.mark.parametrize("env_id", sorted(ftf_mj.ENV_IDS))
 def test_check_env_passes(env_id):
-    kw = {"duration": 0.05} if env_id in V1 else {"duration": 0.002}
+    kw = {"duration": 0.05} if env_id in V1 + ftf_mj.LADDER_IDS else {"duration": 0.002}
     env = gym.make(env_id, **kw)
     check_env(env.unwrapped)  # includes the rgb_array render check through env.spec
     env.close()
@@ -597,32 +597,19 @@ class DmEnvManipulatorsDictTest(test_utils.EnvironmentTestMixin, unittest.TestCa
 
 def test_leaderboard_evaluates_and_writes(tmp_path):
     from ftf_mj import leaderboard
+    from ftf_mj.leaderboard import page
+    from ftf_mj.scores import records
 
-    rows = leaderboard.evaluate(["ftf_mj/Manipulators-v1"], ["zero", "random", "paper"],
-                                seeds=[0, 1], env_kwargs={"duration": 1.0}, progress=False)
+    rows = leaderboard.evaluate(["ftf_mj/Manipulators-L0-v2"], ["zero", "random", "paper"],
+                                seeds=[0, 1], env_kwargs={"duration": 1.0})
     assert {(r["policy"], r["seed"]) for r in rows} == {
         (p, s) for p in ("zero", "random", "paper") for s in (0, 1)}
-    summary = leaderboard.summarize(rows)
-    text = leaderboard.markdown(summary, [0, 1], "test")
-    assert "## ftf_mj/Manipulators-v1" in text and "| paper |" in text
-    paper = next(r for r in summary if r["policy"] == "paper")
-    zero = next(r for r in summary if r["policy"] == "zero")
-    assert paper["return"][0] > zero["return"][0]
-    leaderboard.figure(summary, tmp_path / "lb.png")
+    text = page.markdown(rows, "test")
+    assert "Example B" in text and "| paper |" in text
+    recs = {r["policy"]: r for r in records(rows)}
+    assert recs["paper"]["return"] > recs["zero"]["return"]
+    page.figure(rows, tmp_path / "lb.png")
     assert (tmp_path / "lb.png").stat().st_size > 0
-
-
-def test_leaderboard_says_whether_ppo_beats_zero_and_pd():
-    from ftf_mj import leaderboard
-
-    def row(policy, ret):
-        return {"task": "ftf_mj/Formation-v1", "policy": policy, "return": (ret, 1.0),
-                "diverged": 0, "episodes": 5}
-
-    text = "\n".join(leaderboard.ppo_verdict([row("zero", -500), row("pd", -300),
-                                                row("ppo", -400)]))
-    assert "PPO -400.0 against zero -500.0 (beats it) and PD -300.0 (does not beat it)" in text
-    assert leaderboard.ppo_verdict([row("zero", -500)]) == []  # no PPO row: nothing claimed
 
 
 def test_example_custom_controller_registers_and_runs():

@@ -5,8 +5,8 @@ the numpy law on the same observation to 1e-12 relative (the same formulas, comp
 order of a few additions differs), for both examples, both sign conventions and every compiled
 Nussbaum function; the fault gain/bias of every kind and the plant terms equal the numpy
 injector / plant. Loop checks: a plain ``mj_step`` loop on ``ftf_mj.make_model`` and
-``mujoco.rollout`` with two threads reproduce ``rollout``'s trajectory exactly; a Gymnasium
-MuJoCo env in the same process is untouched by the global callbacks.
+``mujoco.rollout`` with two threads reproduce ``rollout``'s trajectory exactly (the engine
+plugin itself, user callbacks, resets and other models: tests/test_plugin.py).
 """
 
 import zlib
@@ -22,7 +22,6 @@ from ftf_mj.config import CoefficientSpec, FaultConfig, FaultSpec, override
 from ftf_mj.controllers import make_controller
 from ftf_mj.controllers.nussbaum import NUSSBAUM_FUNCTIONS
 from ftf_mj.faults import COEFFICIENT_KINDS, FAULT_KINDS, FaultInjector
-from ftf_mj.native import layout as L
 from ftf_mj.native.layout import NUSSBAUM_CODES
 from ftf_mj.sim.loop import Simulation, rollout
 
@@ -77,7 +76,7 @@ def test_compiled_law_equals_the_numpy_law(name, sets):
         assert sim.data.userdata[ud["status"]] == 0.0
         assert_close(sim.data.ctrl[sim.index.actuator_ids], u, "ctrl")
         rows = sim.data.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in L.unpack_state(rows, sim.native.domain).items():
+        for key, value in sim.native.unpack_state(rows).items():
             assert_close(value, dstate[key], key)
         for key, value in sim.signals().items():
             assert_close(value, signals[key], key)
@@ -144,7 +143,7 @@ def test_compiled_plant_terms_equal_the_numpy_plant(name):
 
 @pytest.mark.parametrize("name", ["agents", "manipulators"])
 def test_a_plain_mj_step_loop_reproduces_rollout(name):
-    """ftf_mj.make_model + a user's own loop == rollout, bit for bit (same callbacks, same
+    """ftf_mj.make_model + a user's own loop == rollout, bit for bit (same plugin, same
     steps; rollout's extra mj_forward before each frame changes no state)."""
     sc = short(name, 0.3)
     result = rollout(sc)
@@ -177,35 +176,6 @@ def test_mujoco_rollout_with_two_threads_reproduces_rollout():
         np.testing.assert_array_equal(q[b, :-1], result.trajectory["q"][1:])
 
 
-def test_other_mujoco_models_are_untouched():
-    """The callbacks are global: Gymnasium's Reacher-v5 in the same process runs bit-identically
-    with and without them installed."""
-    gym = pytest.importorskip("gymnasium")
-    pytest.importorskip("gymnasium.envs.mujoco.reacher_v5")
-    from ftf_mj.native import callbacks
-
-    def episode():
-        env = gym.make("Reacher-v5")
-        obs, _ = env.reset(seed=3)
-        out = [obs]
-        rng = np.random.default_rng(0)
-        for _ in range(200):
-            out.append(env.step(rng.uniform(-1, 1, 2))[0])
-        env.close()
-        return np.array(out)
-
-    for name in ("control", "passive", "act_gain", "act_bias", "act_dyn"):
-        getattr(mujoco, f"set_mjcb_{name}")(None)
-    without = episode()
-    callbacks.install()
-    assert callbacks.installed()
-    with_them = episode()
-    np.testing.assert_array_equal(with_them, without)
-    model, data = ftf_mj.make_model(short("agents", 0.1))  # and ftf_mj's still work after
-    mujoco.mj_step(model, data, nstep=10)
-    assert np.all(np.isfinite(data.qpos)) and data.ctrl.any()
-
-
 @pytest.mark.parametrize("integrator", ["RK4", "Euler"])
 @pytest.mark.parametrize("name", ["agents", "manipulators"])
 def test_zero_order_hold_is_the_sampled_numpy_law(name, integrator):
@@ -215,6 +185,11 @@ def test_zero_order_hold_is_the_sampled_numpy_law(name, integrator):
     the continuous-time law is the one the paper analyses)."""
     sets = ("sim.dt=1e-3", f"sim.integrator={integrator}", "sim.control_period=0.005",
             "sim.record_every=5")
+    if name == "agents":  # the gains under which this 5 ms law diverges slowly enough that
+        # round-off (1e-16 at a sample) is not yet amplified past the tolerance when it ends:
+        # with the preset's k1 = 1.2 it diverges 0.01 s sooner and the last two samples
+        # before the divergence differ by 2 % and 22 %, from 1e-11 one sample earlier
+        sets += ("gains.k1=0.8",)
     zoh = rollout(short(name, 0.5, "sim.control=zoh", *sets))
     sampled = rollout(short(name, 0.5, "sim.law=numpy", *sets))
     assert zoh.status == sampled.status and zoh.diverged_at == sampled.diverged_at

@@ -30,6 +30,10 @@ def _check_ranges(fam, run):
 @pytest.mark.parametrize("domain", domain_names())
 def test_family_seeded_deterministic_in_range(name, domain):
     fam = suite.FAMILIES[name]
+    if fam.domains and domain not in fam.domains:  # e.g. the ladder: its two domains only
+        with pytest.raises(ConfigError, match="has no runs for domain"):
+            fam.scenarios(domain, 1)
+        return
     for level in suite.LEVELS:
         a = fam.scenarios(domain, N, seed=7, level=level)
         b = fam.scenarios(domain, N, seed=7, level=level)

@@ -51,6 +51,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ftf_mj.config import Scenario, override, set_fields
+from ftf_mj.controllers.compiled import native_law_names
+from ftf_mj.controllers.registry import PAPER
 from ftf_mj.domains import Domain, domain_of
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
@@ -78,7 +80,6 @@ RESET_OPTIONS = ("randomize", "qpos", "qvel")
 OBSERVATIONS = ("flat", "dict")
 REWARDS = ("bounded", "cost")
 FAULT_MODES = ("paper", "off")
-CONTROLLERS = (None, "paper")
 
 
 def _as_parts(value: Any, name: str, valid: tuple[str, ...] = RANDOMIZE_PARTS
@@ -234,7 +235,8 @@ class FtfEnvBase(gym.Env):
     With ``controller="paper"`` the paper's law (estimator + Nussbaum fault-tolerant controller)
     runs compiled inside the physics at every integrator stage, the continuous-time closed loop
     of the paper, and the action is **ignored**: the env is then the model-based reference,
-    not a 100 Hz policy (``ftf_mj.controllers.policies.PaperPolicy`` selects it).
+    not a 100 Hz policy (``PaperPolicy`` selects it). Any compiled law runs so by its registry
+    name (``controller="oracle"``, a user's ``register_native_law``; ``NativePolicy``).
 
     ## Observation Space
 
@@ -352,8 +354,8 @@ class FtfEnvBase(gym.Env):
     faults                  "paper"              "paper": the scenario's faults; "off": g = 1
     randomize               ("initial",)         parts drawn from the reset seed
                                                  (``RANDOMIZE_PARTS``), True = all, False none
-    controller              None                 "paper": the paper's law runs natively inside
-                                                 the physics and actions are ignored
+    controller              None                 "paper" (or a compiled law, "oracle"): it runs
+                                                 natively inside the physics, actions ignored
     observation             "flat"               "flat" (Box) or "dict" (graph-shaped Dict)
     reward                  "bounded"            "bounded" (above) or "cost" (v0's)
     tracking_scale          None                 s of the tracking term (None: 1.0 for agents,
@@ -399,7 +401,6 @@ class FtfEnvBase(gym.Env):
     DEFAULT_SCENARIO: str | None = None
     RANDOMIZE_PARTS: ClassVar[tuple[str, ...]] = RANDOMIZE_PARTS  # what ``randomize`` may draw
     OBS_BOUND: ClassVar[float] = OBS_BOUND  # the flat observation's Box and clipping bound
-    CONTROLLERS: ClassVar[tuple] = CONTROLLERS  # the laws ``controller=`` may run natively
 
     def __init__(self, scenario: str | Scenario | None = None, *,
                  overrides: Mapping[str, Any] | None = None, duration: float | None = None,
@@ -433,9 +434,9 @@ class FtfEnvBase(gym.Env):
         if faults not in FAULT_MODES:
             raise ConfigError(f"faults must be one of {', '.join(FAULT_MODES)} (random faults: "
                               f"randomize=['initial', 'faults']), got {faults!r}")
-        if controller not in self.CONTROLLERS:
-            raise ConfigError(f"controller must be None or 'paper' (the only law compiled "
-                              f"into the physics; PD and consensus act through "
+        if controller not in (names := [None, PAPER] + native_law_names(domain)):
+            raise ConfigError(f"controller must be one of {', '.join(map(repr, names))} (the "
+                              f"laws compiled into the physics; PD and consensus act through "
                               f"ftf_mj.controllers.policies at the control period), got "
                               f"{controller!r}")
         if observation not in OBSERVATIONS:
@@ -749,11 +750,9 @@ class FtfEnvBase(gym.Env):
     def _reset_law_state(self) -> None:
         """The native law's state computed from the (possibly randomised) t = 0 observation,
         as ``Simulation`` does for its keyframe."""
-        from ftf_mj.native import layout as L
-
         sim = self.simulation
         state = sim.law.initial_state(sim.observe())
-        block = L.pack_state(state, sim.native.domain)
+        block = sim.native.pack_state(state)
         size = sim.native.state_size
         for i, adr in enumerate(sim.native.act_adr):
             sim.data.act[adr:adr + size] = block[i]
@@ -869,7 +868,7 @@ class FtfEnvBase(gym.Env):
                 step.u = np.asarray(step.frame.ctrl)[self._act_ids]
             else:
                 sim.set_input(u)
-                # the frame of the step's start: the callbacks' gain, bias and plant force of
+                # the frame of the step's start: the plugin's gain, bias and plant force of
                 # the last mj_forward (the end of the previous step, or the reset), at this
                 # very state and time; none of them reads ctrl, so no mj_forward is needed
                 # (``Simulation.step`` runs one; it changes no value)
@@ -880,7 +879,7 @@ class FtfEnvBase(gym.Env):
 
     def end_physics(self, step: PendingStep) -> None:
         """Phase 3 of ``step``, after ``frame_skip`` physics steps: the divergence checks and
-        ``mj_forward`` (kinematics, sensors and callbacks at the new time)."""
+        ``mj_forward`` (kinematics, sensors and the plugin at the new time)."""
         sim = self.simulation
         try:
             sim.check()
@@ -1003,7 +1002,7 @@ class FtfEnvBase(gym.Env):
     def __getstate__(self) -> dict:
         """What rebuilds the env exactly: the constructor's arguments, the episode's scenario,
         the random generator, MuJoCo's full integration state, the estimator and the logs
-        (the compiled model, its native callbacks and the renderer are rebuilt)."""
+        (the compiled model, its engine plugin instance and the renderer are rebuilt)."""
         sim = self.simulation
         spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
         physics = np.empty(mujoco.mj_stateSize(sim.model, spec))

@@ -126,7 +126,6 @@ class LadderEnv(FtfEnvBase):
 
     RANDOMIZE_PARTS: ClassVar[tuple[str, ...]] = ("rung", "initial", "faults", "graph")
     OBS_BOUND: ClassVar[float] = OBS_CLIP
-    CONTROLLERS: ClassVar[tuple] = (None, "paper", "oracle")
 
     def __init__(self, scenario: str | Scenario | None = None, *, rung: int | str = 0,
                  **kwargs: Any):

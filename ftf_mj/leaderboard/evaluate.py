@@ -26,6 +26,7 @@ import numpy as np
 
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.leaderboard.registry import PolicyEntry, registered_policies
+from ftf_mj.run import import_modules
 
 #: The columns of an episode row that depend on the machine, not on the episode.
 TIMING = ("wall_time", "env_steps_per_s")
@@ -142,18 +143,11 @@ def _play(job: tuple) -> dict:
 
 
 def load_plugins(imports: Sequence[str]) -> None:
-    """Import user modules (``.py`` paths or module names) that register policies; once."""
-    import importlib
-    import runpy
-
-    for mod in imports:
-        if mod in _LOADED:
-            continue
-        _LOADED.add(mod)
-        if mod.endswith(".py"):
-            runpy.run_path(mod, run_name="ftf_mj_leaderboard_plugin")
-        else:
-            importlib.import_module(mod)
+    """Import user modules (dotted names or ``.py`` paths, as the CLI's ``--import``) that
+    register policies or compiled laws; each once per process."""
+    todo = [m for m in imports if m not in _LOADED]
+    import_modules(todo)
+    _LOADED.update(todo)
 
 
 _LOADED: set[str] = set()

@@ -1,6 +1,6 @@
 """Typed views of raw addresses inside numba code (the one place that casts integers to pointers).
 
-A native MuJoCo callback receives ``mjModel*`` / ``mjData*`` as integers; ``f64`` / ``i32`` /
+A plugin callback receives ``mjModel*`` / ``mjData*`` as integers; ``f64`` / ``i32`` /
 ``i64`` turn an address into an array view of ``n`` elements, ``load_f64`` ... read one word.
 """
 
@@ -57,3 +57,9 @@ def load_i32(address):
 def load_f64(address):
     """The double at ``address`` (e.g. ``mjData.time``)."""
     return as_f64_pointer(address)[0]
+
+
+@numba.njit(cache=True, inline="always")
+def i64(address, n):
+    """int64 array view of ``n`` elements at ``address`` (e.g. ``mjData.plugin_data``)."""
+    return numba.carray(as_i64_pointer(address), n)
