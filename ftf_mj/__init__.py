@@ -71,15 +71,18 @@ def make_model(scenario="manipulators", overrides=()):
     other MuJoCo model alone."""
     # Imported here, not at the top: ``import ftf_mj`` (which every submodule import runs
     # first) stays light, and the simulation modules import this package.
-    from ftf_mj.config import apply_overrides
+    from ftf_mj.config import Scenario, apply_overrides
     from ftf_mj.controllers import make_controller
     from ftf_mj.errors import ConfigError
     from ftf_mj.graph import build_graph
     from ftf_mj.scenarios import get_scenario
     from ftf_mj.sim.loop import Simulation, native_law
 
+    if not isinstance(scenario, (str, Scenario)):
+        raise ConfigError(f"make_model: scenario must be a preset name or a Scenario, got "
+                          f"{scenario!r}")
     sc = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    sc = apply_overrides(sc, list(overrides))
+    sc = apply_overrides(sc, overrides)
     graph = build_graph(sc.graph, sc.n_followers, sc.sim.seed)
     law = make_controller(sc, graph)
     if not native_law(sc, law):

@@ -30,6 +30,7 @@ from pathlib import Path
 
 from ftf_mj.controllers import controller_names, distinct_controllers, make_controller
 from ftf_mj.domains import domain_of
+from ftf_mj.entry import command
 from ftf_mj.errors import ConfigError
 from ftf_mj.run import add_scenario_arguments, resolve_scenario
 from ftf_mj.sim.io import (
@@ -143,6 +144,7 @@ def compare(scenario, controllers: list[str], progress: bool = False) -> tuple[l
     return rows, all_metrics
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:

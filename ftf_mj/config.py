@@ -20,6 +20,7 @@ from typing import Any
 from ftf_mj.dynamics import ArmParams
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import CoefficientSpec, FaultConfig, FaultSpec
+from ftf_mj.outputs import check_name
 from ftf_mj.plant import AgentsPlant, ArmsPlant
 from ftf_mj.reference import CircleConfig, LeaderConfig
 
@@ -153,6 +154,9 @@ class LinkFault:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool):
                 raise ConfigError(f"{where}: {self.kind}.{name} must be an integer, got {v!r}")
+        if self.seed < 0:
+            raise ConfigError(f"{where}: {self.kind}.seed must be a non-negative integer (it "
+                              f"seeds a random graph), got {self.seed!r}")
         edge = tuple(self.edge)
         if not all(isinstance(v, int) and not isinstance(v, bool) for v in edge):
             raise ConfigError(f"{where}: link_loss.edge must be integer nodes (from, to), got "
@@ -216,6 +220,10 @@ class GraphConfig:
             raise ConfigError(f"GraphConfig.preset must be default, chain, star, random or custom,"
                               f" got {self.preset!r}")
         _positive(self, "weight")
+        if not isinstance(self.extra_edges, int) or isinstance(self.extra_edges, bool) \
+                or self.extra_edges < 0:
+            raise ConfigError(f"GraphConfig.extra_edges must be an integer >= 0, got "
+                              f"{self.extra_edges!r}")
         if self.preset == "custom" and not self.edges:
             raise ConfigError("GraphConfig.edges must list (from, to) pairs when preset='custom'")
         edges = tuple(tuple(int(v) for v in e) for e in self.edges)
@@ -380,13 +388,28 @@ class Scenario:
     controller: str = "paper"
 
     def __post_init__(self) -> None:
-        from ftf_mj.domains import domain_names  # lazy: the domains import this module
+        from ftf_mj.domains import domain_names, domain_of  # lazy: they import this module
 
         if self.kind not in domain_names():
             raise ConfigError(f"Scenario.kind must be one of {', '.join(domain_names())}, got "
                               f"{self.kind!r}")
+        check_name(self.name, "Scenario.name")
         object.__setattr__(self, "arms", tuple(
             a if isinstance(a, ArmParams) else ArmParams(**a) for a in self.arms))
+        for name, cls in domain_of(self.kind).config_types:  # the team's own parts
+            value = getattr(self, name)
+            if not isinstance(value, cls):
+                raise ConfigError(f"Scenario.kind is {self.kind!r} but {name} is "
+                                  f"{type(value).__name__}, not {cls.__name__}: a kind comes "
+                                  f"with its preset (start from one of kind {self.kind!r})")
+        n = self.n_followers
+        if n < 1:
+            raise ConfigError("the scenario has no followers (arms and plant rows are empty); "
+                              "give at least one")
+        p = self.faults.coefficient.p
+        if p and len(p) != n:
+            raise ConfigError(f"faults.coefficient.p has {len(p)} entries, the scenario "
+                              f"{n} followers: give one per follower, or none (the paper's)")
 
     @property
     def n_followers(self) -> int:
@@ -630,8 +653,14 @@ def set_fields(obj: Any, values: dict, prefix: str = "", *, text: bool = False) 
 
 
 def apply_overrides(obj: Any, pairs: typing.Iterable[str]) -> Any:
-    """Apply ``key=value`` strings in order (the CLI's ``--set``)."""
+    """Apply ``key=value`` strings in order (the CLI's ``--set``); ``pairs`` is a list of them
+    (a lone string would be read character by character, so it is refused)."""
+    if isinstance(pairs, (str, bytes)) or not isinstance(pairs, typing.Iterable):
+        raise ConfigError(f"overrides must be a list of 'key=value' strings, got {pairs!r}"
+                          + (f"; write [{pairs!r}]" if isinstance(pairs, str) else ""))
     for pair in pairs:
+        if not isinstance(pair, str):
+            raise ConfigError(f"overrides must be 'key=value' strings, got {pair!r}")
         key, sep, value = pair.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--set expects key=value, got {pair!r}")

@@ -43,10 +43,13 @@ Two slips of the printed example are handled here (docs/deviations.md):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from ftf_mj.errors import ConfigError
 
 GRAVITY = 9.81  # m/s^2, the paper's g
 
@@ -64,6 +67,18 @@ class ArmParams:
     l2: float
     lc1: float
     lc2: float
+
+    def __post_init__(self) -> None:
+        for name, low in (("m1", 0), ("m2", 0), ("I1", 0), ("I2", 0), ("l1", 0), ("l2", 0),
+                          ("lc1", None), ("lc2", None)):
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
+                v, (bool, np.bool_)) and math.isfinite(v)
+            if not ok or (low is not None and v <= low) or (low is None and v < 0):
+                what = "non-negative" if low is None else "positive"
+                raise ConfigError(f"ArmParams.{name} must be a finite {what} number (a mass, "
+                                  f"inertia or length of Table I), got {v!r}")
+            object.__setattr__(self, name, float(v))
 
 
 # Table I of the paper (robots 1..6 are rows 0..5). The inertias are those of uniform rods,

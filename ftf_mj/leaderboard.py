@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ftf_mj.entry import command
 from ftf_mj.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -428,6 +429,7 @@ def figure(summary: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m ftf_mj.leaderboard",
                                 description="Evaluate every registered policy on every task.")

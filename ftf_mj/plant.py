@@ -58,7 +58,7 @@ class AgentsPlant:
         object.__setattr__(self, "theta", tuple(tuple(float(v) for v in r) for r in self.theta))
         object.__setattr__(self, "offsets", tuple(tuple(float(v) for v in r)
                                                   for r in self.offsets))
-        theta = np.asarray(self.theta, dtype=float)
+        theta = np.asarray(self.theta, dtype=float).reshape(-1, 2)  # (0, 2) when empty
         object.__setattr__(self, "_minus_theta1", -theta[:, 0])  # -theta_{i,1}, (N,)
         object.__setattr__(self, "_theta1", theta[:, 0].copy())
         object.__setattr__(self, "_theta2", theta[:, 1].copy())  # theta_{i,2}

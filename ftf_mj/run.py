@@ -24,8 +24,11 @@ Exit codes, the same for every subcommand:
 * 2: bad input, reported as one line on stderr naming the problem (a flag, an override, a
   campaign file, an output path that cannot be written, a corrupt run directory, a run too
   large for the memory budget): nothing is simulated and nothing is written;
-* 130: interrupted (Ctrl-C): what was finished is saved (a single run's partial trajectory,
-  a campaign's finished runs), then the command stops.
+* 130: interrupted by Ctrl-C, 143: by SIGTERM (``timeout``, containers, batch schedulers):
+  what was finished is saved (a single run's partial trajectory, a campaign's finished runs,
+  a suite's rows), then the command stops;
+* 141: an output asked for on standard output (``--export-xml -``) lost its reader
+  (``ftf_mj.entry``).
 
 Output paths (``--out``, ``--rerun``, ``--export-xml``) are checked before any work. Every file
 is written under a temporary name and renamed (``ftf_mj.sim.io``). A run's recorded trajectory
@@ -43,8 +46,9 @@ import sys
 from pathlib import Path
 
 from ftf_mj import comm
-from ftf_mj.config import GraphConfig, apply_overrides
+from ftf_mj.config import GraphConfig, apply_overrides, override
 from ftf_mj.controllers import controller_names, describe_controllers
+from ftf_mj.entry import command
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario, list_scenarios
@@ -63,8 +67,9 @@ from ftf_mj.viz.figures import write_figures
 SUBCOMMANDS = {"compare": "ftf_mj.compare", "sweep": "ftf_mj.campaign",
                "replay": "ftf_mj.viz.replay", "suite": "ftf_mj.suite",
                "leaderboard": "ftf_mj.leaderboard"}
-EXIT_CODES = ("exit codes: 0 run completed (whatever its status), 2 bad input (one line on "
-              "stderr), 130 interrupted (Ctrl-C; what was finished is saved)")
+EXIT_CODES = ("exit codes: 0 run completed (whatever its status), 2 bad input or an output "
+              "that cannot be written (one line on stderr), 130 interrupted by Ctrl-C, 143 by "
+              "SIGTERM (what was finished is saved first)")
 #: Default memory budget of one run's recorded trajectory (``--max-memory``), GiB.
 MAX_MEMORY_GIB = 2.0
 #: Upper bound of the floats one recorded row holds per follower (the presets record about
@@ -161,19 +166,24 @@ def parse_edges(text: str) -> tuple[tuple[int, int], ...]:
 def resolve_scenario(args: argparse.Namespace, name: str | None = None):
     """Preset + CLI flags + --set overrides -> a validated Scenario."""
     sc = get_scenario(name or args.scenario)
+    sim = {key: value for key, value in (("duration", args.duration), ("dt", args.dt),
+                                         ("seed", args.seed)) if value is not None}
+    if sim:  # one table, so that --duration and --dt are checked together, not one by one
+        try:
+            sc = override(sc, "sim", sim, text=False)
+        except ConfigError as exc:
+            flags = " ".join(f"--{key} {value}" for key, value in sim.items())
+            raise ConfigError(f"{flags}: {exc}") from None
     sets = []
-    if args.duration is not None:
-        sets.append(f"sim.duration={args.duration}")
-    if args.dt is not None:
-        sets.append(f"sim.dt={args.dt}")
-    if args.seed is not None:
-        sets.append(f"sim.seed={args.seed}")
     if args.controller is not None:
         sets.append(f"controller={args.controller}")
     if args.no_faults:
         sets.append("faults.enabled=false")
     sc = apply_overrides(sc, sets + list(args.set))
-    if args.graph:
+    if args.graph is not None:
+        if not args.graph.strip():
+            raise ConfigError("--graph: empty; give a preset (default, chain, star, random) or "
+                              "an edge list such as '0-1,1-2'")
         if any(ch.isdigit() for ch in args.graph):
             graph = GraphConfig(preset="custom", edges=parse_edges(args.graph),
                                 weight=sc.graph.weight, faults=sc.graph.faults)
@@ -215,7 +225,7 @@ def check_outputs(args: argparse.Namespace) -> None:
     if args.video is not None:
         if args.video.suffix.lower() not in (".mp4", ".gif"):
             raise ConfigError(f"--video: {args.video} must end in .mp4 or .gif")
-        check_output_file(args.video, "--video")
+        check_output_file(args.video, "--video", stream=False)
         return
     if args.viewer:
         return
@@ -237,9 +247,18 @@ def run_scenario(args: argparse.Namespace) -> int:
     if args.viewer:
         return open_viewer(sc)
     if args.video is not None:
-        from ftf_mj.envs.video import write_video  # offscreen GL, imageio: only when asked
+        from ftf_mj.envs.video import check_policy, write_video  # offscreen GL, imageio
 
-        print(f"video: {write_video(sc, args.video)}")
+        policy = check_policy(sc.controller, "--controller")  # the run's law, as a policy
+
+        def given(key: str) -> bool:  # a flag or --set chose it: the env must not reset it
+            return getattr(args, key) is not None or any(
+                pair.startswith(f"sim.{key}=") for pair in args.set)
+
+        path = write_video(sc, args.video, policy=policy,
+                           duration=sc.sim.duration if given("duration") else None,
+                           env_kwargs={"dt": sc.sim.dt} if given("dt") else None)
+        print(f"video: {path}")
         return 0
     out = args.out if args.out is not None else check_run_dir(default_run_dir(sc.name))
     check_memory(sc, args.max_memory)
@@ -279,8 +298,9 @@ def open_viewer(scenario) -> int:
     except Exception as exc:  # no display, no GL: one line, as for any bad input
         raise ConfigError(f"--viewer: could not open MuJoCo's viewer ({exc}); it needs a "
                           f"display (e.g. xvfb-run) and MUJOCO_GL unset or glfw") from None
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:  # None: the stream was closed when the process started
+            stream.flush()
     os._exit(0)
 
 
@@ -296,6 +316,7 @@ def list_everything() -> str:
     return "\n".join(lines)
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:

@@ -83,6 +83,7 @@ from ftf_mj.config import Scenario, apply_overrides, override
 from ftf_mj.controllers import PAPER
 from ftf_mj.domains import Domain, domain_names, domain_of
 from ftf_mj.domains.manipulators import MANIPULATORS
+from ftf_mj.entry import command
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultSpec
 from ftf_mj.graph import build_graph
@@ -901,8 +902,8 @@ def plot_map(rows: list[dict], family: str, title: str, path: Path) -> Path | No
     ax.set_title(title, fontsize=8)
     fig.colorbar(im, ax=ax, label="success rate")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path, "--figures") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
     return path
 
@@ -1007,6 +1008,7 @@ def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
     return p
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:

@@ -200,8 +200,10 @@ def _die_with_parent(parent: int) -> None:
 
 def _worker(conn, parent: int) -> None:
     """A worker process: run the (configs, batch) it receives, send back ("ok", records) or
-    ("error", cause), until it receives None or its parent ends. Ctrl-C is the parent's."""
+    ("error", cause), until it receives None or its parent ends. Ctrl-C and SIGTERM are the
+    parent's (a signal to the whole process group reaches the workers too)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # as Ctrl-C: the parent stops the workers
     _die_with_parent(parent)
     while True:
         try:

@@ -9,6 +9,7 @@ import sys
 
 from ftf_mj.campaign.backends import run_campaign
 from ftf_mj.campaign.spec import BACKENDS, plan_campaign
+from ftf_mj.entry import command
 from ftf_mj.errors import ConfigError
 from ftf_mj.run import EXIT_CODES, OneLineParser, add_memory_argument, path_arg
 
@@ -44,6 +45,7 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(max_memory=None)
     return p
 
+@command
 def main(argv: list[str] | None = None) -> int:
     try:
         args = parser().parse_args(argv)

@@ -17,21 +17,31 @@ from pathlib import Path
 import numpy as np
 
 from ftf_mj.domains.manipulators import MANIPULATORS
+from ftf_mj.errors import ConfigError
+from ftf_mj.outputs import atomic_path
 
 #: The default scene of the videos: Example B's preset (named after its domain).
 DEFAULT_SCENARIO = MANIPULATORS.name
 
 
+def check_policy(policy: str, flag: str = "policy") -> str:
+    """``policy`` if it is a registered leaderboard policy (the CLI's controllers ``paper``,
+    ``pd``, ``consensus``, ``nussbaum-consensus`` are); ConfigError listing them otherwise."""
+    from ftf_mj.leaderboard import registered_policies
+
+    names = registered_policies()
+    if policy not in names:
+        raise ConfigError(f"{flag}: {policy!r} cannot drive a video; policies: "
+                          f"{', '.join(names)}")
+    return policy
+
+
 def _policy_env(scenario, policy: str, width: int, height: int, camera, seed,
                 env_kwargs: Mapping | None):
     from ftf_mj.envs.gym_env import make_env
-    from ftf_mj.leaderboard import POLICIES, _builtin
+    from ftf_mj.leaderboard import registered_policies
 
-    if not POLICIES:
-        _builtin()
-    if policy not in POLICIES:
-        raise ValueError(f"unknown policy {policy!r}; registered: {', '.join(POLICIES)}")
-    entry = POLICIES[policy]
+    entry = registered_policies()[check_policy(policy)]
     kwargs = {**entry.env_kwargs, **dict(env_kwargs or {}), "render_mode": "rgb_array",
               "width": int(width), "height": int(height), "camera": camera}
     env = make_env(scenario, **kwargs)
@@ -95,18 +105,19 @@ def write_video(scenario=DEFAULT_SCENARIO, path: str | os.PathLike = "run.mp4", 
     kwargs = dict(env_kwargs or {})
     if duration is not None:
         kwargs["duration"] = float(duration)
+    check_policy(policy)
     frames = (f for _, f in iter_frames(scenario, policy=policy, fps=fps, width=width,
                                          height=height, camera=camera, seed=seed,
                                          env_kwargs=kwargs))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() == ".gif":
-        writer = imageio.get_writer(path, mode="I", duration=1.0 / fps, loop=0)
-    else:
-        writer = imageio.get_writer(path, fps=fps, codec="libx264", quality=7,
-                                    macro_block_size=8)
-    with writer:
-        for frame in frames:
-            writer.append_data(frame)
+    with atomic_path(path, "--video") as tmp:  # keeps the extension, which picks the format
+        if path.suffix.lower() == ".gif":
+            writer = imageio.get_writer(tmp, mode="I", duration=1.0 / fps, loop=0)
+        else:
+            writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7,
+                                        macro_block_size=8)
+        with writer:
+            for frame in frames:
+                writer.append_data(frame)
     return path
 
 
@@ -125,10 +136,10 @@ def write_frames(scenario=DEFAULT_SCENARIO, times: Sequence[float] = (0.0,), pre
                                          camera=camera, seed=seed, env_kwargs=kwargs,
                                          times=wanted), wanted):
         p = Path(f"{prefix}_{t:.2f}s.png")
-        p.parent.mkdir(parents=True, exist_ok=True)
-        imageio.imwrite(p, np.asarray(frame))
+        with atomic_path(p, "frame") as tmp:
+            imageio.imwrite(tmp, np.asarray(frame), format="png")
         out.append(p)
     return out
 
 
-__all__ = ["iter_frames", "write_frames", "write_video"]
+__all__ = ["check_policy", "iter_frames", "write_frames", "write_video"]

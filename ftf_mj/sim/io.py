@@ -1,9 +1,13 @@
-"""Run directories: ``config.json``, ``metrics.json``, ``trajectory.npz`` (schema: docs/outputs.md).
+"""Run directories: ``config.json``, ``metrics.json``, ``trajectory.npz`` and their
+``manifest.json`` (schema: docs/outputs.md).
 
-Writing is safe:
+Writing is safe (every file through ``ftf_mj.outputs``, the package's one writer):
 
 * every file is written to a temporary name in its own directory, then renamed onto its name
   (``os.replace``), so an interrupted run or campaign never leaves a half-written file behind;
+* a run directory is saved as one: its files are all written and flushed before the first
+  rename, ``manifest.json`` (each file's size and SHA-256) is renamed first, and ``load_run``
+  refuses a directory whose files do not match it (a save that stopped between two renames);
 * a symbolic link at the destination is replaced by the file, never written through;
 * new files get the mode ``0o666`` less the umask, as any other program's files;
 * output paths are checked before any work (``check_output_dir``, ``check_output_file``,
@@ -17,15 +21,11 @@ corrupt file, or one too large to be a run's, is a ``ConfigError`` naming the fi
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
-import os
-import secrets
 import struct
 import zipfile
-from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
 from typing import IO
@@ -35,13 +35,24 @@ from numpy.lib import format as npformat
 
 from ftf_mj.config import Scenario, to_dict
 from ftf_mj.errors import ConfigError
+from ftf_mj.outputs import (  # noqa: F401  (re-exported: the writers' historical home)
+    atomic_file,
+    atomic_group,
+    atomic_path,
+    atomic_write_bytes,
+    check_output_dir,
+    check_output_file,
+    is_temporary,
+    write_error,
+)
 
 RUN_FILES = ("config.json", "metrics.json", "trajectory.npz")
+#: Sizes and SHA-256 of a saved run's files (written by this version; older runs have none).
+MANIFEST = "manifest.json"
 #: Largest config.json / metrics.json read back (a run's are a few kB).
 MAX_JSON_BYTES = 16 * 2**20
 #: Largest decompressed trajectory.npz read back by default.
 MAX_TRAJECTORY_BYTES = 2 * 2**30
-_TEMP_SUFFIX = ".tmp"
 
 
 def _clean(obj):
@@ -76,58 +87,15 @@ def _restore(obj):
     return obj
 
 
-# -- writing -----------------------------------------------------------------------------------
+# -- writing (ftf_mj.outputs: one writer for every file) ------------------------------------------
 
 
-def is_temporary(path: Path) -> bool:
-    """Whether ``path`` is one of this module's temporary files (``.NAME.XXXXXXXX.tmp``)."""
-    return path.name.startswith(".") and path.name.endswith(_TEMP_SUFFIX)
-
-
-def _reserve_temporary(path: Path) -> Path:
-    """Create an empty, new temporary file next to ``path`` (mode 0o666 less the umask)."""
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
-    while True:
-        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}{_TEMP_SUFFIX}"
-        try:
-            os.close(os.open(tmp, flags, 0o666))
-            return tmp
-        except FileExistsError:
-            continue
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """A temporary path in ``path``'s directory for a writer that opens files by name; renamed
-    onto ``path`` when the block ends without an exception, removed otherwise."""
-    path = Path(path)
-    if path.is_dir() and not path.is_symlink():
-        raise ConfigError(f"{path} is a directory; give a file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _reserve_temporary(path)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-
-
-@contextlib.contextmanager
-def atomic_file(path: str | Path) -> Iterator[IO[bytes]]:
-    """A binary file object whose content becomes ``path`` when the block ends (see
-    ``atomic_path``)."""
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        yield fh
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    with atomic_file(path) as fh:
-        fh.write(data)
+def _json_bytes(obj) -> bytes:
+    return (json.dumps(_clean(obj), indent=2) + "\n").encode()
 
 
 def write_json(path: Path, obj) -> None:
-    atomic_write_bytes(path, (json.dumps(_clean(obj), indent=2) + "\n").encode())
+    atomic_write_bytes(path, _json_bytes(obj))
 
 
 def read_json(path: Path, limit: int = MAX_JSON_BYTES):
@@ -148,58 +116,6 @@ def read_json(path: Path, limit: int = MAX_JSON_BYTES):
 
 
 # -- output paths, checked before anything runs --------------------------------------------------
-
-
-def _exists(path: Path, flag: str) -> bool:
-    try:
-        return path.exists() or path.is_symlink()
-    except OSError as exc:
-        raise ConfigError(f"{flag} {path}: {exc.strerror or exc}") from None
-
-
-def _probe(directory: Path, flag: str, target: Path) -> None:
-    """ConfigError unless a file can be created in ``directory`` (creates and removes one)."""
-    try:
-        tmp = _reserve_temporary(directory / "probe")
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        where = "" if directory == target else f" ({directory})"
-        raise ConfigError(f"{flag} {target}: cannot write into the directory{where}: "
-                          f"{reason}") from None
-    os.unlink(tmp)
-
-
-def check_output_dir(path: str | Path, flag: str = "--out") -> Path:
-    """``path`` as a directory this process can write into (existing, or creatable: its
-    nearest existing ancestor is a writable directory). Creates nothing."""
-    if not str(path).strip():
-        raise ConfigError(f"{flag}: an empty path is not a directory; give one")
-    path = Path(path)
-    if _exists(path, flag):
-        if not path.is_dir():
-            what = "a broken symbolic link" if path.is_symlink() else "a file"
-            raise ConfigError(f"{flag} {path} is {what}, not a directory")
-        _probe(path, flag, path)
-        return path
-    ancestor = path.parent
-    while not _exists(ancestor, flag):
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise ConfigError(f"{flag} {path}: {ancestor} is a file, not a directory")
-    _probe(ancestor, flag, path)
-    return path
-
-
-def check_output_file(path: str | Path, flag: str) -> Path:
-    """``path`` as a file this process can create or replace (a symbolic link there would be
-    replaced, not followed). Creates nothing."""
-    if not str(path).strip():
-        raise ConfigError(f"{flag}: an empty path is not a file name; give one")
-    path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"{flag} {path} is a directory; give a file name")
-    check_output_dir(path.parent, flag)
-    return path
 
 
 def check_link_free_dir(path: str | Path, flag: str = "--out") -> Path:
@@ -230,7 +146,8 @@ def check_run_dir(path: str | Path, flag: str = "--out") -> Path:
     path = check_output_dir(path, flag)
     if not path.is_dir():
         return path
-    present = [name for name in RUN_FILES if _exists(path / name, flag)]
+    present = [name for name in (*RUN_FILES, MANIFEST)
+               if (path / name).exists() or (path / name).is_symlink()]
     if present and not _is_run_config(path / "config.json"):
         raise ConfigError(f"{flag} {path} holds a {present[0]} that is not a run's; refusing to "
                           f"overwrite it (choose another directory)")
@@ -271,16 +188,60 @@ def recording_id(scenario: Scenario, controller: str, graph=None) -> str:
            f"{config_hash(scenario_config(scenario, graph, controller))}"
 
 
+def _digest(path: Path) -> dict:
+    sha = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 20):
+            sha.update(chunk)
+    return {"bytes": path.stat().st_size, "sha256": sha.hexdigest()}
+
+
 def save_run(out_dir: Path, result, metrics: dict) -> Path:
-    """Write the three files of a run into ``out_dir``; returns the directory."""
+    """Write the files of a run into ``out_dir`` as one (see the module docstring): a save that
+    fails (disk full, a file-size limit) leaves the directory as it was; returns it."""
     out_dir = check_run_dir(out_dir, "run directory")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "config.json", scenario_config(result.scenario, result.graph,
-                                                         result.controller))
-    write_json(out_dir / "metrics.json", metrics)
-    with atomic_file(out_dir / "trajectory.npz") as fh:
-        np.savez_compressed(fh, **result.trajectory)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_error(out_dir, exc) from None
+    config = scenario_config(result.scenario, result.graph, result.controller)
+    writers = {
+        "config.json": lambda fh: fh.write(_json_bytes(config)),
+        "metrics.json": lambda fh: fh.write(_json_bytes(metrics)),
+        "trajectory.npz": lambda fh: np.savez_compressed(fh, **result.trajectory),
+    }
+    paths = [out_dir / MANIFEST] + [out_dir / name for name in RUN_FILES]
+    with atomic_group(*paths, flag="run directory") as (manifest, *temps):
+        for name, tmp in zip(RUN_FILES, temps):
+            try:
+                with open(tmp, "wb") as fh:
+                    writers[name](fh)
+            except OSError as exc:
+                raise write_error(out_dir / name, exc) from None
+        files = {name: _digest(tmp) for name, tmp in zip(RUN_FILES, temps)}
+        manifest.write_bytes(_json_bytes({"files": files}))
     return out_dir
+
+
+def check_manifest(run_dir: Path) -> None:
+    """ConfigError when ``run_dir`` has a ``manifest.json`` its files do not match (a mixture
+    of two saves); a run without one (saved by an older version) is not checked."""
+    path = Path(run_dir) / MANIFEST
+    if not (path.exists() or path.is_symlink()):
+        return
+    manifest = read_json(path)
+    files = manifest.get("files") if isinstance(manifest, dict) else None
+    if not isinstance(files, dict) or set(files) != set(RUN_FILES):
+        raise ConfigError(f"{path} does not list the run's files; the directory is damaged")
+    for name in RUN_FILES:
+        try:
+            actual = _digest(Path(run_dir) / name)
+        except OSError as exc:
+            raise ConfigError(f"cannot read {Path(run_dir) / name}: {exc.strerror or exc}") \
+                from None
+        if actual != files[name]:
+            raise ConfigError(f"{Path(run_dir) / name} does not match {MANIFEST}: the directory "
+                              f"mixes files of two saves (one did not finish); refusing to use it")
 
 
 def _check_layout(zf: zipfile.ZipFile, fh: IO[bytes]) -> None:
@@ -358,6 +319,7 @@ def load_run(run_dir: Path) -> tuple[dict, dict, dict[str, np.ndarray]]:
     """(config dict, metrics dict, trajectory columns) of a saved run; ConfigError naming the
     file when one is missing, unreadable, corrupt or of the wrong shape."""
     run_dir = Path(run_dir)
+    check_manifest(run_dir)
     config = read_json(run_dir / "config.json")
     metrics = read_json(run_dir / "metrics.json")
     for name, value in (("config.json", config), ("metrics.json", metrics)):

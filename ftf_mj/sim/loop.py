@@ -524,9 +524,10 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
         result.quantity = exc.quantity
         if native:
             state = sim.controller_state()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (ftf_mj.entry.Terminated)
         result.status = "interrupted"
-        result.cause = f"interrupted by the user at t = {sim.t:.3f} s"
+        result.cause = f"{exc.args[0] if exc.args else 'interrupted by the user'} at t = " \
+                       f"{sim.t:.3f} s"
     finally:
         if bar is not None:
             bar.close()

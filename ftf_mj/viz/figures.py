@@ -39,6 +39,7 @@ import numpy as np
 
 from ftf_mj.domains import domain_of
 from ftf_mj.graph import build_graph
+from ftf_mj.outputs import atomic_path
 from ftf_mj.sim import trajectory as trj
 
 #: One colour per follower (matplotlib's tab10 without its red, which marks faults / the leader).
@@ -159,7 +160,10 @@ def _norms(ax, t: np.ndarray, values: np.ndarray) -> None:
 
 
 def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI, metadata={"Software": None})
+    """``fig`` as a PNG at ``path``, through ``ftf_mj.outputs`` (temp then rename: a link or a
+    second hard link at ``path`` keeps its target's content)."""
+    with atomic_path(path, "figure") as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": None})
     return path
 
 

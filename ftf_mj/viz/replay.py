@@ -25,11 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from ftf_mj.domains import domain_of
+from ftf_mj.entry import command
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.run import EXIT_CODES, OneLineParser, path_arg
 from ftf_mj.scenarios import scenario_from_dict
-from ftf_mj.sim.io import RUN_FILES, atomic_path, check_link_free_dir, check_output_file, load_run
+from ftf_mj.sim.io import RUN_FILES, check_link_free_dir, check_output_file, load_run
 from ftf_mj.viz.figures import write_figures
 
 RECORDING_NAME = "recording.rrd"
@@ -149,15 +150,14 @@ def load(run_dir: Path):
 
 def write_recording(source, metrics: dict | None, path: str | Path | None, spawn: bool = False,
                     **context) -> Path | None:
-    """``record_run`` into ``path`` through a temporary file renamed onto it (a symbolic link at
-    ``path`` is replaced, not followed); with ``spawn``, then open a viewer. Returns the path
-    written, or None."""
+    """``record_run`` into ``path`` (written through ``ftf_mj.outputs``: a temporary file
+    renamed onto it, a symbolic link at ``path`` replaced, not followed; ``-`` is standard
+    output); with ``spawn``, then open a viewer. Returns the path written, or None."""
     from ftf_mj.viz.rerun_recorder import record_run  # rerun: only when a recording is asked
 
     written = None
     if path is not None:
-        with atomic_path(path) as tmp:
-            record_run(source, metrics, tmp, **context)
+        record_run(source, metrics, path, **context)
         written = Path(path)
     if spawn:
         record_run(source, metrics, None, spawn=True, **context)
@@ -198,6 +198,7 @@ def _replay(args) -> int:
     return 0
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     try:
         args = parser().parse_args(argv)

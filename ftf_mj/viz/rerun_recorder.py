@@ -56,7 +56,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from ftf_mj.domains import domain_of
+from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
+from ftf_mj.outputs import atomic_write_bytes
 from ftf_mj.sim import trajectory as trj
 from ftf_mj.sim.io import _clean, scenario_config
 from ftf_mj.sim.io import recording_id as resolved_id
@@ -67,6 +69,9 @@ from ftf_mj.viz.figures import AGENT_COLORS, LEADER_COLOR
 APPLICATION_ID = "ftf_mj"
 SCENE_RATE = 25.0  # Hz of simulated time for 3D poses (smooth to look at, small files)
 TRAIL_SECONDS = 2.0
+#: Longest Rerun's encoder may take to hand over a recording's bytes (s): a bound, so that a
+#: stuck encoder is an error, never a hang.
+FLUSH_TIMEOUT = 300.0
 ARROW_LENGTH = 0.35  # m, agents' actuator arrows
 
 _FAULT_RGBA = (230, 20, 60, 255)
@@ -148,6 +153,8 @@ class RerunRecorder:
         self.rec.send_recording_name(self.recording_id)
         self._entities: set[str] = set()
         self.path: Path | None = None
+        self._stream = None  # the recording's bytes, after ``save``
+        self._chunks: list[bytes] = []
         self._log_static()
 
     # -- static parts -----------------------------------------------------------------------
@@ -452,13 +459,27 @@ class RerunRecorder:
         return sorted(self._entities)
 
     def save(self, path: str | Path) -> Path:
-        """Stream everything (logged so far and later, until ``close``) to the .rrd ``path``,
-        with the default blueprint."""
+        """Send everything (logged so far and later, until ``close``) to the .rrd ``path``,
+        with the default blueprint. The encoded bytes are collected in memory and written by
+        ``close`` through ``ftf_mj.outputs`` (temp then rename): a full disk or a file-size
+        limit is one line naming the file, never a hang or a truncated recording."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.rec.save(str(path), default_blueprint=self.blueprint())
+        self._stream = self.rec.binary_stream()
+        self.rec.send_blueprint(self.blueprint(), make_active=False, make_default=True)
         self.path = path
         return path
+
+    def _write_file(self) -> None:
+        """Write what the stream holds so far to ``self.path`` (the whole recording)."""
+        if self._stream is None:
+            return
+        try:
+            data = self._stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT)
+        except Exception as exc:  # noqa: BLE001 - Rerun's encoder: bounded, one line
+            raise ConfigError(f"cannot write {self.path}: the recording did not finish "
+                              f"encoding within {FLUSH_TIMEOUT:g} s ({exc})") from None
+        self._chunks.append(data or b"")
+        atomic_write_bytes(self.path, b"".join(self._chunks), "--rerun")
 
     def spawn(self) -> bool:
         """Open the Rerun viewer: on the saved file (after ``save``; shows what was logged so
@@ -472,7 +493,7 @@ class RerunRecorder:
             return False
         try:
             if self.path is not None:
-                self.rec.flush()
+                self._write_file()
                 subprocess.Popen([sys.executable, "-m", "rerun", str(self.path)],
                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL, start_new_session=True)
@@ -485,12 +506,17 @@ class RerunRecorder:
         return True
 
     def close(self) -> None:
-        """Flush and disconnect (writes the file's footer)."""
+        """Flush, write the recording file (after ``save``) and disconnect."""
         try:
-            self.rec.flush()
-        except RuntimeError as exc:  # a live viewer that went away; the file sink is unaffected
-            print(f"rerun: {exc}", file=sys.stderr)
-        self.rec.disconnect()
+            self._write_file()
+            if self._stream is None:
+                try:
+                    self.rec.flush(timeout_sec=FLUSH_TIMEOUT)
+                except RuntimeError as exc:  # a live viewer that went away
+                    print(f"rerun: {exc}", file=sys.stderr)
+        finally:
+            self._stream = None
+            self.rec.disconnect()
 
     def __enter__(self):
         return self
