@@ -29,7 +29,7 @@ the bounded reward is flat (-1) at the errors where an episode starts. What this
   ``VecNormalize`` on observations only, gamma 0.98 (a horizon of about 0.5 s at 10 ms
   steps), GAE lambda 0.95, one CPU thread (``torch.set_num_threads(1)``).
 
-Writes ``benchmarks/results/ppo/<task>.zip`` (the SB3 model), ``<task>.norm.npz`` (mean, var,
+Writes ``ftf_mj/assets/models/<task>.zip`` (the SB3 model), ``<task>.norm.npz`` (mean, var,
 clip of the observation normaliser), ``<task>.json`` (the settings the policy needs:
 per-agent, action scale, ...), ``<task>.curve.csv`` (team episode returns under the
 training reward vs env steps) and ``docs/figures/leaderboard_ppo_curve.png``.
@@ -300,7 +300,8 @@ def main(argv: list[str] | None = None) -> dict:
                    help="fixed observation scaling instead of VecNormalize")
     p.add_argument("--agent-input", choices=("onehot", "kron"),
                    help="default: AGENT_INPUT of the task's family")
-    p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "ppo")
+    p.add_argument("--out", type=Path, default=ROOT / "ftf_mj" / "assets" / "models",
+                   help="where the models go (default: the package data the leaderboard loads)")
     p.add_argument("--figure", type=Path,
                    default=ROOT / "docs" / "figures" / "leaderboard_ppo_curve.png")
     args = p.parse_args(argv)

@@ -18,6 +18,7 @@ output asked for on standard output (``--export-xml -``) lost its reader.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import functools
 import os
@@ -25,6 +26,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from pathlib import Path
 
 from ftf_mj.errors import ConfigError
 
@@ -32,6 +34,24 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT
 EXIT_PIPE = 141  # 128 + SIGPIPE: an output asked for on standard output lost its reader
 EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are ConfigErrors (one line, exit code 2), not usage
+    text."""
+
+    def error(self, message: str):
+        raise ConfigError(message)
+
+
+def path_arg(text: str) -> Path:
+    """An argparse type: a path, never the empty string (which would mean the current
+    directory) nor one holding a NUL byte."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path is not allowed")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"the path {text!r} holds a NUL byte")
+    return Path(text)
 
 
 class Terminated(KeyboardInterrupt):
@@ -126,5 +146,5 @@ def command(main: Callable[[list[str] | None], int]) -> Callable[[list[str] | No
     return guarded
 
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_PIPE", "EXIT_TERMINATED", "Terminated",
-           "command"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "EXIT_PIPE", "EXIT_TERMINATED", "OneLineParser",
+           "Terminated", "command", "path_arg"]

@@ -31,12 +31,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ftf_mj.entry import command
+from ftf_mj.entry import OneLineParser, command, path_arg
 from ftf_mj.errors import ConfigError
+from ftf_mj.outputs import atomic_path, check_output_file, is_stream, write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (0, 1, 2, 3, 4)
-PPO_DIR = ROOT / "benchmarks" / "results" / "ppo"
+#: The trained PPO models (``benchmarks/train_ppo.py``), shipped in the wheel as package data.
+PPO_DIR = Path(__file__).resolve().parent / "assets" / "models"
+#: Where ``main`` writes by default: the page and its figures under ``docs/`` of the working
+#: directory (in a checkout, the repository's own), never into the installed package.
+DEFAULT_OUT = Path("docs") / "leaderboard.md"
+DEFAULT_FIGURE = Path("docs") / "figures" / "leaderboard.png"
 
 
 @dataclass
@@ -143,8 +149,9 @@ def ppo_policy(env):
         base = "ftf_mj/Formation-v1" if "Formation" in task else "ftf_mj/Manipulators-v1"
         path = ppo_model_path(base)
     if not path.exists():
-        raise LookupError(f"no trained PPO model at {ppo_model_path(task)} (train it with "
-                          f"python benchmarks/train_ppo.py)")
+        raise LookupError(f"no trained PPO model at {ppo_model_path(task)} (the package ships "
+                          f"one per base task; train your own with python "
+                          f"benchmarks/train_ppo.py from a checkout of the repository)")
     try:
         from stable_baselines3 import PPO
     except ImportError as exc:
@@ -424,52 +431,130 @@ def figure(summary: list[dict], path: Path) -> None:
     ax.legend(ncol=len(policies), fontsize=8, loc="lower right")
     ax.set_title("ftf_mj leaderboard: mean per-step reward (higher is better)")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path, "--figure") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
+
+
+def parser() -> OneLineParser:
+    p = OneLineParser(prog="python -m ftf_mj.leaderboard",
+                      description="Evaluate every registered policy on every task.")
+    p.add_argument("--tasks", nargs="*", help="task ids (default: every v1 task)")
+    p.add_argument("--policies", nargs="*", help="policy names (default: all registered)")
+    p.add_argument("--seeds", type=_seed, nargs="*", default=list(SEEDS))
+    p.add_argument("--out", type=path_arg, default=DEFAULT_OUT,
+                   help=f"the page (default {DEFAULT_OUT}, in the working directory; - for "
+                        f"standard output)")
+    p.add_argument("--figure", type=path_arg, default=DEFAULT_FIGURE,
+                   help=f"the figure (default {DEFAULT_FIGURE}); the scene frames go next to it")
+    p.add_argument("--json", type=path_arg, help="also write the per-episode rows as JSON")
+    p.add_argument("--import", dest="imports", nargs="*", default=[],
+                   help="modules to import first (they register their policies)")
+    p.add_argument("--from-json", type=path_arg, help="re-render the page from saved rows")
+    p.add_argument("--no-frames", action="store_true",
+                   help="do not render the scene frames (docs/figures/scene_*.png)")
+    return p
+
+
+def _seed(text: str) -> int:
+    """An argparse type: a seed, an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is an integer >= 0, got {value}")
+    return value
+
+
+def _import_plugins(modules: Sequence[str]) -> None:
+    """Run each ``--import`` (a .py file or a module name); ConfigError naming the one that
+    cannot be found or fails."""
+    import importlib
+    import runpy
+
+    for mod in modules:
+        try:
+            if mod.endswith(".py"):
+                if not Path(mod).is_file():
+                    raise ConfigError(f"--import {mod}: no such file")
+                runpy.run_path(mod, run_name="ftf_mj_leaderboard_plugin")
+            else:
+                importlib.import_module(mod)
+        except ConfigError:
+            raise
+        except ImportError as exc:
+            raise ConfigError(f"--import {mod}: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - a plugin's own failure, in one line
+            raise ConfigError(f"--import {mod} failed: {type(exc).__name__}: {exc}") from None
+
+
+def _saved_rows(path: Path) -> list[dict]:
+    """The rows of ``--from-json``: a list of tables with task, policy and seed."""
+    from ftf_mj.sim.io import read_json
+
+    rows = read_json(path)
+    if not isinstance(rows, list) or not rows or not all(
+            isinstance(r, dict) and isinstance(r.get("task"), str)
+            and isinstance(r.get("policy"), str) and isinstance(r.get("seed"), int)
+            and isinstance(r.get("return"), (int, float)) for r in rows):
+        raise ConfigError(f"--from-json {path}: expected the list of episode rows a "
+                          f"leaderboard run writes with --json (task, policy, seed, return, ...)")
+    return rows
+
+
+def _check_arguments(args) -> None:
+    """Every argument and output before any episode runs (ConfigError naming the flag)."""
+    import ftf_mj
+
+    check_output_file(args.out, "--out")
+    check_output_file(args.figure, "--figure")
+    if args.json is not None:
+        check_output_file(args.json, "--json")
+    if not args.no_frames:
+        if is_stream(args.figure):
+            raise ConfigError("--figure: the scene frames go next to the figure; give a file "
+                              "name, or pass --no-frames")
+        for name in ("agents", "manipulators"):  # scene_frames' files
+            check_output_file(args.figure.parent / f"scene_{name}.png", "--figure")
+    if args.tasks is not None:
+        unknown = [t for t in args.tasks if t not in ftf_mj.TASK_IDS]
+        if unknown or not args.tasks:
+            raise ConfigError(f"--tasks: unknown task {unknown[0]!r}" if unknown else
+                              "--tasks: give at least one task id" + f"; tasks: "
+                              f"{', '.join(ftf_mj.TASK_IDS)}")
+    if args.policies is not None:
+        unknown = [p for p in args.policies if p not in POLICIES]
+        if unknown or not args.policies:
+            raise ConfigError((f"--policies: unknown policy {unknown[0]!r}" if unknown else
+                               "--policies: give at least one policy") +
+                              f"; registered: {', '.join(POLICIES)}")
+    if not args.seeds:
+        raise ConfigError("--seeds: give at least one seed")
 
 
 @command
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m ftf_mj.leaderboard",
-                                description="Evaluate every registered policy on every task.")
-    p.add_argument("--tasks", nargs="*", help="task ids (default: every v1 task)")
-    p.add_argument("--policies", nargs="*", help="policy names (default: all registered)")
-    p.add_argument("--seeds", type=int, nargs="*", default=list(SEEDS))
-    p.add_argument("--out", type=Path, default=ROOT / "docs" / "leaderboard.md")
-    p.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" / "leaderboard.png")
-    p.add_argument("--json", type=Path, help="also write the per-episode rows as JSON")
-    p.add_argument("--import", dest="imports", nargs="*", default=[],
-                   help="modules to import first (they register their policies)")
-    p.add_argument("--from-json", type=Path, help="re-render the page from saved rows")
-    p.add_argument("--no-frames", action="store_true",
-                   help="do not render the scene frames (docs/figures/scene_*.png)")
-    args = p.parse_args(argv)
-    import importlib
-    import runpy
-
+    args = parser().parse_args(argv)
     _builtin()
-    for mod in args.imports:
-        if mod.endswith(".py"):
-            runpy.run_path(mod, run_name="ftf_mj_leaderboard_plugin")
-        else:
-            importlib.import_module(mod)
+    _import_plugins(args.imports)
+    _check_arguments(args)
     if args.from_json:
-        rows = json.loads(args.from_json.read_text())
+        rows = _saved_rows(args.from_json)
         args.seeds = sorted({r["seed"] for r in rows})
     else:
         rows = evaluate(args.tasks, args.policies, args.seeds)
     summary = summarize(rows)
-    command = "python -m ftf_mj.leaderboard" + (" " + " ".join(argv) if argv else "")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(markdown(summary, args.seeds, command))
+    command_line = "python -m ftf_mj.leaderboard" + (" " + " ".join(argv) if argv else "")
+    write_text(args.out, markdown(summary, args.seeds, command_line), "--out")
     figure(summary, args.figure)
     if not args.no_frames:
         for path in scene_frames(args.figure.parent):
             print(f"wrote {path}")
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1, default=str) + "\n")
-    print(f"wrote {args.out} and {args.figure}")
+        write_text(args.json, json.dumps(rows, indent=1, default=str) + "\n", "--json")
+    print(f"wrote {args.out} and {args.figure}", file=sys.stderr if is_stream(args.out)
+          else sys.stdout)
     return 0
 
 

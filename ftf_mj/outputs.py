@@ -22,6 +22,7 @@ The rules (docs/outputs.md, "How files are written"):
 * **Append-only stores** (the suite's CSVs, ``append_bytes``): an incomplete last line (a
   writer killed mid-row) is dropped before appending (``repair_tail``), a write that fails
   is truncated back to the file's previous length, and a store that is a link is refused.
+  ``read_csv`` reads one back as untrusted input (not UTF-8, an oversized field: one line).
 * **One writer per directory** (``exclusive``): a ``flock`` on ``DIR/.lock``, released by the
   kernel however the process ends; a second writer refuses at once, naming the first.
 
@@ -32,6 +33,7 @@ Names that become one path component (a scenario's, a campaign's) are checked by
 from __future__ import annotations
 
 import contextlib
+import csv
 import errno
 import os
 import re
@@ -365,6 +367,31 @@ def repair_tail(path, flag: str = "--out") -> bytes:
     return data[keep:]
 
 
+def read_csv(path, flag: str = "") -> tuple[list[str], list[dict]]:
+    """(header, rows as dicts) of the CSV store ``path`` (``csv.DictReader``: a short row's
+    missing fields are None); ConfigError naming the file and the line for text that is not
+    UTF-8, a field beyond ``csv``'s limit or a file that cannot be read."""
+    path = Path(path)
+    _store_stat(path, flag or "store")
+    line = 0
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            rows = []
+            for row in reader:
+                line = reader.line_num
+                rows.append(row)
+            return list(reader.fieldnames or []), rows
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path} is not UTF-8 text (byte {exc.start}: {exc.reason}); not a "
+                          f"file this program wrote") from None
+    except csv.Error as exc:
+        raise ConfigError(f"{path} line {line + 1}: {exc}; not a file this program wrote") \
+            from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
 def append_bytes(path, data: bytes, flag: str = "--out") -> None:
     """Append ``data`` (whole lines) to the store ``path``, created if absent. The write is
     flushed to disk; if it fails (disk full, file-size limit) the file is cut back to its
@@ -430,5 +457,6 @@ def exclusive(directory, who: str = "process"):
 __all__ = ["LOCK_NAME", "MAX_NAME_CHARS", "TEMP_SUFFIX", "append_bytes", "atomic_file",
            "atomic_group", "atomic_path", "atomic_write_bytes", "check_name",
            "check_output_dir", "check_output_file", "exclusive", "is_stream", "is_temporary",
+           "read_csv",
            "refuse_special", "repair_tail", "reserve_temporary", "stream_fd", "write_error",
            "write_text"]

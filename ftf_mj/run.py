@@ -48,7 +48,7 @@ from pathlib import Path
 from ftf_mj import comm
 from ftf_mj.config import GraphConfig, apply_overrides, override
 from ftf_mj.controllers import controller_names, describe_controllers
-from ftf_mj.entry import command
+from ftf_mj.entry import OneLineParser, command, path_arg
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
 from ftf_mj.scenarios import get_scenario, list_scenarios
@@ -75,22 +75,6 @@ MAX_MEMORY_GIB = 2.0
 #: Upper bound of the floats one recorded row holds per follower (the presets record about
 #: 40 for the agents and 51 for the arms), plus the follower-independent ones.
 VALUES_PER_FOLLOWER, VALUES_PER_ROW = 64, 16
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are ConfigErrors (one line, exit code 2), not usage
-    text."""
-
-    def error(self, message: str):
-        raise ConfigError(message)
-
-
-def path_arg(text: str) -> Path:
-    """An argparse type: a path, never the empty string (which would mean the current
-    directory)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError("an empty path is not allowed")
-    return Path(text)
 
 
 def memory_arg(text: str) -> float:

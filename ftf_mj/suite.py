@@ -63,8 +63,10 @@ appends one CSV row per run (resumable: rows already in the file are skipped); `
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
+import io
 import json
 import math
 import os
@@ -78,18 +80,29 @@ from pathlib import Path
 import networkx as nx
 import numpy as np
 
+from ftf_mj import raycluster
 from ftf_mj.comm import link_loss_family, switching_family
 from ftf_mj.config import Scenario, apply_overrides, override
 from ftf_mj.controllers import PAPER
 from ftf_mj.domains import Domain, domain_names, domain_of
 from ftf_mj.domains.manipulators import MANIPULATORS
-from ftf_mj.entry import command
+from ftf_mj.entry import OneLineParser, command
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultSpec
 from ftf_mj.graph import build_graph
+from ftf_mj.outputs import (
+    append_bytes,
+    atomic_path,
+    atomic_write_bytes,
+    check_output_dir,
+    check_output_file,
+    exclusive,
+    read_csv,
+    repair_tail,
+)
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.batch import batch_rollout
-from ftf_mj.sim.io import atomic_path, config_hash, scenario_config, write_json
+from ftf_mj.sim.io import config_hash, scenario_config, write_json
 from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
 from ftf_mj.suite_policies import check_controller, is_env_policy, policy_rows
 
@@ -599,10 +612,11 @@ def csv_path(out: Path, family: str, domain: str, level: str, controller: str) -
 
 
 def read_rows(path: Path) -> list[dict]:
+    """The rows of a suite CSV ([] when it does not exist); ConfigError naming the file for
+    one that is not a CSV this program wrote (``ftf_mj.outputs.read_csv``)."""
     if not Path(path).exists():
         return []
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    return read_csv(path)[1]
 
 
 def _columns(family: Family) -> list[str]:
@@ -617,12 +631,16 @@ def resume_rows(path: Path, runs: Sequence[SuiteRun], tag: str, columns: list[st
     preset or gain changed since it was written) is dropped from the file and run again; the
     file is rewritten through a temporary file, so an interruption loses nothing. A file
     without the ``config`` column is refused in one line: its rows cannot be checked."""
-    if not path.exists():
-        with open(path, "w", newline="") as fh:
-            csv.writer(fh).writerow(columns)
+    if not (path.exists() or path.is_symlink()):
+        buf = io.StringIO()
+        csv.writer(buf).writerow(columns)
+        atomic_write_bytes(path, buf.getvalue().encode(), "--out")
         return {}
-    with open(path, newline="") as fh:
-        header = next(csv.reader(fh), None) or []
+    dropped = repair_tail(path)  # a row cut short (a killed or full-disk write): run again
+    if dropped and progress:
+        progress(f"{path.name}: dropped an incomplete last row ({len(dropped)} bytes); its run "
+                 f"runs again")
+    header = read_csv(path)[0]
     if header != columns:
         raise ConfigError(f"{path} has other columns than this family's rows (missing: "
                           f"{', '.join(c for c in columns if c not in header) or 'none'}): "
@@ -682,9 +700,7 @@ def _chunk_results(parts: list[list[SuiteRun]], nthread: int, tag: str, backend:
     except ImportError:
         raise ConfigError("the ray backend needs the ray extra: pip install 'ftf_mj[ray]'") \
             from None
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    started = raycluster.start(address)  # bounded connect; its processes end with this one
     try:
         task = ray.remote(num_cpus=1)(chunk_rows)
         refs = [task.remote(part, 1, tag) for part in parts]  # all submitted, read in order
@@ -692,7 +708,7 @@ def _chunk_results(parts: list[list[SuiteRun]], nthread: int, tag: str, backend:
             yield part, ray.get(ref)
     finally:
         if started:
-            ray.shutdown()
+            raycluster.stop()
 
 
 def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int = 10,
@@ -712,6 +728,8 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     (the skipped ones not counted), e.g. to time a campaign."""
     if backend not in BACKENDS:
         raise ConfigError(f"suite backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "ray":
+        raycluster.check_address(address)
     for what, v, low in (("runs", n_runs, 1), ("seed", seed, 0), ("threads", nthread, 1),
                          ("chunk", 1 if chunk is None else chunk, 1)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
@@ -721,13 +739,24 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
     tag = ";".join(overrides)
     columns = _columns(fam)
-    path = csv_path(out, fam.name, domain, level, controller) if out is not None else None
-    done: dict[str, dict] = {}
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if not resume and path.exists():
-            path.unlink()
-        done = resume_rows(path, runs, tag, columns, progress)
+    path = csv_path(check_output_dir(out), fam.name, domain, level, controller) \
+        if out is not None else None
+    with contextlib.ExitStack() as stack:
+        done: dict[str, dict] = {}
+        if path is not None:
+            check_output_file(path, "--out", stream=False)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(exclusive(path.parent, "suite"))  # one writer per folder
+            if not resume and (path.exists() or path.is_symlink()):
+                path.unlink()
+            done = resume_rows(path, runs, tag, columns, progress)
+        return _run_todo(fam, domain, level, controller, runs, done, path, columns, nthread,
+                         chunk, tag, backend, address, on_chunk, progress)
+
+
+def _run_todo(fam, domain, level, controller, runs, done, path, columns, nthread, chunk, tag,
+              backend, address, on_chunk, progress) -> list[dict]:
+    """``run_family`` after its checks: the runs not in ``done``, chunk by chunk."""
     todo = [r for r in runs if r.key not in done]
     chunk = chunk or max(1, 4 * nthread)
     rows: dict[str, dict] = {}
@@ -738,8 +767,9 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
         if path is not None:  # a written row is returned as it reads back, so a resumed
             # campaign summarises to the same numbers as a fresh one and as `report`
             new = [{k: str(_fmt(r.get(k))) for k in columns} for r in new]
-            with open(path, "a", newline="") as fh:
-                csv.DictWriter(fh, fieldnames=columns).writerows(new)
+            buf = io.StringIO()
+            csv.DictWriter(buf, fieldnames=columns).writerows(new)
+            append_bytes(path, buf.getvalue().encode())  # whole rows, or none on failure
         for r in new:
             rows[r["key"]] = r
         ran += len(part)
@@ -914,6 +944,10 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
     (family x controller: runs, success, causes, percentiles), success-rate maps per family
     (paper's law) into ``figures``, and the numbers as JSON."""
     results = Path(results)
+    if figures is not None:  # the outputs, before reading anything
+        check_output_dir(figures, "--figures")
+    if json_out is not None:
+        check_output_file(json_out, "--json")
     paths = sorted(results.glob("suite_*.csv"))
     if not paths:
         raise ConfigError(f"no suite_*.csv under {results} (run a family with --out first)")
@@ -972,7 +1006,8 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
             plot_map(rows, family, f"{family} ({what}), {domain}\npaper's law: success rate "
                      f"(n={len(rows)})", Path(figures) / name)
     if json_out is not None:
-        Path(json_out).write_text(json.dumps(atlas, indent=1, sort_keys=True) + "\n")
+        atomic_write_bytes(json_out, (json.dumps(atlas, indent=1, sort_keys=True) + "\n")
+                           .encode(), "--json")
     return "\n".join(lines)
 
 
@@ -980,7 +1015,7 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
 
 
 def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description="Benchmark suite: scenario families "
+    p = OneLineParser(prog=prog, description="Benchmark suite: scenario families "
                                 "(--list), runs at scale, the robustness atlas (report DIR).")
     p.add_argument("family", nargs="?", help="family name (see --list), or 'report'")
     p.add_argument("results", nargs="?", help="for 'report': the folder of suite_*.csv")
@@ -1025,6 +1060,13 @@ def main(argv: list[str] | None = None) -> int:
         controllers = [c.strip() for c in args.controller.split(",") if c.strip()]
         if not controllers:
             raise ConfigError("--controller names no controller (see --help)")
+        if args.out is not None:  # every output of every controller, before any run
+            check_output_dir(args.out, "--out")
+            for controller in controllers:
+                check_controller(controller, args.domain)
+                path = csv_path(args.out, fam.name, args.domain, args.level, controller)
+                check_output_file(path, "--out", stream=False)
+                check_output_file(path.with_suffix(".json"), "--out", stream=False)
         for controller in controllers:
             rows = run_family(fam, args.domain, args.runs, args.seed, args.level,
                               controller=controller, out=args.out, nthread=args.threads,

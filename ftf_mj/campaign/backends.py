@@ -22,6 +22,7 @@ import time
 from multiprocessing.connection import wait
 from pathlib import Path
 
+from ftf_mj import outputs, raycluster
 from ftf_mj.campaign.report import (
     OUTPUT_FILES,
     CampaignResult,
@@ -33,18 +34,21 @@ from ftf_mj.campaign.spec import Plan, Run, plan_campaign
 from ftf_mj.errors import ConfigError
 from ftf_mj.scenarios import scenario_from_dict
 from ftf_mj.sim.batch import batch_rollout, plan_batches
-from ftf_mj.sim.io import _clean, _restore, check_output_dir, is_temporary, read_json, write_json
+from ftf_mj.sim.io import (
+    _clean,
+    _restore,
+    check_output_dir,
+    check_output_file,
+    is_temporary,
+    read_json,
+    write_json,
+)
 from ftf_mj.sim.loop import rollout
-
-try:
-    import fcntl
-except ImportError:  # pragma: no cover - not POSIX: no locking
-    fcntl = None
 
 #: Times a batch whose worker process died is run again before its runs become error rows.
 MAX_RETRIES = 2
 
-LOCK_NAME = ".lock"
+LOCK_NAME = outputs.LOCK_NAME
 
 
 # -- one batch -----------------------------------------------------------------------------
@@ -97,9 +101,14 @@ def _load_done(out: Path, runs: list[Run]) -> dict[str, dict]:
             stored = read_json(path)
         except (OSError, ValueError):
             continue  # unreadable: run it again
-        if stored.get("config") == read_json_like(_clean(run.config)):
+        if _is_record(stored) and stored.get("config") == read_json_like(_clean(run.config)):
             done[run.run_id] = stored
     return done
+
+def _is_record(stored) -> bool:
+    """Whether a stored JSON value has a run record's shape (a damaged one runs again)."""
+    return (isinstance(stored, dict) and isinstance(stored.get("row"), dict)
+            and isinstance(stored["row"].get("status"), str))
 
 def read_json_like(obj):
     """``obj`` as it reads back from JSON (inf strings restored, tuples as lists)."""
@@ -153,11 +162,7 @@ def _execute(plan: Plan, chunks: list[list[Run]], out: Path, log,
     if opts["backend"] == "ray":
         import ray  # optional (the ray extra): checked installed when the plan was made
 
-        started = False
-        if not ray.is_initialized():
-            ray.init(address=opts.get("address"), include_dashboard=False,
-                     log_to_driver=False)
-            started = True
+        started = raycluster.start(opts.get("address"))  # its processes end with this one
         try:
             task = ray.remote(num_cpus=1)(run_chunk)
             pending = {task.remote(p, batch): chunk for p, chunk in zip(payloads, chunks)}
@@ -168,7 +173,7 @@ def _execute(plan: Plan, chunks: list[list[Run]], out: Path, log,
                     collect(chunk, ray.get(ref))
         finally:
             if started:
-                ray.shutdown()
+                raycluster.stop()
     elif opts["workers"] > 1 and len(chunks) > 1:
         _supervise(chunks, payloads, batch, opts["workers"], collect, log)
     else:
@@ -319,43 +324,39 @@ def _supervise(chunks: list[list[Run]], payloads: list[list[dict]], batch: int, 
 # -- one sweep per output directory ---------------------------------------------------------------
 
 
-def check_out_dir(out: Path, flag: str = "--out") -> Path:
-    """``out`` as a campaign's output directory: writable (``check_output_dir``), and not a
-    directory holding a campaign's output files without its ``campaign.json`` (files of
-    something else, which the sweep would overwrite)."""
+def check_out_dir(out: Path, flag: str = "--out", name: str | None = None) -> Path:
+    """``out`` as a campaign's output directory: writable (``check_output_dir``), its
+    ``runs/`` too, its output files replaceable (``check_output_file``), and not a directory
+    holding a campaign's output files without its ``campaign.json`` (files of something
+    else, which the sweep would overwrite) nor one of another campaign than ``name``."""
     out = check_output_dir(out, flag)
-    if out.is_dir() and not (out / "campaign.json").is_file():
+    check_output_dir(out / "runs", flag)
+    for file in OUTPUT_FILES:
+        check_output_file(out / file, flag, stream=False)
+    if not out.is_dir():
+        return out
+    if not (out / "campaign.json").is_file():
         foreign = [name for name in OUTPUT_FILES if (out / name).exists()]
         if foreign:
             raise ConfigError(f"{flag} {out} holds a {foreign[0]} but no campaign.json: not a "
                               f"campaign's directory; refusing to overwrite it (choose another "
                               f"directory)")
+    elif name is not None:
+        try:
+            stored = read_json(out / "campaign.json")
+            other = stored["options"]["name"]
+        except (ConfigError, KeyError, TypeError):
+            raise ConfigError(f"{flag} {out}: its campaign.json is not a campaign's; refusing "
+                              f"to overwrite it (choose another directory)") from None
+        if other != name:
+            raise ConfigError(f"{flag} {out} holds the campaign {other!r}, not {name!r}; "
+                              f"refusing to mix them (choose another directory)")
     return out
 
-@contextlib.contextmanager
 def exclusive(out: Path):
-    """Hold the sweep lock of ``out`` (see the module docstring); ConfigError naming the
-    process that holds it when another sweep does."""
-    if fcntl is None:  # pragma: no cover - not POSIX: no locking
-        yield
-        return
-    path = out / LOCK_NAME
-    try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o666)
-    except OSError as exc:
-        raise ConfigError(f"cannot create the lock file {path}: {exc.strerror or exc}") from None
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
-            raise ConfigError(f"another sweep (pid {holder}) is writing into {out}; wait for it "
-                              f"to finish, or choose another --out") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        yield
-    finally:
-        os.close(fd)
+    """Hold the sweep lock of ``out`` (``ftf_mj.outputs.exclusive``; see the module
+    docstring); ConfigError naming the process that holds it when another sweep does."""
+    return outputs.exclusive(out, "sweep")
 
 def _remove_leftovers(out: Path) -> None:
     """Remove the temporary files a killed sweep may have left (only under the lock)."""
@@ -392,7 +393,7 @@ def run_campaign(path_or_dict: str | Path | dict, *, backend: str | None = None,
                          batch=batch, max_memory=max_memory)
     opts = plan.options
     out_dir = check_out_dir(Path(out if out is not None else opts["out"]
-                                 or Path("runs/campaigns") / plan.name))
+                                 or Path("runs/campaigns") / plan.name), name=plan.name)
     out_dir.mkdir(parents=True, exist_ok=True)
     with exclusive(out_dir):
         _remove_leftovers(out_dir)

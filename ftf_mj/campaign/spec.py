@@ -12,6 +12,7 @@ import copy
 import dataclasses
 import importlib.util
 import itertools
+import json
 import math
 import zlib
 from pathlib import Path
@@ -24,12 +25,14 @@ try:
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from ftf_mj import raycluster
 from ftf_mj.config import GraphConfig, override, parse_path, set_fields, to_dict
 from ftf_mj.controllers import controller_names
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector
 from ftf_mj.graph import build_graph
+from ftf_mj.outputs import check_name
 from ftf_mj.run import MAX_MEMORY_GIB, check_memory
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.io import config_hash as _digest
@@ -42,6 +45,14 @@ TABLES = {"campaign", "set", "grid", "random"}
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice", "spanning_tree")
 
 BACKENDS = ("local", "ray")
+
+#: Most runs one campaign may plan (a grid's points times the samples), checked before
+#: planning: planning alone takes milliseconds and kilobytes per run.
+MAX_RUNS = 100_000
+#: Bounds of the integer options: seeds fit numpy's generators, workers are processes.
+MAX_SEED = 2**63 - 1
+MAX_BATCH = 4096
+MAX_WORKERS = 256
 
 
 # -- random draws ------------------------------------------------------------------------------
@@ -137,6 +148,8 @@ def load_campaign(path_or_dict: str | Path | dict) -> dict:
     return spec
 
 def _read_toml(path: Path) -> dict:
+    if "\0" in str(path):
+        raise ConfigError(f"campaign file {str(path)!r}: the path holds a NUL byte")
     if not path.is_file():
         raise ConfigError(f"campaign file {str(path)!r} does not exist")
     try:
@@ -170,10 +183,13 @@ def _options(spec: dict, overrides: dict) -> dict:
         v = opts[name]
         if not isinstance(v, int) or isinstance(v, bool):
             raise ConfigError(f"campaign.{name} must be an integer, got {v!r}")
-    if opts["seed"] < 0:
-        raise ConfigError(f"campaign.seed must be a non-negative integer, got {opts['seed']}")
-    if not isinstance(opts["name"], str) or not opts["name"].strip():
-        raise ConfigError(f"campaign.name must be a non-empty string, got {opts['name']!r}")
+    if not 0 <= opts["seed"] <= MAX_SEED:
+        raise ConfigError(f"campaign.seed must be a non-negative integer below 2**63, got "
+                          f"{opts['seed']}")
+    for name, top in (("samples", MAX_RUNS), ("batch", MAX_BATCH), ("workers", MAX_WORKERS)):
+        if opts[name] > top:
+            raise ConfigError(f"campaign.{name} = {opts[name]} is above the limit of {top}")
+    check_name(opts["name"], "campaign.name")  # it names the default output directory
     if opts["out"] is not None and (not isinstance(opts["out"], (str, Path))
                                     or not str(opts["out"]).strip()):
         raise ConfigError(f"campaign.out must be a non-empty path, got {opts['out']!r}")
@@ -193,6 +209,8 @@ def _options(spec: dict, overrides: dict) -> dict:
         raise ConfigError(f"campaign.group_by must be a list of column names, got "
                           f"{opts['group_by']!r}")
     check_backend(opts["backend"])
+    if opts["backend"] == "ray":
+        raycluster.check_address(opts["address"], "campaign.address")
     return opts
 
 def check_backend(backend: str) -> None:
@@ -246,6 +264,16 @@ def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
         if not values:
             raise ConfigError(f"grid.{key} is an empty list: the campaign would run nothing")
         parse_path(key)
+        seen: dict[str, Any] = {}
+        for value in values:  # the same value twice would run (and count) its runs twice
+            text = json.dumps(value, sort_keys=True, default=str)
+            if text in seen:
+                raise ConfigError(f"grid.{key} lists {value!r} twice; give each value once")
+            seen[text] = value
+    planned = math.prod(len(v) for v in grid.values()) * opts["samples"]
+    if planned > MAX_RUNS:
+        raise ConfigError(f"the campaign plans {planned:,} runs (grid points x samples), above "
+                          f"the limit of {MAX_RUNS:,}; split it into several campaigns")
     random_specs = {key: _check_distribution(key, s) for key, s in spec.get("random", {}).items()}
     for key in random_specs:
         parse_path(key)
@@ -282,6 +310,6 @@ def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
     return Plan(opts["name"], spec, runs, keys, opts)
 
 
-__all__ = ["BACKENDS", "CAMPAIGN_OPTIONS", "DISTRIBUTIONS", "TABLES", "Plan", "Run", "actuators",
-           "check_backend", "check_faults", "config_hash", "draw", "load_campaign",
+__all__ = ["BACKENDS", "CAMPAIGN_OPTIONS", "DISTRIBUTIONS", "MAX_RUNS", "TABLES", "Plan", "Run",
+           "actuators", "check_backend", "check_faults", "config_hash", "draw", "load_campaign",
            "plan_campaign"]
