@@ -422,6 +422,10 @@ class FtfEnvBase(gym.Env):
         if not isinstance(frame_skip, (int, np.integer)) or isinstance(frame_skip, bool) \
                 or frame_skip < 1:
             raise ConfigError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+        if frame_skip > sc.sim.n_steps:  # one env step would be longer than the episode
+            raise ConfigError(f"frame_skip = {frame_skip} physics steps of dt = {sc.sim.dt:g} s "
+                              f"is longer than the episode ({sc.sim.duration:g} s, "
+                              f"{sc.sim.n_steps} steps)")
         if faults not in FAULT_MODES:
             raise ConfigError(f"faults must be one of {', '.join(FAULT_MODES)} (random faults: "
                               f"randomize=['initial', 'faults']), got {faults!r}")
@@ -698,8 +702,10 @@ class FtfEnvBase(gym.Env):
         if self._phase == "closed":
             raise RuntimeError(f"{type(self).__name__} is closed; make a new env")
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ConfigError(f"reset options must be a dict, got {type(options).__name__}")
         options = {} if options is None else dict(options)
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        unknown = sorted(set(options) - set(RESET_OPTIONS), key=repr)
         if unknown:
             raise ConfigError(f"unknown reset option(s) {', '.join(map(repr, unknown))}; valid "
                               f"options: {', '.join(RESET_OPTIONS)}")
@@ -788,10 +794,9 @@ class FtfEnvBase(gym.Env):
             v0 = v0 + rng.uniform(-dv, dv, (n, 2))
         for key, default in (("qpos", q0), ("qvel", v0)):
             if key in options:
-                value = np.asarray(options[key], dtype=float)
-                if value.shape != (n, 2) or not np.all(np.isfinite(value)):
-                    raise ConfigError(f"options['{key}'] must be a finite ({n}, 2) array, got "
-                                      f"shape {value.shape}")
+                value = real_array(options[key], (n, 2), f"options['{key}']")
+                if not np.all(np.isfinite(value)):
+                    raise ConfigError(f"options['{key}'] must be a finite ({n}, 2) array")
                 if key == "qpos":
                     q0 = value
                 else:
@@ -800,11 +805,7 @@ class FtfEnvBase(gym.Env):
 
     def input_from_action(self, action: np.ndarray) -> np.ndarray:
         """The designed input u (N, 2), float64, that ``step(action)`` applies."""
-        u = np.asarray(action, dtype=float)
-        if u.size != self.n_agents * 2:
-            raise ConfigError(f"action must have {self.n_agents * 2} entries (shape "
-                              f"({self.n_agents}, 2)), got shape {u.shape}")
-        u = u.reshape(self.n_agents, 2)
+        u = real_array(action, (self.n_agents, 2), "action")
         if self.clip_actions:
             high = 1.0 if self.normalize_actions else self.action_bound
             u = np.clip(u, -high, high)
@@ -1093,6 +1094,21 @@ class ManipulatorsEnvV0(_V0, ManipulatorsEnv):
 
 #: The v1 task class of each domain (by ``Domain.name``).
 ENV_CLASSES = {cls.DOMAIN.name: cls for cls in (FormationEnv, ManipulatorsEnv)}
+
+
+def real_array(value, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """``value`` as a float64 array of exactly ``shape``; ConfigError for another shape (never
+    reshaped: (2, 6) is not (6, 2)) or a dtype that is not a real number (bool, complex,
+    object, text)."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged lists, objects numpy cannot stack
+        raise ConfigError(f"{what} must be an array of shape {shape}: {exc}") from None
+    if arr.dtype.kind not in "fiu":
+        raise ConfigError(f"{what} must hold real numbers, got dtype {arr.dtype}")
+    if arr.shape != shape:
+        raise ConfigError(f"{what} must have shape {shape}, got {arr.shape}")
+    return arr.astype(float)
 
 
 def make_env(scenario: str | Scenario = AGENTS.name, **kwargs) -> FtfEnvBase:

@@ -42,7 +42,14 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from ftf_mj.domains.agents import AGENTS
-from ftf_mj.envs.gym_env import OBS_BOUND, RESET_OPTIONS, FtfEnvBase, agent_view, make_env
+from ftf_mj.envs.gym_env import (
+    OBS_BOUND,
+    RESET_OPTIONS,
+    FtfEnvBase,
+    agent_view,
+    make_env,
+    real_array,
+)
 from ftf_mj.errors import ConfigError
 
 _TEAM_INFO = ("reward_tracking", "reward_effort", "reward_velocity", "reward_control",
@@ -150,6 +157,9 @@ class FtfParallelEnv(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             self.env._check_can_step()  # RuntimeError: before reset, after the end or close
+        if not isinstance(actions, dict):
+            raise ConfigError(f"actions must be a dict agent -> action, got "
+                              f"{type(actions).__name__}")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ConfigError(f"actions missing for agent(s) {', '.join(missing)}")
@@ -159,7 +169,7 @@ class FtfParallelEnv(ParallelEnv):
         u = np.zeros((self.env.n_agents, 2))
         for a, i in self._index.items():
             if a in actions:
-                u[i] = np.asarray(actions[a], dtype=float).reshape(2)
+                u[i] = real_array(actions[a], (2,), f"actions[{a!r}]")  # exact shape, real
         obs, reward, terminated, truncated, info = self.env.step(u)
         agents = list(self.agents)
         observations = self._split(obs)
