@@ -1,10 +1,38 @@
 """MuJoCo's viewer runs the compiled closed loop (needs a display: run under Xvfb, as .ci/run
-does; without one the test fails rather than skips, so a broken viewer cannot pass)."""
+does). Without a display and without ``xvfb-run`` the tests skip and say why; with
+``FTF_MJ_REQUIRE_VIEWER=1`` (set by ``.ci/run``, which installs Xvfb) that skip is a failure,
+so CI always proves the viewer."""
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
+
+import pytest
+
+#: Set to 1 where the viewer must be tested (CI): no display is then a failure, not a skip.
+REQUIRE = "FTF_MJ_REQUIRE_VIEWER"
+
+
+def _display_command(cmd: list[str]) -> list[str]:
+    """``cmd`` under a display: the one there is, else a virtual one (``xvfb-run``); skips
+    (or fails, with ``FTF_MJ_REQUIRE_VIEWER=1``) where there is neither."""
+    if os.environ.get("DISPLAY"):
+        return cmd
+    if shutil.which("xvfb-run"):
+        return ["xvfb-run", "-a", "-s", "-screen 0 1280x720x24"] + cmd
+    reason = ("no display (DISPLAY is unset) and no xvfb-run to make one: install Xvfb "
+              "(Debian: apt-get install xvfb xauth) to test MuJoCo's viewer")
+    if os.environ.get(REQUIRE) == "1":
+        pytest.fail(f"{REQUIRE}=1 but {reason}")
+    pytest.skip(reason)
+
+
+def _viewer_env() -> dict:
+    env = dict(os.environ)
+    env.pop("MUJOCO_GL", None)  # the viewer needs a real (virtual) display, not EGL
+    return env
 
 
 def test_viewer_runs_the_law_inside_the_physics():
@@ -19,12 +47,8 @@ def test_viewer_runs_the_law_inside_the_physics():
         import os
         os._exit(0)  # the viewer's GL thread can crash or hang at interpreter teardown
     """)
-    env = dict(os.environ)
-    env.pop("MUJOCO_GL", None)  # the viewer needs a real (virtual) display, not EGL
-    cmd = [sys.executable, "-c", script]
-    if not env.get("DISPLAY"):
-        cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x720x24"] + cmd
-    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    cmd = _display_command([sys.executable, "-c", script])
+    out = subprocess.run(cmd, env=_viewer_env(), capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and "ok" in out.stdout, out.stdout + out.stderr
 
 
@@ -34,13 +58,9 @@ def test_cli_viewer_opens_and_keeps_running():
     import signal
     import time
 
-    env = dict(os.environ)
-    env.pop("MUJOCO_GL", None)
-    cmd = [sys.executable, "-m", "ftf_mj.run", "manipulators", "--viewer"]
-    if not env.get("DISPLAY"):
-        cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x720x24"] + cmd
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    cmd = _display_command([sys.executable, "-m", "ftf_mj.run", "manipulators", "--viewer"])
+    proc = subprocess.Popen(cmd, env=_viewer_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         time.sleep(8.0)
         alive = proc.poll() is None
