@@ -5,8 +5,9 @@ The rules (docs/outputs.md, "How files are written"):
 
 * **What may be replaced.** An output path must be absent, a regular file, or a symbolic link
   to a regular file or to nothing (the link itself is replaced; its target is never written).
-  A directory, a FIFO, a socket, a device node, or a link to one of these is refused in one
-  line (``check_output_file``), before any work and again just before the rename.
+  A directory, a FIFO, a socket, a device node, a link to one of these or into ``/dev`` or
+  ``/proc`` (``/proc/self/fd/1``: wherever stdout goes) is refused in one line
+  (``check_output_file``), before any work and again just before the rename.
 * **Streams named on purpose.** ``-``, ``/dev/stdout``, ``/dev/stderr`` and ``/dev/fd/N``
   (spelled so) are written into, never renamed over (``is_stream``).
 * **Temp then rename.** A file is written to ``.NAME.XXXXXXXX.tmp`` in its own directory,
@@ -129,6 +130,10 @@ def refuse_special(path: Path, flag: str) -> None:
     if st is None or stat.S_ISREG(st.st_mode):
         return
     if stat.S_ISLNK(st.st_mode):
+        link = os.readlink(path)
+        if is_stream(link) or link.startswith(("/proc/", "/dev/")):
+            raise ConfigError(f"{flag} {path} is a symbolic link to {link} (a stream or a "
+                              f"device); refusing to replace it (name the stream itself)")
         try:
             target = os.stat(path)
         except OSError:

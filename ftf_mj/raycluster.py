@@ -77,7 +77,7 @@ def start(address: str | None = None) -> bool:
     check_address(address)
     local = address in (None, "local")
     if local and Path("/proc/self/environ").exists():
-        token = secrets.token_hex(8)
+        token = _session["token"] = secrets.token_hex(8)
         _session["watchdog"] = subprocess.Popen(
             [sys.executable, "-c", _WATCHDOG, token], stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -92,6 +92,11 @@ def start(address: str | None = None) -> bool:
     return True
 
 
+def session_token() -> str | None:
+    """The token the processes of the local Ray this process started carry (None: none)."""
+    return _session.get("token")
+
+
 def stop() -> None:
     """Shut down the Ray this process started, then let the watchdog end what is left."""
     import ray
@@ -100,10 +105,12 @@ def stop() -> None:
         if ray.is_initialized():
             ray.shutdown()
     finally:
+        _session.pop("token", None)
         watchdog = _session.pop("watchdog", None)
         if watchdog is not None:
             watchdog.stdin.close()
             watchdog.wait(timeout=30)
 
 
-__all__ = ["CONNECT_TIMEOUT", "TOKEN_VARIABLE", "check_address", "start", "stop"]
+__all__ = ["CONNECT_TIMEOUT", "TOKEN_VARIABLE", "check_address", "session_token", "start",
+           "stop"]
