@@ -193,6 +193,8 @@ def _options(spec: dict, overrides: dict) -> dict:
     if opts["out"] is not None and (not isinstance(opts["out"], (str, Path))
                                     or not str(opts["out"]).strip()):
         raise ConfigError(f"campaign.out must be a non-empty path, got {opts['out']!r}")
+    if opts["out"] is not None and "\0" in str(opts["out"]):
+        raise ConfigError(f"campaign.out {str(opts['out'])!r}: the path holds a NUL byte")
     max_memory = opts["max_memory"]
     if not (isinstance(max_memory, (int, float)) and not isinstance(max_memory, bool)
             and math.isfinite(max_memory) and max_memory > 0):
@@ -235,6 +237,16 @@ def check_faults(scenario) -> None:
     names, follower, dim = actuators(scenario.kind, scenario.n_followers)
     FaultInjector(names, follower, dim, scenario.faults)
 
+def _canonical(value: Any) -> Any:
+    """``value`` with every number a float (40 and 40.0 are one grid value)."""
+    if isinstance(value, dict):
+        return {k: _canonical(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_canonical(v) for v in value]
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    return value
+
 def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
     """Parse, expand and validate a campaign; nothing runs. ``overrides``: campaign options
     (backend, batch, workers, address, out) from the command line."""
@@ -266,7 +278,7 @@ def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
         parse_path(key)
         seen: dict[str, Any] = {}
         for value in values:  # the same value twice would run (and count) its runs twice
-            text = json.dumps(value, sort_keys=True, default=str)
+            text = json.dumps(_canonical(value), sort_keys=True, default=str)
             if text in seen:
                 raise ConfigError(f"grid.{key} lists {value!r} twice; give each value once")
             seen[text] = value
