@@ -20,7 +20,6 @@ from typing import Any
 from ftf_mj.dynamics import ArmParams
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import CoefficientSpec, FaultConfig, FaultSpec
-from ftf_mj.outputs import check_name
 from ftf_mj.plant import AgentsPlant, ArmsPlant
 from ftf_mj.reference import CircleConfig, LeaderConfig
 
@@ -393,10 +392,11 @@ class Scenario:
         if self.kind not in domain_names():
             raise ConfigError(f"Scenario.kind must be one of {', '.join(domain_names())}, got "
                               f"{self.kind!r}")
-        check_name(self.name, "Scenario.name")
         object.__setattr__(self, "arms", tuple(
             a if isinstance(a, ArmParams) else ArmParams(**a) for a in self.arms))
-        for name, cls in domain_of(self.kind).config_types:  # the team's own parts
+        for name, cls in domain_of(self.kind).config_types:  # the team's own parts; the
+            if name == "reference":  # leader may be another team's (a mixed team's halves)
+                continue
             value = getattr(self, name)
             if not isinstance(value, cls):
                 raise ConfigError(f"Scenario.kind is {self.kind!r} but {name} is "

@@ -112,7 +112,7 @@ def command(main: Callable[[list[str] | None], int]) -> Callable[[list[str] | No
             return main(argv)
         saved = {}
         if threading.current_thread() is threading.main_thread():
-            if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            if signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN:  # ignored: kept so
                 saved[signal.SIGTERM] = signal.signal(signal.SIGTERM, _on_sigterm)
             if hasattr(signal, "SIGXFSZ"):
                 saved[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

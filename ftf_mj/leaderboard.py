@@ -384,15 +384,21 @@ def ppo_verdict(summary: list[dict]) -> list[str]:
     return lines
 
 
+def _scene_domains():
+    """The domains of the base tasks, whose scenes ``scene_frames`` draws."""
+    from ftf_mj.domains.agents import AGENTS
+    from ftf_mj.domains.manipulators import MANIPULATORS
+
+    return AGENTS, MANIPULATORS
+
+
 def scene_frames(out_dir: Path, t: float = 1.0) -> list[Path]:
     """``scene_<domain>.png``: a 1280 x 720 frame of each base task's scene at ``t`` s (the
     paper's law), via ``ftf_mj.envs.video.write_frames``."""
-    from ftf_mj.domains.agents import AGENTS
-    from ftf_mj.domains.manipulators import MANIPULATORS
     from ftf_mj.envs.video import write_frames
 
     out = []
-    for domain in (AGENTS, MANIPULATORS):
+    for domain in _scene_domains():
         prefix = out_dir / f"scene_{domain.name}"
         (path,) = write_frames(domain.name, (t,), prefix=str(prefix))
         final = out_dir / f"scene_{domain.name}.png"
@@ -515,8 +521,8 @@ def _check_arguments(args) -> None:
         if is_stream(args.figure):
             raise ConfigError("--figure: the scene frames go next to the figure; give a file "
                               "name, or pass --no-frames")
-        for name in ("agents", "manipulators"):  # scene_frames' files
-            check_output_file(args.figure.parent / f"scene_{name}.png", "--figure")
+        for domain in _scene_domains():  # scene_frames' files
+            check_output_file(args.figure.parent / f"scene_{domain.name}.png", "--figure")
     if args.tasks is not None:
         unknown = [t for t in args.tasks if t not in ftf_mj.TASK_IDS]
         if unknown or not args.tasks:

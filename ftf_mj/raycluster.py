@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import os
 import secrets
+import signal
 import socket
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from ftf_mj.errors import ConfigError
@@ -82,6 +84,8 @@ def start(address: str | None = None) -> bool:
             [sys.executable, "-c", _WATCHDOG, token], stdin=subprocess.PIPE,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         os.environ[TOKEN_VARIABLE] = token  # inherited by the processes Ray starts now
+    main_thread = threading.current_thread() is threading.main_thread()
+    handler = signal.getsignal(signal.SIGTERM) if main_thread else None
     try:
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     except Exception:
@@ -89,6 +93,8 @@ def start(address: str | None = None) -> bool:
         raise
     finally:
         os.environ.pop(TOKEN_VARIABLE, None)  # nothing else this process starts carries it
+        if handler is not None:  # Ray's driver sets SIGTERM to sys.exit: keep the command
+            signal.signal(signal.SIGTERM, handler)  # line's (ftf_mj.entry: as Ctrl-C)
     return True
 
 

@@ -40,6 +40,7 @@ from ftf_mj.outputs import (  # noqa: F401  (re-exported: the writers' historica
     atomic_group,
     atomic_path,
     atomic_write_bytes,
+    check_name,
     check_output_dir,
     check_output_file,
     is_temporary,
@@ -162,6 +163,9 @@ def check_run_dir(path: str | Path, flag: str = "--out") -> Path:
 
 
 def default_run_dir(scenario_name: str, root: str | Path = "runs") -> Path:
+    """``root/<scenario name>/<time stamp>``; ConfigError unless the name is one path
+    component (``--set name=..`` must not write outside ``root``)."""
+    check_name(scenario_name, "Scenario.name")
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S-%f")
     return Path(root) / scenario_name / stamp
 
