@@ -57,6 +57,7 @@ def test_sigterm_saves_a_single_run_and_exits_143(tmp_path, capsys, monkeypatch)
             os.kill(os.getpid(), signal.SIGTERM)
 
     threading.Thread(target=terminate, daemon=True).start()
+    handler = signal.getsignal(signal.SIGTERM)
     rc = main(["manipulators", "--duration", "200", "--quiet", "--out", str(tmp_path), "--set",
                "sim.record_every=1000"])
     assert rc == 143
@@ -64,7 +65,7 @@ def test_sigterm_saves_a_single_run_and_exits_143(tmp_path, capsys, monkeypatch)
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and metrics["partial"]
     assert "SIGTERM" in metrics["cause"]
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the guard put it back
+    assert signal.getsignal(signal.SIGTERM) is handler  # the guard put it back
 
 
 SWEEP = """[campaign]
