@@ -8,8 +8,8 @@ The rules (docs/outputs.md, "How files are written"):
   A directory, a FIFO, a socket, a device node, a link to one of these or into ``/dev`` or
   ``/proc`` (``/proc/self/fd/1``: wherever stdout goes) is refused in one line
   (``check_output_file``), before any work and again just before the rename.
-* **Streams named on purpose.** ``-``, ``/dev/stdout``, ``/dev/stderr`` and ``/dev/fd/N``
-  (spelled so) are written into, never renamed over (``is_stream``).
+* **Streams named on purpose.** ``-``, ``/dev/stdout``, ``/dev/stderr``, ``/dev/null`` and
+  ``/dev/fd/N`` (spelled so) are written into, never renamed over (``is_stream``).
 * **Temp then rename.** A file is written to ``.NAME.XXXXXXXX.tmp`` in its own directory,
   flushed to disk and renamed onto its name (``os.replace``), so a reader sees the old file
   or the new one, never half of one; a hard link's other name keeps the old content. Several
@@ -58,7 +58,7 @@ LOCK_NAME = ".lock"
 #: Longest name accepted as one path component (file systems allow 255 bytes; the stamp and
 #: suffixes the package adds need the rest).
 MAX_NAME_CHARS = 100
-_STREAM = re.compile(r"-|/dev/std(out|err)|/dev/fd/\d+|/proc/self/fd/\d+")
+_STREAM = re.compile(r"-|/dev/std(out|err)|/dev/null|/dev/fd/\d+|/proc/self/fd/\d+")
 _TEMPORARY = re.compile(r"\..*\.[0-9a-f]{8}\.tmp(\.[A-Za-z0-9]{1,7})?")
 
 
@@ -91,13 +91,17 @@ def _path_text(path, flag: str, what: str) -> Path:
 
 def is_stream(path) -> bool:
     """Whether ``path`` names a stream on purpose: ``-``, ``/dev/stdout``, ``/dev/stderr``,
-    ``/dev/fd/N`` or ``/proc/self/fd/N``, spelled so (a link to one elsewhere is not)."""
+    ``/dev/null`` (discard), ``/dev/fd/N`` or ``/proc/self/fd/N``, spelled so (a link to one
+    elsewhere is not)."""
     return isinstance(path, (str, os.PathLike)) and bool(_STREAM.fullmatch(os.fspath(path)))
 
 
 def stream_fd(path) -> int:
-    """The file descriptor a stream name stands for (``-`` and ``/dev/stdout``: 1)."""
+    """The file descriptor a stream name stands for (``-`` and ``/dev/stdout``: 1; -1 for
+    ``/dev/null``, which is opened when written)."""
     text = os.fspath(path)
+    if text == "/dev/null":
+        return -1
     if text in ("-", "/dev/stdout"):
         return 1
     if text == "/dev/stderr":
@@ -194,7 +198,8 @@ def check_output_file(path, flag: str, *, stream: bool = True) -> Path:
             raise ConfigError(f"{flag} {path}: this output cannot go to a stream; give a file "
                               f"name")
         try:
-            os.fstat(stream_fd(path))
+            if stream_fd(path) >= 0:
+                os.fstat(stream_fd(path))
         except OSError:
             raise ConfigError(f"{flag} {path}: that stream is not open") from None
         return path
@@ -254,6 +259,10 @@ def _write_all(fd: int, data: bytes) -> None:
 
 def _to_stream(path, tmp: Path) -> None:
     fd = stream_fd(path)
+    if fd < 0:  # /dev/null: written into like any stream, never renamed over
+        with open(os.devnull, "wb") as sink, open(tmp, "rb") as fh:
+            shutil.copyfileobj(fh, sink)
+        return
     with open(tmp, "rb") as fh:
         while chunk := fh.read(1 << 20):
             _write_all(fd, chunk)

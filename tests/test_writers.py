@@ -176,14 +176,36 @@ def test_outputs_refuse_special_files_at_the_last_moment(tmp_path):
 # -- streams named on purpose; readers that go away -----------------------------------------------
 
 
+#: A private /dev for a child run as root (a mount namespace): were a regression to rename
+#: over /dev/stdout or /dev/null, it would replace this copy, not the machine's.
+PRIVATE_DEV = ("mount -t tmpfs tmpfs /dev && ln -s /proc/self/fd/1 /dev/stdout && "
+               "ln -s /proc/self/fd/2 /dev/stderr && mknod -m 666 /dev/null c 1 3 && "
+               "mknod -m 666 /dev/urandom c 1 9 && exec \"$@\"")
+
+
+def _system_stream_cli(*argv, cwd: Path) -> subprocess.CompletedProcess:
+    """``_cli`` for outputs named /dev/...: as root, inside a private /dev (or skipped)."""
+    if os.geteuid() != 0:
+        return _cli(*argv, cwd=cwd)  # cannot replace anything in /dev
+    if not shutil.which("unshare") or subprocess.run(
+            ["unshare", "-m", "true"], capture_output=True, check=False).returncode:
+        pytest.skip("as root, writing to /dev/... is tested in a private mount namespace")
+    return subprocess.run(["unshare", "-m", "sh", "-c", PRIVATE_DEV, "sh", sys.executable,
+                           "-m", "ftf_mj.run", *argv], cwd=cwd, env=child_env(), text=True,
+                          capture_output=True, timeout=180, check=False)
+
+
 def test_dash_and_dev_stdout_are_written_into(tmp_path):
-    assert outputs.is_stream("-") and outputs.is_stream("/dev/stdout")
+    for name in ("-", "/dev/stdout", "/dev/stderr", "/dev/null", "/dev/fd/1"):
+        assert outputs.is_stream(name), name
     assert not outputs.is_stream(tmp_path / "fd1") and not outputs.is_stream("./-")
     for name in ("-", "/dev/stdout"):
-        proc = _cli("agents", "--export-xml", name, cwd=tmp_path)
+        proc = (_cli if name == "-" else _system_stream_cli)("agents", "--export-xml", name,
+                                                             cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
         assert proc.stdout.startswith("<mujoco"), proc.stdout[:80]
-        assert os.path.islink("/dev/stdout") or not Path("/dev/stdout").is_file()
+    proc = _system_stream_cli("agents", "--export-xml", "/dev/null", cwd=tmp_path)
+    assert proc.returncode == 0 and not proc.stdout.startswith("<mujoco"), proc.stderr
     assert list(tmp_path.iterdir()) == []  # no file named "-", nothing renamed over a stream
 
 
