@@ -305,10 +305,7 @@ def saved_run(tmp_path_factory):
 
 
 def _copy_run(saved: Path, dest: Path) -> Path:
-    """A copy of a saved run without its manifest (as an older version saved it): the tests
-    below tamper with its files to reach the readers' own checks."""
     shutil.copytree(saved, dest)
-    (dest / run_io.MANIFEST).unlink(missing_ok=True)
     return dest
 
 

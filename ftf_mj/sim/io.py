@@ -319,14 +319,20 @@ def load_trajectory(path: Path, max_bytes: float = MAX_TRAJECTORY_BYTES
     return columns
 
 
-def load_run(run_dir: Path) -> tuple[dict, dict, dict[str, np.ndarray]]:
+def load_run(run_dir: Path, *, verify: bool = True) -> tuple[dict, dict, dict[str, np.ndarray]]:
     """(config dict, metrics dict, trajectory columns) of a saved run; ConfigError naming the
-    file when one is missing, unreadable, corrupt or of the wrong shape."""
+    file when one is missing, unreadable, corrupt or of the wrong shape, then (``verify``)
+    when the files do not match their manifest (``check_manifest``). The manifest comes last,
+    so that a damaged file is reported as what it is; a reader with checks of its own
+    (``ftf_mj.viz.replay.load``) passes ``verify=False`` and calls ``check_manifest`` after
+    them."""
     run_dir = Path(run_dir)
-    check_manifest(run_dir)
     config = read_json(run_dir / "config.json")
     metrics = read_json(run_dir / "metrics.json")
     for name, value in (("config.json", config), ("metrics.json", metrics)):
         if not isinstance(value, dict):
             raise ConfigError(f"{run_dir / name} does not hold a JSON object")
-    return config, metrics, load_trajectory(run_dir / "trajectory.npz")
+    trajectory = load_trajectory(run_dir / "trajectory.npz")
+    if verify:
+        check_manifest(run_dir)
+    return config, metrics, trajectory

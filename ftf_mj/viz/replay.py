@@ -6,9 +6,10 @@ rebuilds the Scenario (``scenario_from_dict``) and the communication graph actua
 simulating anything. The same trajectory gives the same figures, byte for byte.
 
 A run directory is untrusted input: a truncated or corrupt file, a missing column, columns of
-inconsistent shapes or an absurd follower count are reported as one line (exit code 2) before
-anything is written. The recording is written under a temporary name and renamed, so a
-symbolic link named ``recording.rrd`` is replaced, never followed.
+inconsistent shapes, an absurd follower count or files of two different saves (their
+``manifest.json``) are reported as one line (exit code 2) before anything is written. The
+recording is written under a temporary name and renamed, so a symbolic link named
+``recording.rrd`` is replaced, never followed.
 
 Examples::
 
@@ -30,7 +31,13 @@ from ftf_mj.errors import ConfigError
 from ftf_mj.graph import CommGraph, build_graph
 from ftf_mj.run import EXIT_CODES, OneLineParser, path_arg
 from ftf_mj.scenarios import scenario_from_dict
-from ftf_mj.sim.io import RUN_FILES, check_link_free_dir, check_output_file, load_run
+from ftf_mj.sim.io import (
+    RUN_FILES,
+    check_link_free_dir,
+    check_manifest,
+    check_output_file,
+    load_run,
+)
 from ftf_mj.viz.figures import write_figures
 
 RECORDING_NAME = "recording.rrd"
@@ -130,7 +137,7 @@ def load(run_dir: Path):
         raise ConfigError(f"{run_dir} is not a run directory (missing {', '.join(missing)})")
     if missing:
         raise ConfigError(f"{run_dir} has no metrics.json")
-    config, metrics, trajectory = load_run(run_dir)
+    config, metrics, trajectory = load_run(run_dir, verify=False)  # the manifest: last
     data = dict(config)
     resolved = data.pop("resolved_graph", None)  # written by save_run, not a Scenario field
     try:
@@ -145,6 +152,7 @@ def load(run_dir: Path):
                           f"benchmark has 1 to {MAX_FOLLOWERS}")
     graph = _graph(scenario, resolved)
     check_trajectory(scenario, trajectory)
+    check_manifest(run_dir)  # every file sound, but are they of one save?
     return scenario, graph, config, metrics, trajectory
 
 
