@@ -232,7 +232,8 @@ def _campaign(tmp_path: Path, text: str) -> Path:
     ("batch = 100000000\n", "campaign.batch"),
     ('[grid]\ncontroller = ["pd", "pd"]\n', "grid.controller lists 'pd' twice"),
     ('[grid]\n"gains.k2" = [40, 41, 40.0]\n', "twice"),
-    ("[grid]\n" + "\n".join(f'"initial.kappa[{i}]" = {list(range(15))}' for i in range(6)),
+    ("[grid]\n" + "\n".join(f'"gains.{k}" = {list(range(1, 16))}' for k in
+                            ("k1", "k2", "k_kappa", "gamma_eps", "gamma_theta", "delta0")),
      "the campaign plans 11,390,625 runs"),
 ])
 def test_bad_campaign_files_are_one_line(tmp_path, capsys, text, match):

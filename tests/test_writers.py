@@ -366,21 +366,21 @@ def _keys(path: Path) -> list[str]:
         return [row["key"] for row in csv.DictReader(fh)]
 
 
-@pytest.mark.parametrize("cut", [1, 25])  # the final line break; part of the last row
+@pytest.mark.parametrize("cut", [2, 25])  # the final \r\n; part of the last row
 def test_a_suite_csv_cut_short_is_repaired_and_its_run_redone(tmp_path, capsys, cut):
     assert _suite("--out", str(tmp_path)) == 0
     (path,) = tmp_path.glob("suite_*.csv")
     full = path.read_bytes()
     path.write_bytes(full[:-cut])
-    assert _suite("--out", str(tmp_path)) == 0
+    assert _suite("--out", str(tmp_path), "--runs", "4") == 0  # a row appended after the cut
     assert "dropped an incomplete last row" in capsys.readouterr().err
     keys = _keys(path)
-    assert len(keys) == len(set(keys)) == 3
-    assert path.read_bytes().count(b"\n") == full.count(b"\n")
+    assert len(keys) == len(set(keys)) == 4
+    assert path.read_bytes().count(b"\n") == full.count(b"\n") + 1
     from ftf_mj.suite import report
 
     (line,) = [x for x in report(tmp_path).splitlines() if x.startswith("| nominal")]
-    assert line.split("|")[4].strip() == "3", line  # every run counted once
+    assert line.split("|")[4].strip() == "4", line  # every run counted once
 
 
 def test_suite_outputs_never_follow_links(tmp_path, capsys):
