@@ -34,19 +34,25 @@ CONNECT_TIMEOUT = 5.0
 TOKEN_VARIABLE = "FTF_MJ_RAY_SESSION"
 
 _WATCHDOG = r"""
-import os, signal, sys
+import os, signal, sys, time
 marker = ("%s=" + sys.argv[1]).encode()
 sys.stdin.buffer.read()  # returns when the pipe closes: the process that started Ray ended
-for entry in os.listdir("/proc"):
-    if not entry.isdigit() or int(entry) == os.getpid():
-        continue
-    try:
-        with open(f"/proc/{entry}/environ", "rb") as fh:
-            tagged = marker in fh.read().split(b"\0")
-        if tagged:
-            os.kill(int(entry), signal.SIGKILL)
-    except OSError:
-        pass
+quiet, deadline = 0, time.monotonic() + 20
+while quiet < 3 and time.monotonic() < deadline:  # again until nothing is left (a raylet
+    found = 0                                      # may start a process while it dies)
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{entry}/environ", "rb") as fh:
+                tagged = marker in fh.read().split(b"\0")
+            if tagged:
+                os.kill(int(entry), signal.SIGKILL)
+                found += 1
+        except OSError:
+            pass
+    quiet = 0 if found else quiet + 1
+    time.sleep(0.2)
 """ % TOKEN_VARIABLE
 
 _session: dict = {}
