@@ -56,8 +56,10 @@ faulty follower, leader = 0; for families without targeted agents, the graph's d
 ``n_faulty``.
 
 Running: ``run_family`` runs a family through ``ftf_mj.sim.batch.batch_rollout`` in chunks and
-appends one CSV row per run (resumable: rows already in the file are skipped); ``main`` is the
-``suite`` command line; ``report`` builds the robustness atlas (tables + figures) from the CSVs.
+appends one CSV row per run (resumable: rows already in the file are skipped; rows appended
+whole, an incomplete last row dropped and run again, one suite per folder: ``ftf_mj.outputs``);
+``main`` is the ``suite`` command line; ``report`` builds the robustness atlas (tables +
+figures) from the CSVs.
 """
 
 from __future__ import annotations

@@ -46,16 +46,20 @@ summary, figure), ``cli`` (the command line: ``main``). Everything public is re-
 Everything is resolved and validated before anything runs: a campaign file that is not UTF-8
 TOML, an unknown table, option or scenario field, a value of the wrong type, an empty grid, a
 bad distribution, a negative seed, a fault on an actuator the scene does not have, a run whose
-recorded trajectory would exceed the memory budget (``--max-memory``), an output directory
-that cannot be written, or a backend that is not installed is a ``ConfigError`` (exit code 2,
-one line). A run that fails (diverged, or an error while building or stepping it) is a row
-with its status, never a crashed campaign.
+recorded trajectory would exceed the memory budget (``--max-memory``), a name that is not one
+path component, an integer option beyond its bound, a grid listing a value twice, more than
+``MAX_RUNS`` planned runs (checked before planning), an output directory (or its ``runs/``)
+that cannot be written or holds another campaign, a Ray address that does not answer, or a
+backend that is not installed is a ``ConfigError`` (exit code 2, one line). A run that fails
+(diverged, or an error while building or stepping it) is a row with its status, never a
+crashed campaign.
 
 Outputs in ``--out`` (default ``runs/campaigns/<name>``), all written atomically:
 
 =====================  =========================================================================
 ``runs/<id>.json``     one per run, written as soon as its batch finishes; ``id`` is a hash of
-                       the resolved config, so a restarted campaign skips what is done
+                       the resolved config, so a restarted campaign skips what is done (a
+                       record that cannot be read, or lacks its row, runs again)
 ``results.csv``        one row per run: parameters, status, metrics summary (``COLUMNS``);
 ``results.parquet``    the same table, when pyarrow is installed
 ``summary.json/.txt``  per ``group_by`` value: runs, success rate (status converged), status
@@ -84,9 +88,9 @@ second sweep into the same directory refuses at once with exit code 2 and a mess
 the process holding it, rather than waiting. (Where ``fcntl`` is missing, nothing is locked.)
 
 Ctrl-C stops a sweep cleanly: the workers are stopped, every finished run is already stored
-and the table and summary of what is done are written; the exit code is 130. Running the same
-command again resumes: the stored runs are skipped and the final table is byte for byte the
-one an uninterrupted sweep writes.
+and the table and summary of what is done are written; the exit code is 130 (SIGTERM does the
+same, with exit code 143). Running the same command again resumes: the stored runs are
+skipped and the final table is byte for byte the one an uninterrupted sweep writes.
 """
 
 from __future__ import annotations
@@ -119,6 +123,7 @@ from ftf_mj.campaign.spec import (
     BACKENDS,
     CAMPAIGN_OPTIONS,
     DISTRIBUTIONS,
+    MAX_RUNS,
     TABLES,
     Plan,
     Run,
@@ -133,8 +138,8 @@ from ftf_mj.campaign.spec import (
 from ftf_mj.config import parse_path, set_fields
 
 __all__ = ["BACKENDS", "CAMPAIGN_OPTIONS", "COLUMNS", "COMPLETED", "DISTRIBUTIONS", "LOCK_NAME",
-           "MAX_RETRIES", "OUTPUT_FILES", "STATUSES", "TABLES", "CampaignResult", "Plan", "Run",
-           "actuators", "build_table", "check_backend", "check_faults", "check_out_dir",
-           "config_hash", "draw", "exclusive", "format_summary", "load_campaign", "main",
-           "parse_path", "parser", "plan_campaign", "positive_int", "read_json_like",
+           "MAX_RETRIES", "MAX_RUNS", "OUTPUT_FILES", "STATUSES", "TABLES", "CampaignResult",
+           "Plan", "Run", "actuators", "build_table", "check_backend", "check_faults",
+           "check_out_dir", "config_hash", "draw", "exclusive", "format_summary", "load_campaign",
+           "main", "parse_path", "parser", "plan_campaign", "positive_int", "read_json_like",
            "run_campaign", "run_chunk", "set_fields", "summarize", "write_figure", "write_table"]
