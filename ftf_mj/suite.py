@@ -56,14 +56,18 @@ faulty follower, leader = 0; for families without targeted agents, the graph's d
 ``n_faulty``.
 
 Running: ``run_family`` runs a family through ``ftf_mj.sim.batch.batch_rollout`` in chunks and
-appends one CSV row per run (resumable: rows already in the file are skipped); ``main`` is the
-``suite`` command line; ``report`` builds the robustness atlas (tables + figures) from the CSVs.
+appends one CSV row per run (resumable: rows already in the file are skipped; rows appended
+whole, an incomplete last row dropped and run again, one suite per folder: ``ftf_mj.outputs``);
+``main`` is the ``suite`` command line; ``report`` builds the robustness atlas (tables +
+figures) from the CSVs.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import io
 import json
 import math
 import os
@@ -76,11 +80,13 @@ from pathlib import Path
 import numpy as np
 
 import ftf_mj.ladder  # noqa: F401  (registers the ladder's rungs L0..L4 as families)
+from ftf_mj import raycluster
 
 # the generators (families, distributions, runs) live in ftf_mj.families; re-exported here,
 # the suite's public names since the first atlas
 from ftf_mj.distributions import Const, Dist, Integers, Sign, Uniform  # noqa: F401
 from ftf_mj.domains import domain_names
+from ftf_mj.entry import OneLineParser, command
 from ftf_mj.errors import ConfigError
 from ftf_mj.families import (  # noqa: F401
     AGENTS_SUBSET,
@@ -104,9 +110,19 @@ from ftf_mj.families import (  # noqa: F401
     register,
     run_rng,
 )
+from ftf_mj.outputs import (
+    append_bytes,
+    atomic_path,
+    atomic_write_bytes,
+    check_output_dir,
+    check_output_file,
+    exclusive,
+    read_csv,
+    repair_tail,
+)
 from ftf_mj.scores import wilson_interval  # noqa: F401  (the suite's name since the atlas)
 from ftf_mj.sim.batch import batch_rollout
-from ftf_mj.sim.io import atomic_path, write_json
+from ftf_mj.sim.io import write_json
 from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
 from ftf_mj.suite_policies import check_controller, is_env_policy, policy_rows
 
@@ -198,10 +214,11 @@ def csv_path(out: Path, family: str, domain: str, level: str, controller: str) -
 
 
 def read_rows(path: Path) -> list[dict]:
+    """The rows of a suite CSV ([] when it does not exist); ConfigError naming the file for
+    one that is not a CSV this program wrote (``ftf_mj.outputs.read_csv``)."""
     if not Path(path).exists():
         return []
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    return read_csv(path)[1]
 
 
 def _columns(family: Family) -> list[str]:
@@ -216,12 +233,16 @@ def resume_rows(path: Path, runs: Sequence[SuiteRun], tag: str, columns: list[st
     preset or gain changed since it was written) is dropped from the file and run again; the
     file is rewritten through a temporary file, so an interruption loses nothing. A file
     without the ``config`` column is refused in one line: its rows cannot be checked."""
-    if not path.exists():
-        with open(path, "w", newline="") as fh:
-            csv.writer(fh).writerow(columns)
+    if not (path.exists() or path.is_symlink()):
+        buf = io.StringIO()
+        csv.writer(buf).writerow(columns)
+        atomic_write_bytes(path, buf.getvalue().encode(), "--out")
         return {}
-    with open(path, newline="") as fh:
-        header = next(csv.reader(fh), None) or []
+    dropped = repair_tail(path)  # a row cut short (a killed or full-disk write): run again
+    if dropped and progress:
+        progress(f"{path.name}: dropped an incomplete last row ({len(dropped)} bytes); its run "
+                 f"runs again")
+    header = read_csv(path)[0]
     if header != columns:
         raise ConfigError(f"{path} has other columns than this family's rows (missing: "
                           f"{', '.join(c for c in columns if c not in header) or 'none'}): "
@@ -281,9 +302,7 @@ def _chunk_results(parts: list[list[SuiteRun]], nthread: int, tag: str, backend:
     except ImportError:
         raise ConfigError("the ray backend needs the ray extra: pip install 'ftf_mj[ray]'") \
             from None
-    started = not ray.is_initialized()
-    if started:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    started = raycluster.start(address)  # bounded connect; its processes end with this one
     try:
         task = ray.remote(num_cpus=1)(chunk_rows)
         refs = [task.remote(part, 1, tag) for part in parts]  # all submitted, read in order
@@ -291,7 +310,7 @@ def _chunk_results(parts: list[list[SuiteRun]], nthread: int, tag: str, backend:
             yield part, ray.get(ref)
     finally:
         if started:
-            ray.shutdown()
+            raycluster.stop()
 
 
 def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int = 10,
@@ -311,6 +330,8 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     (the skipped ones not counted), e.g. to time a campaign."""
     if backend not in BACKENDS:
         raise ConfigError(f"suite backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "ray":
+        raycluster.check_address(address)
     for what, v, low in (("runs", n_runs, 1), ("seed", seed, 0), ("threads", nthread, 1),
                          ("chunk", 1 if chunk is None else chunk, 1)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
@@ -320,13 +341,24 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
     runs = fam.scenarios(domain, n_runs, seed, level, controller=controller, overrides=overrides)
     tag = ";".join(overrides)
     columns = _columns(fam)
-    path = csv_path(out, fam.name, domain, level, controller) if out is not None else None
-    done: dict[str, dict] = {}
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if not resume and path.exists():
-            path.unlink()
-        done = resume_rows(path, runs, tag, columns, progress)
+    path = csv_path(check_output_dir(out), fam.name, domain, level, controller) \
+        if out is not None else None
+    with contextlib.ExitStack() as stack:
+        done: dict[str, dict] = {}
+        if path is not None:
+            check_output_file(path, "--out", stream=False)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            stack.enter_context(exclusive(path.parent, "suite"))  # one writer per folder
+            if not resume and (path.exists() or path.is_symlink()):
+                path.unlink()
+            done = resume_rows(path, runs, tag, columns, progress)
+        return _run_todo(fam, domain, level, controller, runs, done, path, columns, nthread,
+                         chunk, tag, backend, address, on_chunk, progress)
+
+
+def _run_todo(fam, domain, level, controller, runs, done, path, columns, nthread, chunk, tag,
+              backend, address, on_chunk, progress) -> list[dict]:
+    """``run_family`` after its checks: the runs not in ``done``, chunk by chunk."""
     todo = [r for r in runs if r.key not in done]
     chunk = chunk or max(1, 4 * nthread)
     rows: dict[str, dict] = {}
@@ -337,8 +369,9 @@ def run_family(family: str | Family, domain: str = DEFAULT_DOMAIN, n_runs: int =
         if path is not None:  # a written row is returned as it reads back, so a resumed
             # campaign summarises to the same numbers as a fresh one and as `report`
             new = [{k: str(_fmt(r.get(k))) for k in columns} for r in new]
-            with open(path, "a", newline="") as fh:
-                csv.DictWriter(fh, fieldnames=columns).writerows(new)
+            buf = io.StringIO()
+            csv.DictWriter(buf, fieldnames=columns).writerows(new)
+            append_bytes(path, buf.getvalue().encode())  # whole rows, or none on failure
         for r in new:
             rows[r["key"]] = r
         ran += len(part)
@@ -490,8 +523,8 @@ def plot_map(rows: list[dict], family: str, title: str, path: Path) -> Path | No
     ax.set_title(title, fontsize=8)
     fig.colorbar(im, ax=ax, label="success rate")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path, "--figures") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
     return path
 
@@ -502,6 +535,10 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
     (family x controller: runs, success, causes, percentiles), success-rate maps per family
     (paper's law) into ``figures``, and the numbers as JSON."""
     results = Path(results)
+    if figures is not None:  # the outputs, before reading anything
+        check_output_dir(figures, "--figures")
+    if json_out is not None:
+        check_output_file(json_out, "--json")
     paths = sorted(results.glob("suite_*.csv"))
     if not paths:
         raise ConfigError(f"no suite_*.csv under {results} (run a family with --out first)")
@@ -568,7 +605,8 @@ def report(results: str | Path, figures: str | Path | None = None, json_out: str
                   "`config` column), left out of the tables: "
                   + ", ".join(f"{n} in `{f}`" for f, n in sorted(stale.items())) + ".", ""]
     if json_out is not None:
-        Path(json_out).write_text(json.dumps(atlas, indent=1, sort_keys=True) + "\n")
+        atomic_write_bytes(json_out, (json.dumps(atlas, indent=1, sort_keys=True) + "\n")
+                           .encode(), "--json")
     return "\n".join(lines)
 
 
@@ -596,7 +634,7 @@ def current_rows(rows: list[dict]) -> tuple[list[dict], int]:
 
 
 def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description="Benchmark suite: scenario families "
+    p = OneLineParser(prog=prog, description="Benchmark suite: scenario families "
                                 "(--list), runs at scale, the robustness atlas (report DIR).")
     p.add_argument("family", nargs="?", help="family name (see --list), or 'report'")
     p.add_argument("results", nargs="?", help="for 'report': the folder of suite_*.csv")
@@ -624,6 +662,7 @@ def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
     return p
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
@@ -640,6 +679,13 @@ def main(argv: list[str] | None = None) -> int:
         controllers = [c.strip() for c in args.controller.split(",") if c.strip()]
         if not controllers:
             raise ConfigError("--controller names no controller (see --help)")
+        if args.out is not None:  # every output of every controller, before any run
+            check_output_dir(args.out, "--out")
+            for controller in controllers:
+                check_controller(controller, args.domain)
+                path = csv_path(args.out, fam.name, args.domain, args.level, controller)
+                check_output_file(path, "--out", stream=False)
+                check_output_file(path.with_suffix(".json"), "--out", stream=False)
         for controller in controllers:
             rows = run_family(fam, args.domain, args.runs, args.seed, args.level,
                               controller=controller, out=args.out, nthread=args.threads,

@@ -16,8 +16,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
+from ftf_mj.entry import OneLineParser, command, path_arg
 from ftf_mj.errors import ConfigError
 from ftf_mj.leaderboard import calibration
 from ftf_mj.leaderboard.evaluate import (
@@ -28,6 +28,7 @@ from ftf_mj.leaderboard.evaluate import (
 )
 from ftf_mj.leaderboard.page import figure, markdown
 from ftf_mj.leaderboard.registry import registered_policies
+from ftf_mj.outputs import check_output_file, is_stream, write_text
 from ftf_mj.scores import CEILING, FLOOR, records
 
 DEFAULT_POLICIES = ("zero", "random", "pd", "nussbaum-consensus", "paper", "oracle")
@@ -41,83 +42,104 @@ def _names(values: list[str] | None) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m ftf_mj.leaderboard", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+def _integer(low: int):
+    """An argparse type: an integer >= ``low``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def parser() -> OneLineParser:
+    p = OneLineParser(prog="python -m ftf_mj.leaderboard", description=__doc__,
+                      formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tasks", nargs="*", help="task ids (default: every ladder task)")
     p.add_argument("--policies", nargs="*",
                    help=f"policy names (default: {', '.join(DEFAULT_POLICIES)})")
-    p.add_argument("--seeds", type=int, default=20, help="episodes per (task, policy)")
-    p.add_argument("--seed-start", type=int, default=0, help="the first seed")
-    p.add_argument("--workers", type=int, default=1, help="processes playing episodes")
-    p.add_argument("--store", type=Path, help="JSON-lines file of every episode (resumed)")
-    p.add_argument("--json", type=Path, help="write the records (one per task and policy)")
-    p.add_argument("--out", type=Path, help="write the markdown page")
-    p.add_argument("--figure", type=Path, help="write the page's figure (PNG)")
-    p.add_argument("--calibration", type=Path,
+    p.add_argument("--seeds", type=_integer(1), default=20, help="episodes per (task, policy)")
+    p.add_argument("--seed-start", type=_integer(0), default=0, help="the first seed (>= 0)")
+    p.add_argument("--workers", type=_integer(1), default=1, help="processes playing episodes")
+    p.add_argument("--store", type=path_arg, help="JSON-lines file of every episode (resumed)")
+    p.add_argument("--json", type=path_arg, help="write the records (one per task and policy)")
+    p.add_argument("--out", type=path_arg, help="write the markdown page (- for stdout)")
+    p.add_argument("--figure", type=path_arg, help="write the page's figure (PNG)")
+    p.add_argument("--calibration", type=path_arg,
                    help="write the ladder's calibration table (markdown)")
     p.add_argument("--import", dest="imports", nargs="*", default=[],
                    help="modules or .py files to import first (they register policies)")
-    p.add_argument("--from-store", type=Path, help="draw the page from a store, play nothing")
+    p.add_argument("--from-store", type=path_arg,
+                   help="draw the page from a store, play nothing")
     return p
 
 
+@command
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    command = "python -m ftf_mj.leaderboard" + (" " + " ".join(argv) if argv else "")
-    try:
-        import ftf_mj
+    command_line = "python -m ftf_mj.leaderboard" + (" " + " ".join(argv) if argv else "")
+    import ftf_mj
 
-        if args.seeds < 1 or args.seed_start < 0 or args.workers < 1:
-            raise ConfigError("--seeds and --workers must be >= 1 and --seed-start >= 0")
-        load_plugins(args.imports)
-        entries = registered_policies()
-        tasks = _names(args.tasks) or list(ftf_mj.LADDER_IDS)
-        bad = [t for t in tasks if t not in ftf_mj.ENV_SPECS]
-        if bad:
-            raise ConfigError(f"unknown task {bad[0]!r}; tasks: {', '.join(ftf_mj.ENV_SPECS)}")
-        asked = _names(args.policies) or list(DEFAULT_POLICIES)
-        unknown = [p for p in asked if p not in entries]
-        if unknown:
-            raise ConfigError(f"unknown policy {unknown[0]!r}; registered: "
-                              f"{', '.join(entries)}")
-        if args.from_store:
-            rows = read_store(args.from_store)
-            if not rows:
-                raise ConfigError(f"{args.from_store} holds no episodes")
-        else:
-            seeds = list(range(args.seed_start, args.seed_start + args.seeds))
-            played = asked + [r for r in (FLOOR, CEILING) if r not in asked]
-            rows = evaluate(tasks, played, seeds, workers=args.workers, store=args.store,
-                            imports=args.imports, progress=print_progress)
-        recs = [r for r in records(rows) if args.from_store or r["policy"] in asked]
-        if args.json:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(recs, indent=1) + "\n")
-            print(f"wrote {args.json}")
-        if args.out:
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(markdown([r for r in rows if args.from_store
-                                          or r["policy"] in asked], command))
-            print(f"wrote {args.out}")
-        if args.figure:
-            figure([r for r in rows if args.from_store or r["policy"] in asked], args.figure)
-            print(f"wrote {args.figure}")
-        if args.calibration:
-            args.calibration.parent.mkdir(parents=True, exist_ok=True)
-            args.calibration.write_text(calibration.markdown(records(rows), command))
-            print(f"wrote {args.calibration}")
-        for rec in recs:
-            ci = rec["success_ci95"]
-            print(f"{rec['task']:<30} {rec['policy']:<20} success {rec['success']:6.1%} "
-                  f"[{ci[0]:.0%}, {ci[1]:.0%}]  score {rec['score']:7.3f}  "
-                  f"({rec['episodes']} episodes, {rec['diverged']} diverged)")
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted (episodes in --store are kept; rerun to resume)", file=sys.stderr)
-        return 130
+    load_plugins(args.imports)
+    entries = registered_policies()
+    for flag, what in (("tasks", "task"), ("policies", "policy")):
+        if getattr(args, flag) is not None and not _names(getattr(args, flag)):
+            raise ConfigError(f"--{flag}: give at least one {what}")
+    tasks = _names(args.tasks) or list(ftf_mj.LADDER_IDS)
+    bad = [t for t in tasks if t not in ftf_mj.ENV_SPECS]
+    if bad:
+        raise ConfigError(f"--tasks: unknown task {bad[0]!r}; tasks: "
+                          f"{', '.join(ftf_mj.ENV_SPECS)}")
+    asked = _names(args.policies) or list(DEFAULT_POLICIES)
+    unknown = [p for p in asked if p not in entries]
+    if unknown:
+        raise ConfigError(f"--policies: unknown policy {unknown[0]!r}; registered: "
+                          f"{', '.join(entries)}")
+    # every output checked before any episode runs (ftf_mj.outputs: no special files, no
+    # writing through links; - is standard output)
+    for flag in ("json", "out", "figure", "calibration"):
+        if getattr(args, flag) is not None:
+            check_output_file(getattr(args, flag), f"--{flag}")
+    if args.store is not None:
+        check_output_file(args.store, "--store", stream=False)
+    if args.from_store:
+        rows = read_store(args.from_store)
+        if not rows or not all(isinstance(r, dict) and {"task", "policy", "seed", "return"}
+                               <= set(r) for r in rows):
+            raise ConfigError(f"--from-store {args.from_store}: expected the episodes a "
+                              f"leaderboard run keeps with --store (task, policy, seed, "
+                              f"return, ...)")
+    else:
+        seeds = list(range(args.seed_start, args.seed_start + args.seeds))
+        played = asked + [r for r in (FLOOR, CEILING) if r not in asked]
+        rows = evaluate(tasks, played, seeds, workers=args.workers, store=args.store,
+                        imports=args.imports, progress=print_progress)
+    shown = [r for r in rows if args.from_store or r["policy"] in asked]
+    recs = [r for r in records(rows) if args.from_store or r["policy"] in asked]
+    if args.json:
+        write_text(args.json, json.dumps(recs, indent=1) + "\n", "--json")
+    if args.out:
+        write_text(args.out, markdown(shown, command_line), "--out")
+    if args.figure:
+        figure(shown, args.figure)
+    if args.calibration:
+        write_text(args.calibration, calibration.markdown(records(rows), command_line),
+                   "--calibration")
+    report = sys.stderr if any(is_stream(p) for p in (args.json, args.out, args.calibration)
+                               if p is not None) else sys.stdout
+    for path in (args.json, args.out, args.figure, args.calibration):
+        if path is not None and not is_stream(path):
+            print(f"wrote {path}", file=report)
+    for rec in recs:
+        ci = rec["success_ci95"]
+        print(f"{rec['task']:<30} {rec['policy']:<20} success {rec['success']:6.1%} "
+              f"[{ci[0]:.0%}, {ci[1]:.0%}]  score {rec['score']:7.3f}  "
+              f"({rec['episodes']} episodes, {rec['diverged']} diverged)", file=report)
     return 0
 
 

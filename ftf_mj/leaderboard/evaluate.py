@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -26,6 +25,7 @@ import numpy as np
 
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.leaderboard.registry import PolicyEntry, registered_policies
+from ftf_mj.outputs import append_bytes, repair_tail
 from ftf_mj.run import import_modules
 
 #: The columns of an episode row that depend on the machine, not on the episode.
@@ -108,7 +108,11 @@ def read_store(path: Path) -> list[dict]:
     dropped, any other unreadable line is a one-line ConfigError."""
     if not path.exists():
         return []
-    lines = path.read_text().splitlines()
+    repair_tail(path, "--store")  # an interrupted append: its partial line goes
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {path}: {exc}") from None
     rows = []
     for k, line in enumerate(lines):
         if not line.strip():
@@ -123,11 +127,11 @@ def read_store(path: Path) -> list[dict]:
 
 
 def _append(path: Path, row: dict) -> None:
+    """One episode appended whole (``ftf_mj.outputs.append_bytes``: flushed, cut back on a
+    failed write, never through a link)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a") as fh:
-        fh.write(json.dumps({k: _clean(v) for k, v in row.items()}) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
+    append_bytes(path, (json.dumps({k: _clean(v) for k, v in row.items()}) + "\n").encode(),
+                 "--store")
 
 
 def _play(job: tuple) -> dict:

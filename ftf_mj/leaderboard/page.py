@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ftf_mj.leaderboard.registry import registered_policies
+from ftf_mj.outputs import atomic_path
 from ftf_mj.scores import records
 
 #: The domains' task names in the ladder ids (``ftf_mj/<Task>-L<k>-v2``), page order.
@@ -127,8 +128,8 @@ def figure(rows: Sequence[dict], path: Path) -> None:
     axes[0, 0].legend(fontsize=8, loc="lower left")
     fig.suptitle("ftf_mj ladder: normalised score (zero = 0, oracle = 1) and success rate")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path, "--figure") as tmp:  # the one writer (temp file, then rename)
+        fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
 
 

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-PPO_DIR = ROOT / "benchmarks" / "results" / "ppo"
+#: The trained PPO models (``benchmarks/train_ppo.py``), shipped in the wheel as package data.
+PPO_DIR = Path(__file__).resolve().parents[1] / "assets" / "models"
 
 
 @dataclass
@@ -143,8 +144,9 @@ def ppo_policy(env):
         base = "ftf_mj/Formation-v1" if "Formation" in task else "ftf_mj/Manipulators-v1"
         path = ppo_model_path(base)
     if not path.exists():
-        raise LookupError(f"no trained PPO model at {ppo_model_path(task)} (train it with "
-                          f"python benchmarks/train_ppo.py)")
+        raise LookupError(f"no trained PPO model at {ppo_model_path(task)} (the package ships "
+                          f"one per base task; train your own with python "
+                          f"benchmarks/train_ppo.py from a checkout of the repository)")
     try:
         from stable_baselines3 import PPO
     except ImportError as exc:
