@@ -156,6 +156,19 @@ class LadderEnv(FtfEnvBase):
         self._last_input = np.zeros((self.n_agents, 2))
         self._clipped = [0, 0]  # clipped entries, all entries of the episode's observations
 
+    @classmethod
+    def fingerprint(cls, rung: int | str = 0) -> str:
+        """What an episode of this task depends on beyond its seed: the rung's distributions,
+        the task numbers and the preset's resolved configuration (a leaderboard row made
+        under another one is played again)."""
+        from ftf_mj.scenarios import get_scenario
+        from ftf_mj.sim.io import config_hash, scenario_config
+
+        task = task_of(cls.DOMAIN)
+        family = FAMILIES[RUNGS[rung_index(rung)]]
+        preset = config_hash(scenario_config(get_scenario(task.preset)))
+        return f"{family.describe()}|{task!r}|{preset}|{OBS_CLIP}|{EFFORT_WEIGHT}"
+
     # -- the rung's draw --------------------------------------------------------------------
     def _draw_scenario(self, parts: tuple[str, ...]) -> Scenario:
         base = self.base_scenario

@@ -13,6 +13,7 @@ the current one: an interrupted evaluation resumes where it stopped.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 import math
 import sys
@@ -81,13 +82,20 @@ def _charged(env, steps: int, cause: str) -> dict:
 
 
 def stamp(task: str, entry: PolicyEntry) -> str:
-    """What an episode row was made under: the task's registered kwargs, the policy's env
-    kwargs and the package version (a row with another stamp is played again)."""
+    """What an episode row was made under: the task's registered kwargs and fingerprint (the
+    ladder's: its rung, task numbers and preset), the policy's env kwargs and the package
+    version (a row with another stamp is played again)."""
     import ftf_mj
 
     spec = ftf_mj.ENV_SPECS.get(task)
+    fingerprint = ""
+    if spec is not None:  # a task class that says what its episodes depend on (the ladder's)
+        module, name = spec[0].split(":")
+        cls = getattr(importlib.import_module(module), name)
+        if hasattr(cls, "fingerprint"):
+            fingerprint = cls.fingerprint(**spec[1])
     text = json.dumps([task, None if spec is None else [spec[0], spec[1], spec[2]],
-                       entry.name, entry.env_kwargs, ftf_mj.__version__],
+                       entry.name, entry.env_kwargs, ftf_mj.__version__, fingerprint],
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -169,12 +177,12 @@ def evaluate(tasks: Sequence[str], policies: Sequence[str], seeds: Sequence[int]
         raise ConfigError(f"unknown policy {unknown[0]!r}; registered: {', '.join(entries)}")
     jobs = [(t, p, int(s)) for t in tasks for p in policies for s in seeds
             if entries[p].tasks is None or t in entries[p].tasks]
+    stamps = {(t, p): stamp(t, entries[p]) for t in tasks for p in policies}
     done: dict[tuple, dict] = {}
     if store is not None:
         for row in read_store(store):
             key = (row.get("task"), row.get("policy"), row.get("seed"))
-            entry = entries.get(key[1])
-            if entry is not None and row.get("stamp") == stamp(key[0], entry) \
+            if stamps.get(key[:2]) is not None and row.get("stamp") == stamps[key[:2]] \
                     and not env_kwargs:
                 done[key] = row
     todo = [j for j in jobs if j not in done]
@@ -184,7 +192,7 @@ def evaluate(tasks: Sequence[str], policies: Sequence[str], seeds: Sequence[int]
 
     def finished(row: dict, n: int) -> None:
         key = (row["task"], row["policy"], row["seed"])
-        row["stamp"] = stamp(row["task"], entries[row["policy"]])
+        row["stamp"] = stamps[(row["task"], row["policy"])]
         done[key] = row
         if store is not None and "skipped" not in row and not env_kwargs:
             _append(store, row)
