@@ -74,8 +74,8 @@ def parser() -> OneLineParser:
                    help="write the ladder's calibration table (markdown)")
     p.add_argument("--import", dest="imports", nargs="*", default=[],
                    help="modules or .py files to import first (they register policies)")
-    p.add_argument("--from-store", type=path_arg,
-                   help="draw the page from a store, play nothing")
+    p.add_argument("--from-store", type=path_arg, nargs="+",
+                   help="draw the page from stores (their episodes together), play nothing")
     return p
 
 
@@ -108,12 +108,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.store is not None:
         check_output_file(args.store, "--store", stream=False)
     if args.from_store:
-        rows = read_store(args.from_store)
-        if not rows or not all(isinstance(r, dict) and {"task", "policy", "seed", "return"}
-                               <= set(r) for r in rows):
-            raise ConfigError(f"--from-store {args.from_store}: expected the episodes a "
-                              f"leaderboard run keeps with --store (task, policy, seed, "
-                              f"return, ...)")
+        rows = {}
+        for path in args.from_store:
+            found = read_store(path)
+            if not found or not all(isinstance(r, dict) and {"task", "policy", "seed",
+                                                              "return"} <= set(r)
+                                    for r in found):
+                raise ConfigError(f"--from-store {path}: expected the episodes a leaderboard "
+                                  f"run keeps with --store (task, policy, seed, return, ...)")
+            for r in found:  # a later store's episode replaces an earlier one's
+                rows[(r["task"], r["policy"], r["seed"])] = r
+        rows = list(rows.values())
     else:
         seeds = list(range(args.seed_start, args.seed_start + args.seeds))
         played = asked + [r for r in (FLOOR, CEILING) if r not in asked]
