@@ -1,5 +1,8 @@
-"""Frozen configuration dataclasses: Scenario and its parts; overrides by dotted key (the
-engine lives in ``ftf_mj.overrides`` and is re-exported here).
+"""Frozen configuration dataclasses: the shared schema (Scenario and the parts every team has);
+overrides by dotted key (the engine lives in ``ftf_mj.overrides`` and is re-exported here).
+
+A team's own parts (its gains, its initial conditions) are dataclasses of its domain's file
+(``ftf_mj.domains``), which registers them here (``register_team``); this module names no team.
 
 Every default of the benchmark lives in ``ftf_mj/scenarios.py`` (the presets); the classes here
 only carry *structure* and the paper's printed values where the paper gives them. Unknown keys
@@ -28,19 +31,23 @@ from ftf_mj.plant import AgentsPlant, ArmsPlant
 from ftf_mj.reference import CircleConfig, LeaderConfig
 
 
-def _positive(obj: Any, *names: str, allow_zero: bool = False) -> None:
+def require_positive(obj: Any, *names: str, allow_zero: bool = False) -> None:
+    """ConfigError unless each field ``names`` of ``obj`` (a number or a tuple of them) is
+    finite and positive (or zero, with ``allow_zero``)."""
     for name in names:
         value = getattr(obj, name)
         values = value if isinstance(value, tuple) else (value,)
         for v in values:
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 or (
                     v == 0 and not allow_zero):
-                kind = "non-negative" if allow_zero else "positive"
-                raise ConfigError(f"{type(obj).__name__}.{name} must be a finite {kind} number, "
+                what = "non-negative" if allow_zero else "positive"
+                raise ConfigError(f"{type(obj).__name__}.{name} must be a finite {what} number, "
                                   f"got {value!r}")
 
 
-def _exponent(obj: Any, *names: str) -> None:
+def require_exponent(obj: Any, *names: str) -> None:
+    """ConfigError unless each field ``names`` of ``obj`` lies in (0.5, 1) (the paper's
+    condition on the estimator's exponents)."""
     for name in names:
         v = getattr(obj, name)
         if not isinstance(v, (int, float)) or not 0.5 < v < 1.0:
@@ -74,7 +81,7 @@ class SimConfig:
     control_period: float = 0.0  # seconds; 0 = dt
 
     def __post_init__(self) -> None:
-        _positive(self, "duration", "dt")
+        require_positive(self, "duration", "dt")
         if self.dt > self.duration:
             raise ConfigError(f"SimConfig.dt ({self.dt}) must not exceed duration "
                               f"({self.duration})")
@@ -92,7 +99,7 @@ class SimConfig:
         if self.control not in ("continuous", "zoh"):
             raise ConfigError(f"SimConfig.control must be 'continuous' or 'zoh', got "
                               f"{self.control!r}")
-        _positive(self, "control_period", allow_zero=True)
+        require_positive(self, "control_period", allow_zero=True)
         if self.control_period:
             ratio = self.control_period / self.dt
             if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
@@ -222,7 +229,7 @@ class GraphConfig:
         if self.preset not in ("default", "chain", "star", "random", "custom"):
             raise ConfigError(f"GraphConfig.preset must be default, chain, star, random or custom,"
                               f" got {self.preset!r}")
-        _positive(self, "weight")
+        require_positive(self, "weight")
         if not isinstance(self.extra_edges, int) or isinstance(self.extra_edges, bool) \
                 or self.extra_edges < 0:
             raise ConfigError(f"GraphConfig.extra_edges must be an integer >= 0, got "
@@ -255,151 +262,51 @@ class EstimatorGains:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kappa", tuple(float(k) for k in self.kappa))
-        _positive(self, "kappa", "kappa_eta", "kappa_xi", "kappa_rho")
-        _exponent(self, "alpha", "beta", "gamma")
+        require_positive(self, "kappa", "kappa_eta", "kappa_xi", "kappa_rho")
+        require_exponent(self, "alpha", "beta", "gamma")
 
 
-@dataclass(frozen=True)
-class FormationGains:
-    """Fault-tolerant formation controller, Eq. (Controller), m = 2 (Section V-A values)."""
-
-    k1: float = 0.8  # \bar k_{1i}
-    k2: float = 80.0  # \bar k_{2i}
-    k_kappa: float = 1.0  # k_{kappa i}
-    gamma_eps: float = 1.0  # Gamma_{eps i} = gamma_eps * I
-    gamma_theta: float = 10.0  # Gamma_{theta i} = gamma_theta * I
-    delta0: float = 0.05  # delta(t) = delta0 * exp(-delta_decay * t)
-    delta_decay: float = 0.0  # 0 = the paper's constant delta
-    nussbaum: str = "paper"  # name in ftf_mj.controllers.nussbaum
-    nussbaum_scale: float = 1.0  # parameter of the chosen Nussbaum function (if it has one)
-    feedforward: bool = False  # add the local estimate's acceleration to u-bar (deviation)
-
-    def __post_init__(self) -> None:
-        _positive(self, "k1", "k2", "k_kappa", "gamma_eps", "gamma_theta", "delta0",
-                  "nussbaum_scale")
-        _positive(self, "delta_decay", allow_zero=True)
+#: Scenario kind -> its team's config dataclasses ((Scenario field, class) pairs), registered
+#: by the team's domain (``ftf_mj.domains.register_domain``: ``Domain.config_types``), so that
+#: this schema names no team.
+TEAMS: dict[str, tuple[tuple[str, type], ...]] = {}
 
 
-@dataclass(frozen=True)
-class TaskSpaceGains:
-    """Task-space controller, Eqs. (CController)-(KDAdaptiveLaw). The paper gives none, so
-    every gain is required (the presets in ``ftf_mj/scenarios.py`` choose them); kappa(0) is
-    ``ArmsInitial.kappa``."""
-
-    alpha_x: float  # > 3/4 (Theorem 4)
-    alpha_r: float
-    k_s: float  # K_s = k_s * I, > 1 (Theorem 4)
-    gamma_theta: float  # Gamma_theta = gamma_theta * I
-    lambda_a: float  # Lambda = lambda_a * I
-    gamma_eps: float
-    k_kappa: float
-    delta0: float
-    delta_decay: float
-    singular_tol: float  # |det J_hat| below this stops the run (pseudo-inverse guard)
-    nussbaum: str = "paper"
-    nussbaum_scale: float = 1.0
-
-    def __post_init__(self) -> None:
-        _positive(self, "alpha_x", "alpha_r", "k_s", "gamma_theta", "lambda_a", "gamma_eps",
-                  "k_kappa", "delta0", "nussbaum_scale", "singular_tol")
-        _positive(self, "delta_decay", allow_zero=True)
-
-
-@dataclass(frozen=True)
-class AgentsInitial:
-    """Initial conditions of Example A (Section V-A) and of the controller's states."""
-
-    kappa: float  # kappa_i(0) (not given: the presets choose)
-    theta_hat: float  # theta_hat_i(0) = theta_hat * 1 (not given)
-    eps_hat: float  # eps_hat_i(0) (not given)
-    estimate: str  # x_hat_i(0): "zero" | "own" (own position/velocity) (not given)
-    positions: tuple[tuple[float, float], ...] = (  # Section V-A
-        (-0.3, -0.5), (-2.0, -1.6), (1.0, -3.0), (0.2, 0.8), (2.0, -1.5), (2.5, 1.8))
-    velocities: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 6  # Section V-A
-
-    def __post_init__(self) -> None:
-        for name in ("positions", "velocities"):
-            rows = tuple(tuple(float(v) for v in r) for r in getattr(self, name))
-            if any(len(r) != 2 or not all(math.isfinite(v) for v in r) for r in rows):
-                raise ConfigError(f"AgentsInitial.{name} must be finite (x, y) pairs")
-            object.__setattr__(self, name, rows)
-        if len(self.positions) != len(self.velocities):
-            raise ConfigError("AgentsInitial.positions and velocities need one row per follower")
-        if self.estimate not in ("zero", "own"):
-            raise ConfigError(f"AgentsInitial.estimate must be 'zero' or 'own', got "
-                              f"{self.estimate!r}")
-
-
-@dataclass(frozen=True)
-class ArmsInitial:
-    """Initial conditions of Example B (the paper gives none: every value is the presets').
-
-    ``q`` empty = inverse kinematics of each arm to ``start_offset`` + x_d(0) (elbow sign
-    ``elbow``); ``theta_hat_scale`` scales the *nominal* dynamic parameters computed from
-    Table I (0: theta_hat(0) = 0, no prior); ``a_hat_factors`` multiplies the nominal kinematic
-    parameters (l1 v1, l2 v1, l1 v2, l2 v2) entry by entry (empty: ``a_hat_scale`` for all
-    four, which makes J_hat(0) a scalar multiple of J); ``chi`` chooses the estimator's
-    chi_i(0): "tip" (the arm's own measured tip) or "zero".
-    """
-
-    start_offset: tuple[float, float]
-    elbow: float
-    theta_hat_scale: float
-    a_hat_scale: float
-    kappa: float
-    eps_hat: float
-    chi: str
-    q: tuple[tuple[float, float], ...] = ()  # empty: inverse kinematics (above)
-    qdot: tuple[tuple[float, float], ...] = ()  # empty: at rest
-    a_hat_factors: tuple[float, ...] = ()  # empty: a_hat_scale for all four
-
-    def __post_init__(self) -> None:
-        for name in ("q", "qdot"):
-            rows = tuple(tuple(float(v) for v in r) for r in getattr(self, name))
-            if any(len(r) != 2 or not all(math.isfinite(v) for v in r) for r in rows):
-                raise ConfigError(f"ArmsInitial.{name} must be finite (q1, q2) pairs")
-            object.__setattr__(self, name, rows)
-        if self.elbow not in (1.0, -1.0, 1, -1):
-            raise ConfigError(f"ArmsInitial.elbow must be +1 or -1, got {self.elbow!r}")
-        if self.chi not in ("tip", "zero"):
-            raise ConfigError(f"ArmsInitial.chi must be 'tip' or 'zero', got {self.chi!r}")
-        _positive(self, "theta_hat_scale", "a_hat_scale", allow_zero=True)
-        object.__setattr__(self, "a_hat_factors", tuple(float(v) for v in self.a_hat_factors))
-        if self.a_hat_factors:
-            if len(self.a_hat_factors) != 4:
-                raise ConfigError(f"ArmsInitial.a_hat_factors needs 4 entries (l1 v1, l2 v1, "
-                                  f"l1 v2, l2 v2), got {len(self.a_hat_factors)}")
-            _positive(self, "a_hat_factors")
+def register_team(kind: str, config_types) -> None:
+    """Declare a scenario kind and the dataclasses of its team-specific parts."""
+    TEAMS[kind] = tuple(config_types)
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything a run needs. Built by a preset in ``ftf_mj/scenarios.py``."""
+    """Everything a run needs. Built by a preset in ``ftf_mj/scenarios.py``.
+
+    ``kind`` names the follower team (a registered domain, ``ftf_mj.domains``); ``plant``,
+    ``reference``, ``gains`` and ``initial`` are that team's dataclasses (its
+    ``Domain.config_types``), ``arms`` the Table I rows of a team with arms."""
 
     name: str
-    kind: str  # "agents" | "manipulators" | "mixed"
+    kind: str  # a registered domain's name (TEAMS)
     description: str
     sim: SimConfig
     graph: GraphConfig
     faults: FaultConfig
-    plant: AgentsPlant | ArmsPlant
-    reference: LeaderConfig | CircleConfig
+    plant: Any
+    reference: Any
     estimator: EstimatorGains
-    gains: FormationGains | TaskSpaceGains
-    initial: AgentsInitial | ArmsInitial
+    gains: Any
+    initial: Any
     arms: tuple[ArmParams, ...] = ()
     controller: str = "paper"
 
     def __post_init__(self) -> None:
-        from ftf_mj.domains import domain_names, domain_of  # lazy: they import this module
-
-        if self.kind not in domain_names():
-            raise ConfigError(f"Scenario.kind must be one of {', '.join(domain_names())}, got "
+        if self.kind not in TEAMS:
+            raise ConfigError(f"Scenario.kind must be one of {', '.join(TEAMS)}, got "
                               f"{self.kind!r}")
         object.__setattr__(self, "arms", tuple(
             a if isinstance(a, ArmParams) else ArmParams(**a) for a in self.arms))
-        for name, cls in domain_of(self.kind).config_types:  # the team's own parts; the
-            if name == "reference":  # leader may be another team's (a mixed team's halves)
+        for name, cls in TEAMS[self.kind]:  # the team's own parts; the leader may be another
+            if name == "reference":  # team's (a team of parts' halves)
                 continue
             value = getattr(self, name)
             if not isinstance(value, cls):
@@ -417,13 +324,14 @@ class Scenario:
 
     @property
     def n_followers(self) -> int:
-        """The arms (Table I rows), then the point masses of the plant (either may be none)."""
+        """The arms (Table I rows), then the followers of the plant (``plant.n``; either may
+        be none)."""
         return len(self.arms) + getattr(self.plant, "n", 0)
 
 
 __all__ = [
-    "Scenario", "AgentsInitial", "ArmsInitial", "AgentsPlant", "ArmsPlant", "ArmParams",
-    "FaultConfig", "FaultSpec", "CoefficientSpec", "LeaderConfig", "CircleConfig", "SimConfig",
-    "GraphConfig", "LinkFault", "EstimatorGains", "FormationGains", "TaskSpaceGains",
+    "Scenario", "AgentsPlant", "ArmsPlant", "ArmParams", "FaultConfig", "FaultSpec",
+    "CoefficientSpec", "LeaderConfig", "CircleConfig", "SimConfig", "GraphConfig", "LinkFault",
+    "EstimatorGains", "TEAMS", "register_team", "require_exponent", "require_positive",
     "override", "apply_overrides", "set_fields", "parse_path", "to_dict", "from_dict", "field",
 ]

@@ -1,14 +1,9 @@
 """Actuator faults u_a = phi(t) u + psi(t) times an unknown control coefficient g(x, t).
 
-Eqs. (Fault),
-(FaultManipulator) and Section V, applied inside MuJoCo through the actuators' gain and bias.
-
-Before every physics step the ``FaultInjector`` writes, for each actuator k of follower i,
-
-    actuator_gainprm[k, 0] = g_i(x_i, t) * phi_k(t)
-    actuator_biasprm[k, 0] = g_i(x_i, t) * psi_k(t)
-
-so MuJoCo's affine actuator applies force = g phi ctrl + g psi with ctrl = u (the designed input).
+Eqs. (Fault), (FaultManipulator) and Section V. The numpy reference of what the scene's
+engine plugin evaluates at every integrator stage (``ftf_mj.native.kernels.fault_gains``):
+for each input k of follower i, the gain g_i(x_i, t) phi_k(t) and the bias g_i(x_i, t)
+psi_k(t), so that the input's force is g phi ctrl + g psi with ctrl = u (the designed input).
 
 Symbols
 -------
@@ -38,6 +33,10 @@ Specs compose in the order given. Coefficient kinds (``CoefficientSpec.kind``): 
 ``constant`` (g = p_i), ``paper_agents`` (Example A as printed: p_i cos(|x1|^2 + |x2|^2), crosses
 zero), ``shifted_agents`` (p_i (cos(|x1|^2 + |x2|^2) + offset), sign fixed), ``paper_arms``
 (p_i (cos t + offset), Example B).
+
+A kind of one's own is one ``register_fault_kind`` call (its numpy reference and its numba
+kernel, from any file: ``tests/test_recipes.py`` registers one); the engine plugin of a scene
+that uses it is compiled with its kernel (``ftf_mj.native.plugin``).
 """
 
 from __future__ import annotations
@@ -45,16 +44,75 @@ from __future__ import annotations
 import bisect
 import math
 import types
-from collections.abc import Sequence
+import zlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ftf_mj.errors import ConfigError
+from ftf_mj.native.layout import FAULT_KINDS as _BUILTIN_CODES
+from ftf_mj.native.layout import K_REGISTERED
 
-FAULT_KINDS = ("paper", "constant", "step", "ramp", "sinusoid", "sign_reversal", "stuck", "dead",
-               "intermittent")
 COEFFICIENT_KINDS = ("none", "constant", "paper_agents", "shifted_agents", "paper_arms")
+
+
+@dataclass(frozen=True)
+class FaultKind:
+    """A fault kind: its name, its code in the compiled block (``ftf_mj.native.layout``) and,
+    for a kind registered from outside the package, its numpy ``reference(spec, t, phi, psi)
+    -> (phi, psi)`` (arrays: the active inputs of one simulation) and its numba ``kernel(P,
+    r, t, phi, psi) -> (phi, psi)`` (scalars; the spec's fields at ``P[r + S_*]``). The
+    package's own kinds are the table above (``_Slot.apply``, ``kernels.profile``)."""
+
+    name: str
+    code: int
+    reference: Callable | None = None
+    kernel: Callable | None = None
+    description: str = ""
+
+
+#: Every fault kind by name: the table above, then the registered ones.
+FAULT_KINDS: dict[str, FaultKind] = {name: FaultKind(name, code)
+                                     for name, code in _BUILTIN_CODES.items()}
+
+
+def register_fault_kind(name: str, reference: Callable, kernel: Callable,
+                        description: str = "") -> FaultKind:
+    """Register a fault kind (see ``FaultKind``); its code is derived from its name, so a
+    block written in one process means the same in another. Registering the same kernel's
+    file again (a module run as a script, then imported) returns the first one."""
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ConfigError(f"a fault kind's name must be an identifier, got {name!r}")
+    fn = getattr(kernel, "py_func", None)
+    if fn is None:
+        raise ConfigError(f"fault kind {name!r}: the kernel must be a numba.njit function")
+    old = FAULT_KINDS.get(name)
+    if old is not None:
+        same = old.kernel is not None and (old.kernel.py_func.__qualname__, old.kernel.py_func
+                                           .__code__.co_filename) == (fn.__qualname__,
+                                                                      fn.__code__.co_filename)
+        if same:
+            return old
+        raise ConfigError(f"fault kind {name!r} is registered twice")
+    code = K_REGISTERED + zlib.crc32(name.encode()) % 1_000_000
+    if any(k.code == code for k in FAULT_KINDS.values()):  # pragma: no cover - crc32 clash
+        raise ConfigError(f"fault kind {name!r}: its code clashes with another's; rename it")
+    kind = FaultKind(name, code, reference, kernel, description)
+    FAULT_KINDS[name] = kind
+    return kind
+
+
+def fault_code(kind: str) -> int:
+    """The code of fault kind ``kind`` in the compiled block."""
+    return FAULT_KINDS[kind].code
+
+
+def registered_kinds(specs: Sequence[FaultSpec]) -> tuple[FaultKind, ...]:
+    """The registered (not built-in) kinds ``specs`` use, sorted by name: the kernels a
+    scene's engine plugin is compiled with."""
+    names = sorted({s.kind for s in specs if FAULT_KINDS[s.kind].kernel is not None})
+    return tuple(FAULT_KINDS[n] for n in names)
 
 
 def paper_p(n_followers: int) -> tuple[float, ...]:
@@ -294,8 +352,13 @@ class _Slot:
         elif k == "dead":
             np.copyto(phi, 0.0, where=m)
             np.copyto(psi, 0.0, where=m)
-        else:  # pragma: no cover - FaultSpec validates the kind
-            raise ConfigError(f"unsupported fault kind {k!r}")
+        else:  # a registered kind: its numpy reference, member by member
+            reference = FAULT_KINDS[k].reference
+            for b, spec in enumerate(self.specs):
+                rows = slice(None) if m is True else m[b]
+                if spec is None or (m is not True and not rows.any()):
+                    continue
+                phi[b, rows], psi[b, rows] = reference(spec, t, phi[b, rows], psi[b, rows])
 
 
 class BatchFaults:
@@ -335,7 +398,7 @@ class BatchFaults:
                 if k < len(member_specs):
                     spec = member_specs[k]
                     by_kind.setdefault(spec.kind, []).append(
-                        (b, spec, self.injectors[b]._select(spec)))
+                        (b, spec, self.injectors[b].select(spec)))
             self._slots += [_Slot(kind, entries, b_count, self.nu)
                             for kind, entries in by_kind.items()]
 
@@ -402,10 +465,11 @@ class FaultInjector:
         self._p = np.asarray(p, dtype=float)
         if config.enabled:
             for spec in config.faults:
-                self._select(spec)  # unknown actuators fail here
+                self.select(spec)  # unknown actuators fail here
         self._batch = BatchFaults([self])
 
-    def _select(self, spec: FaultSpec) -> np.ndarray:
+    def select(self, spec: FaultSpec) -> np.ndarray:
+        """The actuators (indices in ctrl order) that ``spec`` acts on."""
         chosen = np.zeros(len(self.names), dtype=bool)
         for sel in spec.actuators:
             if sel == "all":

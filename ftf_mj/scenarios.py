@@ -22,27 +22,25 @@ from typing import Callable
 import numpy as np
 
 from ftf_mj.config import (
-    AgentsInitial,
     AgentsPlant,
-    ArmsInitial,
     ArmsPlant,
     CircleConfig,
     CoefficientSpec,
     EstimatorGains,
     FaultConfig,
     FaultSpec,
-    FormationGains,
     GraphConfig,
     LeaderConfig,
     Scenario,
     SimConfig,
-    TaskSpaceGains,
     from_dict,
 )
 from ftf_mj.domains import domain_names, domain_of
+from ftf_mj.domains.agents import AgentsInitial, FormationGains
+from ftf_mj.domains.manipulators import ArmsInitial, TaskSpaceGains
+from ftf_mj.domains.mixed import MixedGains, MixedInitial, MixedPlant
 from ftf_mj.dynamics import TABLE_I, ArmParams
 from ftf_mj.errors import ConfigError
-from ftf_mj.mixed import MixedGains, MixedInitial, MixedPlant
 
 SCENARIOS: dict[str, Callable[[], Scenario]] = {}
 

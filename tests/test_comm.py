@@ -20,10 +20,10 @@ from conftest import short
 from ftf_mj import comm, families
 from ftf_mj.config import GraphConfig, LinkFault, apply_overrides, override, set_fields, to_dict
 from ftf_mj.controllers import make_controller
-from ftf_mj.controllers.estimator import estimator_kernel
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
 from ftf_mj.native import layout as L
+from ftf_mj.native.estimator import estimator_kernel
 from ftf_mj.scenarios import get_scenario, scenario_from_dict
 from ftf_mj.sim.io import _clean, _restore
 from ftf_mj.sim.loop import Simulation, rollout

@@ -7,10 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ftf_mj.config import FormationGains, GraphConfig
+from ftf_mj.config import GraphConfig
 from ftf_mj.controllers.base import Observation
 from ftf_mj.controllers.estimator import STATE_KEYS
 from ftf_mj.controllers.formation import FormationController
+from ftf_mj.domains.agents import FormationGains
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import build_graph
 from ftf_mj.plant import regressor_agents

@@ -13,11 +13,9 @@ from conftest import short
 
 from ftf_mj.config import override, to_dict
 from ftf_mj.controllers import make_controller
-from ftf_mj.domains.mixed import team_scenarios
+from ftf_mj.domains.mixed import team_rows, team_scenarios
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector
-from ftf_mj.mixed import team_rows
-from ftf_mj.native import layout as L
 from ftf_mj.scenarios import get_scenario, scenario_from_dict
 from ftf_mj.sim.loop import Simulation, build_model, rollout
 from ftf_mj.sim.trajectory import tracking_errors
@@ -44,7 +42,7 @@ def test_the_scene_has_both_kinds_in_actuator_order():
     kinds = [m.jnt_type[m.joint(sim.domain.element(i, j)).id]
              for i in range(6) for j in sim.domain.joints]
     assert kinds == [hinge] * 6 + [slide] * 6
-    assert sim.native.domain == (L.ARMS,) * 3 + (L.AGENTS,) * 3
+    assert sim.native.domain == ("manipulators",) * 3 + ("agents",) * 3
     assert np.all(sim.model.actuator_actnum[12:] == 24) and not sim.model.actuator_actnum[:12].any()
 
 

@@ -25,7 +25,7 @@ finite = st.floats(-5.0, 5.0, allow_nan=False)
 
 @st.composite
 def fault_specs(draw):
-    kind = draw(st.sampled_from(FAULT_KINDS))
+    kind = draw(st.sampled_from([k for k, v in FAULT_KINDS.items() if v.kernel is None]))
     start = draw(st.floats(0.0, 8.0))
     end = start + draw(st.floats(0.05, 8.0))
     target = draw(st.sampled_from(["all", "agent1", "agent4", "agent2/fy", "agent6/fx"]))

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from ftf_mj import dynamics as dyn
-from ftf_mj.config import TaskSpaceGains
 from ftf_mj.controllers import taskspace
 from ftf_mj.controllers.base import Observation
 from ftf_mj.controllers.taskspace import TaskSpaceController, check_gains
+from ftf_mj.domains.manipulators import TaskSpaceGains
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
 from ftf_mj.scenarios import AGENTS_ESTIMATOR  # the old defaults: kappa (15, 5), 8, 6, 4; 0.7

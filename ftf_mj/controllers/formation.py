@@ -45,12 +45,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ftf_mj.config import EstimatorGains, FormationGains
+from ftf_mj.config import EstimatorGains
 from ftf_mj.controllers.base import Observation, State
 from ftf_mj.controllers.compiled import NativeLaw, register_native_law
 from ftf_mj.controllers.estimator import LeaderEstimator, order_major
 from ftf_mj.controllers.nussbaum import compiled_row, get_nussbaum, nussbaum_kernel
-from ftf_mj.domains.agents import AGENTS
+from ftf_mj.domains.agents import AGENTS, FormationGains
 from ftf_mj.errors import ConfigError, Divergence
 from ftf_mj.graph import CommGraph
 from ftf_mj.native.common import diverge, jit

@@ -1,7 +1,7 @@
 """The heterogeneous team's law: one distributed estimator, each follower its own kind's law.
 
-A mixed team (``ftf_mj.domains.mixed``, docs/mixed.md) has arms (rows ``rows[ARMS]``) and point
-masses (rows ``rows[AGENTS]``). Both of the paper's laws are built on the same estimator,
+A mixed team (``ftf_mj.domains.mixed``, docs/mixed.md) has two parts: arms (rows ``rows[0]``)
+and point masses (rows ``rows[1]``). Both of the paper's laws are built on the same estimator,
 (E0)-(Fb) = (EEstimator) with m = 2, n = 2 (x_hat_{i,1}, x_hat_{i,2}, eta_i, xi_i, rho_i), so
 the team runs *one* ``LeaderEstimator`` over its whole graph (an arm may hear a point mass's
 estimate and the other way round) and hands every follower its own rows of the estimate and of
@@ -12,12 +12,12 @@ its derivative:
 
 through ``TaskSpaceController.control`` and ``FormationController.control``, which are the two
 laws without their own estimator call. The state and signal dicts are the union of the two
-kinds' keys (``ftf_mj.native.mixed_layout``: zero where a kind has no such entry), so the
-runner integrates and records them as any other law's.
+parts' keys (``ftf_mj.native.team``: zero where a part has no such entry), so the runner
+integrates and records them as any other law's.
 
-Compiled (``PAPER_MIXED``): a law of parts, the two paper laws in the order of the team's kinds
-(arms, point masses); each kind's rows run its part's kernel on its sub-block
-(``ftf_mj.native.mixed_kernels``).
+Compiled (``PAPER_MIXED``): a law of parts, the two paper laws in the order of the team's parts
+(arms, point masses); each part's rows run its law's kernel on the part's block
+(``ftf_mj.native.team.laws``).
 """
 
 from __future__ import annotations
@@ -38,25 +38,23 @@ from ftf_mj.controllers.formation import (
 )
 from ftf_mj.controllers.nominal import paper_taskspace
 from ftf_mj.controllers.taskspace import PAPER_TASKSPACE, TASKSPACE_SIGNALS, TASKSPACE_STATE
-from ftf_mj.domains.mixed import MIXED, team_scenarios
+from ftf_mj.domains.mixed import MIXED, team_rows, team_scenarios
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph
-from ftf_mj.mixed import team_rows
-from ftf_mj.native.layout import AGENTS, ARMS
-from ftf_mj.native.mixed_layout import merge, split, union
+from ftf_mj.native.team import merge, split, union
 
-_STATE = {ARMS: TASKSPACE_STATE, AGENTS: FORMATION_STATE}  # each kind's law layout
-_SIGNALS = {ARMS: TASKSPACE_SIGNALS, AGENTS: FORMATION_SIGNALS}
+_STATE = (TASKSPACE_STATE, FORMATION_STATE)  # each part's law layout, in the parts' order
+_SIGNALS = (TASKSPACE_SIGNALS, FORMATION_SIGNALS)
 #: The team's state and signal keys with their (larger) shapes per follower.
-STATE = union(tuple(_STATE.values()))
-SIGNALS = union(tuple(_SIGNALS.values()))
+STATE = union(_STATE)
+SIGNALS = union(_SIGNALS)
 
 _TRAILING = {"xhat": 2, "eta": 1, "xi": 1, "rho": 1}  # axes after the follower axis
 
 
 @dataclass(frozen=True)
-class KindRows:
-    """The graph a kind's own law is built with: only its size counts, because the law's own
+class PartRows:
+    """The graph a part's own law is built with: only its size counts, because the law's own
     estimator is never run (``control`` gets the team estimator's rows)."""
 
     n_followers: int
@@ -82,10 +80,10 @@ def _rows_of(obs: Observation, rows: np.ndarray) -> Observation:
 
 
 class MixedController:
-    """One ``LeaderEstimator`` over ``graph`` and the kinds' laws on their rows.
+    """One ``LeaderEstimator`` over ``graph`` and the parts' laws on their rows.
 
     ``arms``: a ``TaskSpaceController`` for the rows ``arm_rows``; ``agents``: a
-    ``FormationController`` for ``agent_rows`` (each built for its rows alone, ``KindRows``).
+    ``FormationController`` for ``agent_rows`` (each built for its rows alone, ``PartRows``).
     """
 
     name = "paper"
@@ -95,24 +93,21 @@ class MixedController:
         self.graph = graph
         self.estimator = LeaderEstimator(graph, estimator_gains, order=2, dim=2)
         self.arms, self.agents = arms, agents
-        self.rows = {ARMS: np.asarray(arm_rows, dtype=int),
-                     AGENTS: np.asarray(agent_rows, dtype=int)}
-        codes = np.zeros(graph.n_followers, dtype=int)
-        for code, rows in self.rows.items():
-            codes[rows] = code
-        self.codes = tuple(int(c) for c in codes)  # the per-row domain codes
+        self.rows = (np.asarray(arm_rows, dtype=int), np.asarray(agent_rows, dtype=int))
+
+    @property
+    def parts(self) -> tuple:
+        """The parts' controllers, in the team's order (their compiled laws' gains)."""
+        return (self.arms, self.agents)
 
     def law_of(self, agent: int):
-        """The law of follower ``agent`` (1-based): its kind's controller."""
-        return self.arms if agent - 1 in self.rows[ARMS] else self.agents
-
-    def _laws(self):
-        return ((ARMS, self.arms), (AGENTS, self.agents))
+        """The law of follower ``agent`` (1-based): its part's controller."""
+        return self.arms if agent - 1 in self.rows[0] else self.agents
 
     def initial_state(self, obs: Observation) -> State:
-        """Each kind's own initial state (its estimator rows included), merged."""
-        parts = [(self.rows[code], law.initial_state(_rows_of(obs, self.rows[code])))
-                 for code, law in self._laws()]
+        """Each part's own initial state (its estimator rows included), merged."""
+        parts = [(rows, law.initial_state(_rows_of(obs, rows)))
+                 for rows, law in zip(self.rows, self.parts)]
         return merge(parts, self.graph.n_followers, STATE)
 
     def __call__(self, obs: Observation, state: State) -> tuple[np.ndarray, State, State]:
@@ -121,19 +116,18 @@ class MixedController:
         n = self.graph.n_followers
         u = np.zeros(np.shape(obs.position)[:-2] + (n, 2))
         dparts, sparts = [], []
-        for code, law in self._laws():
-            rows = self.rows[code]
+        for rows, law, fields, signals in zip(self.rows, self.parts, _STATE, _SIGNALS):
             own = {k: _take(v, rows, _TRAILING[k]).copy() for k, v in dest.items()}
             try:
-                u_k, d_k, s_k = law.control(_rows_of(obs, rows),
-                                            split(state, rows, _STATE[code], STATE), own)
-            except Divergence as exc:  # the kind's row -> the team's follower number
+                u_k, d_k, s_k = law.control(_rows_of(obs, rows), split(state, rows, fields, STATE),
+                                            own)
+            except Divergence as exc:  # the part's row -> the team's follower number
                 agent = None if exc.agent is None else int(rows[exc.agent - 1]) + 1
                 raise Divergence(exc.cause, t=exc.t, agent=agent, quantity=exc.quantity
                                  ) from None
             u[..., rows, :] = u_k
             dparts.append((rows, d_k))
-            sparts.append((rows, {k: s_k[k] for k in _SIGNALS[code]}))
+            sparts.append((rows, {k: s_k[k] for k in signals}))
         return u, merge(dparts, n, STATE), merge(sparts, n, SIGNALS)
 
 
@@ -144,8 +138,8 @@ def paper_mixed(scenario, graph) -> MixedController:
     arms, agents = team_scenarios(scenario)
     arm_rows, agent_rows = team_rows(scenario)
     return MixedController(graph, scenario.estimator,
-                           paper_taskspace(arms, KindRows(len(arm_rows))),
-                           paper_formation(agents, KindRows(len(agent_rows))),
+                           paper_taskspace(arms, PartRows(len(arm_rows))),
+                           paper_formation(agents, PartRows(len(agent_rows))),
                            arm_rows, agent_rows)
 
 
@@ -155,4 +149,4 @@ PAPER_MIXED = register_native_law(NativeLaw(
     description=(paper_mixed.__doc__ or "").splitlines()[0]), build=paper_mixed)
 
 
-__all__ = ["PAPER_MIXED", "SIGNALS", "STATE", "KindRows", "MixedController", "paper_mixed"]
+__all__ = ["PAPER_MIXED", "SIGNALS", "STATE", "PartRows", "MixedController", "paper_mixed"]

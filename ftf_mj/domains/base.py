@@ -20,9 +20,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
+from ftf_mj.config import register_team
 from ftf_mj.errors import ConfigError
 
 Point3 = tuple[float, float, float]
@@ -42,10 +42,21 @@ class Domain:
     error_unit: str  # unit of the tracking error ("" for the formation's dimensionless units)
     # -- the law and the metrics
     law: str  # registry name of the domain's law (what controller "paper" resolves to)
-    native_code: int  # the compiled world's domain code (ftf_mj.native.layout)
-    native_kernels: str  # module of the compiled world: plant_force(P, t, qpos, qvel, qfrc, ud)
-    #                      and the template control(P, ..., ctrl, ud, law0, law1) that runs the
-    #                      faults, leader and the law's kernels (ftf_mj.native.plugin)
+    # -- the compiled world (ftf_mj.native): the domain's kernels and its part of the block
+    native_kernels: str  # the module of its kernels (usually the domain's own file):
+    #                      plant_force(P, t, qpos, qvel, qfrc, ud) and control(P, t, qpos,
+    #                      qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0,
+    #                      law1, kinds), which calls ftf_mj.native.kernels.stage with its
+    #                      leader, markers and measure kernels (ftf_mj.native.plugin compiles
+    #                      them with a law's into the scene's engine plugin)
+    leader_in_act: bool  # the leader is a state integrated with the plant (an act block of
+    #                      LEADER_SIZE: Example A's o_0 depends on it), else x_d(t) is analytic
+    native_row: Callable  # (scenario, model, index, i, row) -> None: follower i's own fields of
+    #                      its block row (ftf_mj.native.layout A_*), beyond joints, inputs, act,
+    #                      pinning, p_i, which the block writes for every domain
+    native_plant: Callable  # (scenario) -> the block's plant section (what plant_force reads)
+    native_reference: Callable  # (scenario, index or None) -> the reference section (what
+    #                             leader and markers read; index None: only its size counts)
     metric_window: float  # seconds at the end of a run over which RMS errors are taken
     tracking_tol: float  # RMS error below which a run counts as converged
     joint_observation: bool  # whether the output differs from the joints (record q, qdot)
@@ -73,6 +84,13 @@ class Domain:
     viewpoint: Callable  # (n) -> (eye position, look target, follow the leader?) of the 3D view
     error_labels: tuple[str, str, str, str]  # ||e_1||, ||e_2||, ||x_hat_1 - x_0,1||, ... order 2
     adaptive_labels: tuple[tuple[str, str], ...]  # (state key, label) of the adaptive plots
+    # -- a team of parts (two domains' followers in one scene, ftf_mj.native.team); empty for
+    #    a team of one kind
+    parts: tuple[Domain, ...] = ()  # the parts' domains, in row order
+    part_rows: Callable | None = None  # (scenario) -> one range of follower rows per part
+    part_scenarios: Callable | None = None  # (scenario) -> one scenario per part: the part's
+    #                                         plant, gains, initial state, faults, coefficient
+    part_mocap: Callable | None = None  # (model, k) -> mocap ids of part k's markers
 
     def element(self, i: int, name: str) -> str:
         """Name of element ``name`` of follower i (0-based), e.g. "arm3/tau1"."""
@@ -107,11 +125,6 @@ class Domain:
         return origin + out
 
 
-def scene_model(domain: Domain, scenario) -> mujoco.MjModel:
-    """The domain's scene for ``scenario``, compiled."""
-    return domain.build_spec(scenario).compile()
-
-
 # -- the registry ------------------------------------------------------------------------------
 
 #: Every registered domain by name (the scenario kinds), in registration order.
@@ -123,6 +136,7 @@ def register_domain(domain: Domain) -> Domain:
     if domain.name in DOMAINS and DOMAINS[domain.name] is not domain:
         raise ConfigError(f"domain {domain.name!r} is registered twice")
     DOMAINS[domain.name] = domain
+    register_team(domain.name, domain.config_types)  # what a Scenario of this kind holds
     return domain
 
 

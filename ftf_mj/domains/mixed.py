@@ -7,27 +7,118 @@ point mass's position is its qpos, as in Example A). One leader, Example B's x_d
 tracks it in its own base frame, each point mass holds its offset Delta_i around it in the
 point masses' plane (where the mocap ``leader`` draws it). One distributed estimator over the
 whole graph (``ftf_mj.controllers.mixed``), each follower its own kind's law.
+
+The team is a composition of two domains, ``parts = (MANIPULATORS, AGENTS)``: each part's
+scene element, its block (``ftf_mj.native.block``) and its kernels (``ftf_mj.native.team``)
+are that domain's own, on its rows (``team_rows``) and from its scenario (``team_scenarios``).
+Each part of the scenario that differs between the two examples is a pair of
+the examples' own dataclasses, so every value keeps the meaning it has there:
+
+=============  ===============================  ===============================
+part           arms (Example B)                 point masses (Example A)
+=============  ===============================  ===============================
+``plant``      ``ArmsPlant`` (friction, d_i)    ``AgentsPlant`` (f^T theta, d_i, Delta_i)
+``gains``      ``TaskSpaceGains``               ``FormationGains``
+``initial``    ``ArmsInitial``                  ``AgentsInitial``
+coefficient    ``faults.coefficient``           ``plant.agents_coefficient``
+=============  ===============================  ===============================
+
+The leader (``reference``, a ``CircleConfig``), the estimator gains, the graph and the fault
+profiles (``faults.faults``) are shared by the whole team. ``faults.coefficient.p`` (empty:
+the paper's p_i = (-1)^i 0.1 i over the whole team, i = 1..N) is per follower of the team.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from ftf_mj.config import CircleConfig, FaultConfig, Scenario, override
+from ftf_mj.config import CircleConfig, CoefficientSpec, FaultConfig, Scenario, override
 from ftf_mj.domains import agents as agents_domain
 from ftf_mj.domains import manipulators as arms_domain
+from ftf_mj.domains.agents import AGENTS, AgentsInitial, FormationGains
 from ftf_mj.domains.base import Domain, register_domain
+from ftf_mj.domains.manipulators import MANIPULATORS, ArmsInitial, TaskSpaceGains
 from ftf_mj.dynamics import link_lengths
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import paper_p
-from ftf_mj.mixed import N_ARMS, MixedGains, MixedInitial, MixedPlant, team_rows
-from ftf_mj.native import layout
+from ftf_mj.native import kernels, team
+from ftf_mj.native.common import template
+from ftf_mj.plant import AgentsPlant, ArmsPlant
 from ftf_mj.sim.scene import arm_spec, parent_spec, point_mass_spec
+
+#: The arms of a mixed team (followers 1..N_ARMS; the point masses follow). Fixed because the
+#: domain names its elements (``arm1/``..``arm3/``, ``agent1/``..) without the scenario.
+N_ARMS = 3
+
+
+@dataclass(frozen=True)
+class MixedPlant:
+    """The arms' plant terms (``arms``), the point masses' (``agents``, with their formation
+    offsets Delta_i) and the point masses' control coefficient g_i (the arms' is
+    ``faults.coefficient``)."""
+
+    arms: ArmsPlant = field(default_factory=ArmsPlant)
+    agents: AgentsPlant = field(default_factory=AgentsPlant)
+    agents_coefficient: CoefficientSpec = field(
+        default_factory=lambda: CoefficientSpec(kind="shifted_agents", offset=1.2))
+
+    def __post_init__(self) -> None:
+        for value, cls in ((self.arms, ArmsPlant), (self.agents, AgentsPlant),
+                           (self.agents_coefficient, CoefficientSpec)):
+            if not isinstance(value, cls):
+                raise ConfigError(f"MixedPlant needs a table of {cls.__name__} fields, got "
+                                  f"{value!r}")
+        if self.agents_coefficient.kind == "paper_arms":
+            raise ConfigError("MixedPlant.agents_coefficient: paper_arms is the arms' "
+                              "coefficient (faults.coefficient); the point masses take none, "
+                              "constant, paper_agents or shifted_agents")
+        if self.agents_coefficient.p:
+            raise ConfigError("MixedPlant.agents_coefficient.p must be empty: p_i of the whole "
+                              "team is faults.coefficient.p")
+
+    @property
+    def n(self) -> int:
+        """The point masses (the arms are ``Scenario.arms``)."""
+        return self.agents.n
+
+
+@dataclass(frozen=True)
+class MixedGains:
+    """Each kind's own law: Example B's task-space gains, Example A's formation gains."""
+
+    taskspace: TaskSpaceGains
+    formation: FormationGains
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.taskspace, TaskSpaceGains) or not isinstance(
+                self.formation, FormationGains):
+            raise ConfigError("MixedGains needs taskspace (TaskSpaceGains) and formation "
+                              "(FormationGains) tables")
+
+
+@dataclass(frozen=True)
+class MixedInitial:
+    """Each kind's initial conditions (``agents.positions`` are the point masses' own)."""
+
+    arms: ArmsInitial = field(default_factory=ArmsInitial)
+    agents: AgentsInitial = field(default_factory=AgentsInitial)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.arms, ArmsInitial) or not isinstance(self.agents, AgentsInitial):
+            raise ConfigError("MixedInitial needs arms (ArmsInitial) and agents "
+                              "(AgentsInitial) tables")
+
+
+def team_rows(scenario) -> tuple[range, range]:
+    """(rows of the arms, rows of the point masses), 0-based follower indices."""
+    n_arms = len(scenario.arms)
+    return range(0, n_arms), range(n_arms, n_arms + scenario.plant.agents.n)
+
 
 ARM_X0 = 6.0  # m, world x of arm 1's base (clear of the point masses around x_d)
 ARM_SPACING = 5.0  # m between the arms' bases
@@ -38,14 +129,15 @@ _NAMES = {"arm": {"q1": "shoulder", "q2": "elbow", "u1": "tau1", "u2": "tau2"},
 
 @dataclass(frozen=True)
 class MixedDomain(Domain):
-    """A Domain whose followers are of two kinds: rows 0..N_ARMS-1 arms, then point masses."""
+    """A Domain of two parts: rows 0..N_ARMS-1 arms, then point masses (each named as in
+    its own domain)."""
 
-    def kind_of(self, i: int) -> str:
-        return "arm" if i < N_ARMS else "agent"
+    def part_of(self, i: int) -> Domain:
+        """The domain of follower i's part (0-based row)."""
+        return self.parts[0] if i < N_ARMS else self.parts[1]
 
     def element(self, i: int, name: str) -> str:
-        kind = self.kind_of(i)
-        return f"{self.follower(i)}/{_NAMES[kind].get(name, name)}"
+        return f"{self.follower(i)}/{_NAMES[self.part_of(i).prefix].get(name, name)}"
 
     def follower(self, i: int) -> str:
         return f"arm{i + 1}" if i < N_ARMS else f"agent{i - N_ARMS + 1}"
@@ -103,7 +195,7 @@ def team_scenarios(scenario):
     Each carries its kind's plant, gains, initial conditions, coefficient g_i (with its
     slice of p_i) and the fault specs that select its followers; the shared leader, estimator
     gains and time stepping are the team's. They build each kind's law and compiled
-    parameter section (``ftf_mj.native.mixed_scene``); the team's graph is not theirs.
+    parameter block (``ftf_mj.native.block``); the team's graph is not theirs.
     """
     check_team(scenario)
     arm_rows, agent_rows = team_rows(scenario)
@@ -119,7 +211,7 @@ def team_scenarios(scenario):
                           f"plant.agents_coefficient)")
     faults = scenario.faults
     arms = Scenario(
-        name=f"{scenario.name}/arms", kind=arms_domain.MANIPULATORS.name,
+        name=f"{scenario.name}/arms", kind=MANIPULATORS.name,
         description=scenario.description,
         sim=scenario.sim, graph=scenario.graph,
         faults=FaultConfig(enabled=faults.enabled, coefficient=dataclasses.replace(
@@ -128,7 +220,7 @@ def team_scenarios(scenario):
         plant=scenario.plant.arms, reference=scenario.reference, estimator=scenario.estimator,
         gains=scenario.gains.taskspace, initial=scenario.initial.arms, arms=scenario.arms)
     agents = Scenario(
-        name=f"{scenario.name}/agents", kind=agents_domain.AGENTS.name,
+        name=f"{scenario.name}/agents", kind=AGENTS.name,
         description=scenario.description,
         sim=scenario.sim, graph=scenario.graph,
         faults=FaultConfig(enabled=faults.enabled, coefficient=dataclasses.replace(
@@ -267,10 +359,51 @@ def viewpoint(n: int):
     return (cx, -24.0, 9.0), (cx, 0.0, 0.5), False
 
 
+def part_mocap(model: mujoco.MjModel, k: int) -> np.ndarray:
+    """Part k's markers: the arms' desired points (one per arm), the point masses' leader."""
+    if k == 0:
+        return np.array([model.body(f"target{i + 1}").mocapid[0] for i in range(N_ARMS)])
+    return np.array([model.body("leader").mocapid[0]])
+
+
+# -- the compiled world: each part's kernels on its rows (ftf_mj.native.team) -----------------
+
+
+@template
+def plant_force(P, t, qpos, qvel, qfrc, ud):
+    """The arms' friction and d_i(t), the point masses' f^T theta and d_i(x, t)."""
+    team.plant_force(P, t, qpos, qvel, qfrc, ud, arms_domain.plant_force,
+                     agents_domain.plant_force)
+
+
+@template
+def markers(P, lead, mocap_pos):
+    """The arms' desired-point markers, the point masses' leader marker."""
+    team.markers(P, lead, mocap_pos, arms_domain.markers, agents_domain.markers)
+
+
+@template
+def measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, qd):
+    """The arms' task-space tips, the point masses' positions."""
+    team.measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, qd,
+                 arms_domain.measure, agents_domain.measure)
+
+
+@template
+def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0, law1,
+            kinds):
+    """The stage of ``ftf_mj.native.kernels`` with each part's faults, markers, measurement
+    and law; the leader is the arms' x_d(t), on the team's block."""
+    kernels.stage(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud,
+                  kinds, team.faults, arms_domain.leader, markers, measure, team.laws, law0,
+                  law1)
+
+
 MIXED = register_domain(MixedDomain(
     name="mixed", prefix="", joints=("q1", "q2"), inputs=("u1", "u2"),
     input_labels=("u1", "u2"), input_unit="N m | N", error_unit=" m", law="paper-mixed",
-    native_code=layout.MIXED, native_kernels="ftf_mj.native.mixed_kernels",
+    native_kernels=__name__, leader_in_act=False, native_row=None, native_plant=None,
+    native_reference=arms_domain.native_reference,
     metric_window=10.0, tracking_tol=0.02, joint_observation=True,
     scene_fields=("arms", "plant", "reference"),
     config_types=(("plant", MixedPlant), ("reference", CircleConfig), ("gains", MixedGains),
@@ -282,4 +415,6 @@ MIXED = register_domain(MixedDomain(
     links=link_points, marker_radius=0.1, graph_arcs=True, viewpoint=viewpoint,
     error_labels=("‖e_i‖: ‖x_i − x_d‖ (arms), ‖y_i − x_d − Δ_i‖ (point masses) (m)",
                   "velocity error (m/s)", "‖x̂_{i,1} − x_d‖ (m)", "‖x̂_{i,2} − ẋ_d‖ (m/s)"),
-    adaptive_labels=(("eps_hat", "ε̂_i"), ("theta_hat", "θ̂_i"), ("a_hat", "â_i (m)"))))
+    adaptive_labels=(("eps_hat", "ε̂_i"), ("theta_hat", "θ̂_i"), ("a_hat", "â_i (m)")),
+    parts=(MANIPULATORS, AGENTS), part_rows=team_rows, part_scenarios=team_scenarios,
+    part_mocap=part_mocap))

@@ -7,6 +7,10 @@ import numba
 from ftf_mj.native.layout import STATUS_DIVERGED, U_AGENT, U_CODE, U_QUANTITY, U_TIME, U_VALUE
 
 jit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+#: A function that takes kernels as arguments (a world's stage, a team's parts): compiled into
+#: each engine plugin's cfuncs, which are cached on disk keyed on every source involved
+#: (``ftf_mj.native.plugin``), never cached on its own.
+template = numba.njit(cache=False, fastmath=False, error_model="numpy")
 
 
 @jit

@@ -42,6 +42,7 @@ import numba
 from numba import types
 
 from ftf_mj.native import kernels
+from ftf_mj.native.common import template
 from ftf_mj.native.layout import (
     H_INSTANCE,
     H_NA,
@@ -87,10 +88,6 @@ from ftf_mj.native.plugin_abi import ACTUATOR, PASSIVE
 from ftf_mj.native.pointers import f64, i32, i64, load_f64, load_i32, load_i64
 
 jit = numba.njit(cache=True, error_model="numpy")
-#: the functions that take kernels as arguments: compiled into each pair's cfuncs (which are
-#: cached on disk, keyed on every source involved), never cached on their own
-template = numba.njit(cache=False, error_model="numpy")
-
 # the cfuncs' C signatures (mjplugin.h), pointers as integers
 SIG_NSTATE = types.intc(types.intp, types.intc)
 SIG_INIT = types.intc(types.intp, types.intp, types.intc)
@@ -179,9 +176,10 @@ def compute(m, d, instance, bit, off, plant):
 
 
 @template
-def act_dot(m, d, instance, off, control, law0, law1):
+def act_dot(m, d, instance, off, control, law0, law1, kinds):
     """``actuator_act_dot``: the world and the law at this stage (``control`` of the domain's
-    kernels with the law's kernels), then the states' derivatives into ``act_dot``."""
+    kernels with the law's kernels and the registered fault kinds' ``kinds``), then the
+    states' derivatives into ``act_dot``."""
     P = parameters(m, off, instance)
     if P.size == 0:
         return
@@ -192,7 +190,7 @@ def act_dot(m, d, instance, off, control, law0, law1):
             _data(d, off, O_CVEL, 6 * int(P[H_NBODY])),
             _data(d, off, O_SUBTREE_COM, 3 * int(P[H_NBODY])),
             _data(d, off, O_MOCAP_POS, 3 * int(P[H_NMOCAP])), _data(d, off, O_CTRL, nu), ud,
-            law0, law1)
+            law0, law1, kinds)
     kernels.write_act_dot(P, _data(d, off, O_ACT_DOT, na), ud)
 
 

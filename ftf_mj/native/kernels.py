@@ -1,29 +1,29 @@
-"""The paper's world compiled: one control evaluation inside MuJoCo (numba), and its parts.
+"""The world's stage compiled: what every team shares at one evaluation inside MuJoCo (numba).
 
-The compiled twins of the numpy references, line for line; the laws' kernels live next to
-their numpy versions, the world's parts here:
+One evaluation of the closed loop (``stage``) is the same for every team; what differs is
+passed in as kernels, composed when the engine plugin of a (domain, law) pair is compiled
+(``ftf_mj.native.plugin``), so nothing is dispatched at run time and no line here names a
+domain. A domain's file declares its own (``ftf_mj.domains``):
 
-==========================  =========================================  =======================
-kernel                      numpy reference                            paper
-==========================  =========================================  =======================
-``fault_gains`` (here)      ``ftf_mj.faults.FaultInjector.evaluate``   (Fault), (FaultMan...)
-``plant_force`` (here)      ``ftf_mj.plant.AgentsPlant/ArmsPlant``     (SFollower), Sec. V-B
-``leader`` (here)           ``ftf_mj.reference.Leader/Circle``         (leaderinput), (Desi...)
-``estimator_kernel``        ``ftf_mj.controllers.estimator``           (E0)-(Fb), (EEstimator)
-``formation_kernel``        ``ftf_mj.controllers.formation``           (S1)-(S14)
-``taskspace_kernel``        ``ftf_mj.controllers.taskspace``           (SlidingError)-(...Z2)
-``nussbaum_kernel``         ``ftf_mj.controllers.nussbaum``            (S11), (B7)
-==========================  =========================================  =======================
+==================  ============================================================  ============
+kernel              what it does (the domain's numpy reference)                   paper
+==================  ============================================================  ============
+``plant_force``     plant terms into ``qfrc_passive`` (``ftf_mj.plant``)          (SFollower)
+``leader``          the leader / desired state (3, 2) (``ftf_mj.reference``)      (leaderinp.)
+``markers``         moves the leader / desired-point markers (mocap, visual)
+``measure``         each follower's output and joints (``Simulation.observe``)
+``control``         ``stage`` with the kernels above (a team of parts: theirs,
+                    composed by ``ftf_mj.native.team``)
+==================  ============================================================  ============
 
-``control`` is the world's work at one integrator stage (faults, leader, then by mode:
-measure, estimate and the law's kernel, which it receives as an argument: the engine plugin of
-a (domain, law) pair is compiled with that law inside, ``ftf_mj.native.plugin``);
-``write_act_dot`` and ``input_forces`` are the plugin's act_dot and actuator-force steps.
-
-``tests/test_native.py`` checks every output against the reference on random states to 1e-12
-relative. The kernels read the parameter block ``P`` (``ftf_mj.native.layout``) and plain
-arrays; ``ftf_mj.native.engine`` maps MuJoCo's raw pointers onto those arrays. The estimator
-kernel is written for the paper's order m = 2 in the plane (n = 2), the case of both examples.
+Shared here: the fault gains (``fault_gains``; reference ``ftf_mj.faults.FaultInjector``), the
+law's evaluation (``law``: measure, check, the estimator ``ftf_mj.native.estimator``, the law's
+kernel, ctrl), the zero-order hold, and the plugin's act_dot and actuator-force steps
+(``write_act_dot``, ``input_forces``). The laws' kernels live next to their numpy versions
+(``ftf_mj.controllers``). ``tests/test_native.py`` checks every output against the references
+on random states to 1e-12 relative. The kernels read the parameter block ``P``
+(``ftf_mj.native.layout``) and plain arrays; ``ftf_mj.native.engine`` maps MuJoCo's raw
+pointers onto those arrays.
 
 Information pattern: follower i's law reads its own measurements, the leader only where
 a_i0 > 0 (``A_PINNING``), and its in-neighbours' estimates xhat_j (a_ij > 0); with
@@ -35,28 +35,17 @@ from __future__ import annotations
 
 import math
 
-import numba
-
-from ftf_mj.controllers.estimator import estimator_kernel, refresh_broadcasts
-from ftf_mj.native.common import diverge, jit, sign
+from ftf_mj.native.common import diverge, jit, template
+from ftf_mj.native.estimator import estimator_kernel, refresh_broadcasts
 from ftf_mj.native.layout import (
     A_ACT,
-    A_BASE_X,
-    A_BASE_Z,
-    A_BODY,
     A_CTRL0,
     A_CTRL1,
     A_DOF0,
     A_DOF1,
-    A_MOCAP,
     A_P,
     A_QPOS0,
     A_QPOS1,
-    A_ROOT,
-    A_SITE,
-    A_THETA0,
-    A_THETA1,
-    AGENTS,
     CONTINUOUS,
     EXTERNAL,
     F_COEF_KIND,
@@ -64,9 +53,13 @@ from ftf_mj.native.layout import (
     F_ENABLED,
     F_NSPEC,
     F_WIDTH,
+    FAULT_HEADER,
+    G_CONSTANT,
+    G_NONE,
+    G_PAPER_AGENTS,
+    G_PAPER_ARMS,
     H_AGENT,
     H_AGENT_WIDTH,
-    H_DOMAIN,
     H_DT,
     H_FAULT,
     H_FIRST_LAW_ACTUATOR,
@@ -78,8 +71,6 @@ from ftf_mj.native.layout import (
     H_NSIGNAL,
     H_NU,
     H_PERIOD,
-    H_PLANT,
-    H_REF,
     H_RK4,
     H_STATE,
     H_UD_BIAS,
@@ -87,26 +78,24 @@ from ftf_mj.native.layout import (
     H_UD_DSTATE,
     H_UD_GAIN,
     H_UD_LEADER,
-    H_UD_PLANT,
     H_UD_SCRATCH,
     H_UD_SIGNAL,
     H_UD_STATUS,
     H_UD_ZOH,
+    K_CONSTANT,
+    K_DEAD,
+    K_INTERMITTENT,
+    K_PAPER,
+    K_RAMP,
+    K_SIGN_REVERSAL,
+    K_SINUSOID,
+    K_STEP,
+    K_STUCK,
+    LEADER_SIZE,
     MAX_CTRL,
-    P_FC,
-    P_FV,
-    P_ON1,
-    P_ON2,
-    P_SCALE,
     Q_CTRL,
     Q_MEASUREMENT,
     Q_STATE,
-    R_AMPLITUDE,
-    R_CENTER0,
-    R_CENTER1,
-    R_MOCAP,
-    R_OMEGA,
-    R_RADIUS,
     S_AMPLITUDE,
     S_BIAS,
     S_DUTY,
@@ -123,9 +112,6 @@ from ftf_mj.native.layout import (
     Z_NEXT,
     ZOH,
 )
-
-#: the functions that receive a law's kernel as an argument (``ftf_mj.native.engine``)
-template = numba.njit(cache=False, fastmath=False, error_model="numpy")
 
 # -- faults: gain g phi and bias g psi per follower input ------------------------------------
 
@@ -146,71 +132,80 @@ def coefficient(P, i, cos_t, p0, p1, v0, v1):
     f = int(P[H_FAULT])
     kind = P[f + F_COEF_KIND]
     p = P[int(P[H_AGENT]) + i * int(P[H_AGENT_WIDTH]) + A_P]
-    if kind == 0:
+    if kind == G_NONE:
         return 1.0
-    if kind == 1:
+    if kind == G_CONSTANT:
         return p
-    if kind == 4:  # paper_arms
+    if kind == G_PAPER_ARMS:
         return p * (cos_t + P[f + F_COEF_OFFSET])
     r2 = (p0 * p0 + p1 * p1) + (v0 * v0 + v1 * v1)  # |x_{i,1}|^2 + |x_{i,2}|^2
-    if kind == 2:  # paper_agents
+    if kind == G_PAPER_AGENTS:
         return p * math.cos(r2)
     return p * (math.cos(r2) + P[f + F_COEF_OFFSET])  # shifted_agents
 
 
 @jit
-def profile(P, k, t, sin_t, cos_t, sin_01t):
-    """(phi, psi) of follower input k (agent-major, 2 i + d): the specs composed in order."""
+def no_fault_kind(P, r, kind, t, phi, psi):
+    """The registered-kinds slot of a plugin whose scenes use none: (phi, psi) unchanged."""
+    return phi, psi
+
+
+@template
+def profile(P, k, t, sin_t, cos_t, sin_01t, kinds):
+    """(phi, psi) of follower input k (agent-major, 2 i + d): the specs composed in order
+    (``kinds(P, r, code, t, phi, psi)``: the kinds registered from outside the package)."""
     f = int(P[H_FAULT])
     phi, psi = 1.0, 0.0
     if P[f + F_ENABLED] == 0.0:
         return phi, psi
     width = int(P[f + F_WIDTH])
     for s in range(int(P[f + F_NSPEC])):
-        r = f + 5 + s * width
+        r = f + FAULT_HEADER + s * width
         if P[r + SPEC_FIELDS + k] == 0.0:
             continue
         kind = P[r + S_KIND]
         start, end = P[r + S_START], P[r + S_END]
-        if kind == 4:  # ramp: held at r = 1 after its end
+        if kind == K_RAMP:  # held at r = 1 after its end
             if t < start:
                 continue
         elif not (start <= t < end):
             continue
-        if kind == 1:  # paper
+        if kind == K_PAPER:
             a, b = paper_profile(t, k % 2, sin_t, cos_t, sin_01t)
             phi *= a
             psi += b
-        elif kind == 2 or kind == 3:  # constant, step
+        elif kind == K_CONSTANT or kind == K_STEP:
             phi *= P[r + S_GAIN]
             psi += P[r + S_BIAS]
-        elif kind == 9:  # intermittent: on during the first duty part of every period
+        elif kind == K_INTERMITTENT:  # on during the first duty part of every period
             period = P[r + S_PERIOD]
             if ((t - start) % period) < P[r + S_DUTY] * period:
                 phi *= P[r + S_GAIN]
                 psi += P[r + S_BIAS]
-        elif kind == 4:
+        elif kind == K_RAMP:
             ramp = min(1.0, (t - start) / (end - start))
             phi *= 1.0 + (P[r + S_GAIN] - 1.0) * ramp
             psi += P[r + S_BIAS] * ramp
-        elif kind == 5:  # sinusoid
+        elif kind == K_SINUSOID:
             phi *= P[r + S_GAIN] + P[r + S_AMPLITUDE] * math.sin(
                 2 * math.pi * P[r + S_FREQUENCY] * t + P[r + S_PHASE])
             psi += P[r + S_BIAS]
-        elif kind == 6:  # sign_reversal
+        elif kind == K_SIGN_REVERSAL:
             phi *= -1.0
             psi *= -1.0
-        elif kind == 7:  # stuck
+        elif kind == K_STUCK:
             phi = 0.0
             psi = P[r + S_BIAS]
-        elif kind == 8:  # dead
+        elif kind == K_DEAD:
             phi = 0.0
             psi = 0.0
+        else:  # a kind registered from outside the package
+            phi, psi = kinds(P, r, kind, t, phi, psi)
     return phi, psi
 
 
-@jit
-def fault_gains(P, t, qpos, qvel, ud):
+@template
+def fault_gains(P, t, qpos, qvel, ud, kinds):
     """actuator gain g phi, bias g psi and g of every follower input, into userdata."""
     n = int(P[H_N])
     agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
@@ -222,131 +217,27 @@ def fault_gains(P, t, qpos, qvel, ud):
         v0, v1 = qvel[int(P[row + A_DOF0])], qvel[int(P[row + A_DOF1])]
         g = coefficient(P, i, cos_t, p0, p1, v0, v1)
         for d in range(2):
-            phi, psi = profile(P, 2 * i + d, t, sin_t, cos_t, sin_01t)
+            phi, psi = profile(P, 2 * i + d, t, sin_t, cos_t, sin_01t, kinds)
             act = int(P[row + A_CTRL0 + d])
             ud[gain + act] = g * phi
             ud[bias + act] = g * psi
             ud[coef + act] = g
 
 
-# -- plant terms (mjcb_passive) ------------------------------------------------------------------
-
-
-@jit
-def plant_force(P, t, qpos, qvel, qfrc, ud):
-    """Add the paper's plant terms to qfrc (friction / drift, disturbances); keep a copy."""
-    n = int(P[H_N])
-    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
-    pl = int(P[H_PLANT])
-    out = int(P[H_UD_PLANT])
-    arms = P[H_DOMAIN] != AGENTS
-    for i in range(n):
-        row = agent0 + i * width
-        d0, d1 = int(P[row + A_DOF0]), int(P[row + A_DOF1])
-        p0, p1 = qpos[int(P[row + A_QPOS0])], qpos[int(P[row + A_QPOS1])]
-        v0, v1 = qvel[d0], qvel[d1]
-        f0 = 0.0
-        f1 = 0.0
-        if arms:
-            if P[pl + P_ON1] != 0.0:  # -F(q') = -(F_v tanh q' + F_c sgn q')
-                t0, t1 = math.tanh(v0), math.tanh(v1)
-                s0, s1 = sign(v0), sign(v1)
-                f0 = -((t0 * P[pl + P_FV] + t1 * P[pl + P_FV + 1])
-                       + (s0 * P[pl + P_FC] + s1 * P[pl + P_FC + 1]))
-                f1 = -((t0 * P[pl + P_FV + 2] + t1 * P[pl + P_FV + 3])
-                       + (s0 * P[pl + P_FC + 2] + s1 * P[pl + P_FC + 3]))
-            if P[pl + P_ON2] != 0.0:  # d_i(t), i = 1..N
-                w1 = math.pi * t / (10.0 * (i + 1))
-                w2 = math.pi * t / (20.0 * (i + 1))
-                f0 += 0.2 * math.sin(w1) + 0.4 * math.sin(w2)
-                f1 += 0.4 * math.cos(w1) + 0.8 * math.cos(w2)
-        else:
-            if P[pl + P_ON1] != 0.0:  # f_i^T theta_i
-                th0, th1 = P[row + A_THETA0], P[row + A_THETA1]
-                f0 = math.sin(p0) * -th0 + v0 * th1
-                f1 = v1 * th0 - p1 * th1
-            if P[pl + P_ON2] != 0.0:  # d_i(x_i, t)
-                f0 = f0 + (0.1 * math.sin(p0 + p1) - 0.3 * math.cos(0.3 * t))
-                f1 = f1 + (0.2 * math.cos(v0 * v1) + 0.5 * math.sin(0.5 * t))
-        qfrc[d0] += f0
-        qfrc[d1] += f1
-        ud[out + 2 * i] = f0
-        ud[out + 2 * i + 1] = f1
-
-
-# -- reference ---------------------------------------------------------------------------------
-
-
-@jit
-def leader(P, t, act, lead):
-    """Leader / desired state into lead (3, 2): x_{0,1}, x_{0,2}, x_{0,2}'."""
-    ref = int(P[H_REF])
-    if P[H_DOMAIN] == AGENTS:
-        a = int(P[H_LEADER_ACT])
-        p0, p1, v0, v1 = act[a], act[a + 1], act[a + 2], act[a + 3]
-        amp = P[ref + R_AMPLITUDE]
-        lead[0, 0], lead[0, 1], lead[1, 0], lead[1, 1] = p0, p1, v0, v1
-        # o_0 = [0.1 cos(0.1 p1 + v2) + a sin t, 0.2 sin(p2 + 0.2 v1) + a cos t]  (leaderinput)
-        lead[2, 0] = 0.1 * math.cos(0.1 * p0 + v1) + amp * math.sin(t)
-        lead[2, 1] = 0.2 * math.sin(p1 + 0.2 * v0) + amp * math.cos(t)
-    else:
-        c0, c1 = P[ref + R_CENTER0], P[ref + R_CENTER1]
-        r, w = P[ref + R_RADIUS], P[ref + R_OMEGA]
-        s, c = math.sin(w * t), math.cos(w * t)
-        lead[0, 0], lead[0, 1] = c0 + r * s, c1 + r * c
-        lead[1, 0], lead[1, 1] = r * w * c, -r * w * s
-        lead[2, 0], lead[2, 1] = -r * w * w * s, -r * w * w * c
-
-
-# -- estimator (E0)-(Fb), m = 2, n = 2 -----------------------------------------------------------
-
-
-# -- the laws ------------------------------------------------------------------------------------
-
-
-# -- measurements ------------------------------------------------------------------------------
-
-
-@jit
-def measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, qd):
-    """What each follower measures: own position / velocity (task space for arms, from MuJoCo's
-    site kinematics: x = (v1, v2) (tip - base) in the (x, z) plane), and joint state."""
-    n = int(P[H_N])
-    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
-    arms = P[H_DOMAIN] != AGENTS
-    pl = int(P[H_PLANT])
-    for i in range(n):
-        row = agent0 + i * width
-        q[i, 0], q[i, 1] = qpos[int(P[row + A_QPOS0])], qpos[int(P[row + A_QPOS1])]
-        qd[i, 0], qd[i, 1] = qvel[int(P[row + A_DOF0])], qvel[int(P[row + A_DOF1])]
-        if not arms:
-            position[i, 0], position[i, 1] = q[i, 0], q[i, 1]
-            velocity[i, 0], velocity[i, 1] = qd[i, 0], qd[i, 1]
-            continue
-        site, body, root = int(P[row + A_SITE]), int(P[row + A_BODY]), int(P[row + A_ROOT])
-        px, py, pz = site_xpos[3 * site], site_xpos[3 * site + 1], site_xpos[3 * site + 2]
-        # linear velocity of the tip: lin + ang x (p - subtree_com[root])  (mj_objectVelocity)
-        wx, wy, wz = cvel[6 * body], cvel[6 * body + 1], cvel[6 * body + 2]
-        lx, lz = cvel[6 * body + 3], cvel[6 * body + 5]
-        rx = px - subtree_com[3 * root]
-        ry = py - subtree_com[3 * root + 1]
-        rz = pz - subtree_com[3 * root + 2]
-        vx = lx + (wy * rz - wz * ry)
-        vz = lz + (wx * ry - wy * rx)
-        scale0, scale1 = P[pl + P_SCALE], P[pl + P_SCALE + 1]
-        position[i, 0] = (px - P[row + A_BASE_X]) * scale0
-        position[i, 1] = (pz - P[row + A_BASE_Z]) * scale1
-        velocity[i, 0] = vx * scale0
-        velocity[i, 1] = vz * scale1
-
-
 # -- one control evaluation ------------------------------------------------------------------------
 
 
 @template
-def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, kernel):
-    """Measure, estimate, control (the law's ``kernel``): write ctrl and the state derivatives
-    (userdata)."""
+def one_law(P, t, position, velocity, q, qd, act, dstate, u, signals, ud, law0, law1):
+    """The law's kernel ``law0`` on every follower (a homogeneous team; ``law1`` unused)."""
+    law0(P, t, position, velocity, q, qd, act, dstate, u, signals, ud)
+
+
+@template
+def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, measure, laws,
+        law0, law1):
+    """Measure (the domain's ``measure``), estimate, control (``laws`` runs the law's kernels
+    ``law0``, ``law1`` on their rows): write ctrl and the state derivatives (userdata)."""
     n = int(P[H_N])
     size = int(P[H_STATE])
     nsig = int(P[H_NSIGNAL])
@@ -363,8 +254,8 @@ def law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, ker
     measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, qd)
     if not inputs_finite(P, t, act, position, velocity, ud):
         return False
-    estimator_kernel(P, t, act, lead, dstate, ud)
-    kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, ud)
+    estimator_kernel(P, t, act, lead, dstate, ud)  # one estimator over the whole team
+    laws(P, t, position, velocity, q, qd, act, dstate, u, signals, ud, law0, law1)
     return write_ctrl(P, t, u, ctrl, ud)
 
 
@@ -421,44 +312,24 @@ def freeze(P, ctrl, ud):
             ud[dst + i * size + k] = 0.0
 
 
-@jit
-def markers(P, lead, mocap_pos):
-    """Move the leader / desired-point markers (mocap bodies, visual only)."""
-    if P[H_DOMAIN] == AGENTS:
-        m = int(P[int(P[H_REF]) + R_MOCAP])
-        mocap_pos[3 * m], mocap_pos[3 * m + 1], mocap_pos[3 * m + 2] = lead[0, 0], lead[0, 1], 0.0
-        return
-    n = int(P[H_N])
-    agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
-    pl = int(P[H_PLANT])
-    for i in range(n):
-        row = agent0 + i * width
-        m = int(P[row + A_MOCAP])
-        mocap_pos[3 * m] = P[row + A_BASE_X] + lead[0, 0] / P[pl + P_SCALE]
-        mocap_pos[3 * m + 1] = 0.0
-        mocap_pos[3 * m + 2] = P[row + A_BASE_Z] + lead[0, 1] / P[pl + P_SCALE + 1]
-
-
 @template
-def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0,
-            law1):
-    """The world at one integrator stage: faults, leader, then the law ``law0`` (by mode;
-    ``law1``: unused, a team of kinds' second law, ``ftf_mj.native.mixed_kernels``)."""
+def stage(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, kinds,
+          faults, leader, markers, measure, laws, law0, law1):
+    """The world at one integrator stage: the faults (``faults``), the leader (``leader``,
+    which also writes its own state's derivative when it has one), the markers, then by mode
+    the law (``law``: ``measure``, the estimator, ``laws`` with the law's kernels)."""
     n = int(P[H_N])
     scratch = int(P[H_UD_SCRATCH]) + 10 * n
     lead = ud[scratch:scratch + 6].reshape((3, 2))
-    fault_gains(P, t, qpos, qvel, ud)
-    leader(P, t, act, lead)
-    if P[H_DOMAIN] == AGENTS:  # the leader's derivative (v, o_0) for its act block
-        out = int(P[H_UD_LEADER])
-        ud[out], ud[out + 1] = lead[1, 0], lead[1, 1]
-        ud[out + 2], ud[out + 3] = lead[2, 0], lead[2, 1]
+    faults(P, t, qpos, qvel, ud, kinds)
+    leader(P, t, act, lead, ud)
     markers(P, lead, mocap_pos)
     mode = P[H_MODE]
     if mode != EXTERNAL:
         refresh_broadcasts(P, t, act, ud)  # stale broadcasts' sample-and-hold (comm faults)
     if mode == CONTINUOUS:
-        if not law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, law0):
+        if not law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, measure,
+                   laws, law0, law1):
             freeze(P, ctrl, ud)
     elif mode == ZOH:
         zoh = int(P[H_UD_ZOH])
@@ -468,7 +339,8 @@ def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl
             due = due and ud[zoh + Z_LAST] >= ud[zoh + Z_NEXT] - 0.25 * dt
         ud[zoh + Z_LAST] = t
         if due:
-            if law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, law0):
+            if law(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, lead, ctrl, ud, measure,
+                   laws, law0, law1):
                 # one explicit Euler update of the controller states over the period
                 n, size = int(P[H_N]), int(P[H_STATE])
                 agent0, width = int(P[H_AGENT]), int(P[H_AGENT_WIDTH])
@@ -494,7 +366,7 @@ def write_act_dot(P, act_dot, ud):
     states into ``act_dot`` (zero-order hold: the states change only at samples)."""
     if int(P[H_LEADER_ACTUATOR]) >= 0:
         adr, out = int(P[H_LEADER_ACT]), int(P[H_UD_LEADER])
-        for k in range(4):
+        for k in range(LEADER_SIZE):
             act_dot[adr + k] = ud[out + k]
     if int(P[H_FIRST_LAW_ACTUATOR]) < 0 or P[H_MODE] != CONTINUOUS:
         return
@@ -527,3 +399,8 @@ def input_forces(P, ctrl, force, ud):
             a = int(P[row + A_CTRL0 + d])
             c = 0.0 if bad else ctrl[a]
             force[a] = ud[gain + a] * c + ud[bias + a]
+
+
+__all__ = ["coefficient", "fault_gains", "freeze", "input_forces", "inputs_finite", "law",
+           "no_fault_kind", "no_law", "one_law", "paper_profile", "profile", "stage",
+           "write_act_dot", "write_ctrl"]

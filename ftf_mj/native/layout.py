@@ -29,12 +29,13 @@ MAGIC = 7.3190271e17  # first word of an ftf_mj parameter block
 MAX_CTRL = 1e10  # MuJoCo's mjMAXVAL: larger ctrl is silently zeroed (mjWARN_BADCTRL)
 VERSION = 1.0
 
-# domains and modes (MIXED: a team of both, ftf_mj.native.mixed_scene)
-AGENTS, ARMS, MIXED = 1, 2, 3
+# where ctrl comes from: outside (a Python controller, the envs), the law at every integrator
+# stage, or the law sampled once per control period (zero-order hold)
 EXTERNAL, CONTINUOUS, ZOH = 0, 1, 2
 
 # -- header (indices into the parameter block) --------------------------------------------------
-H_MAGIC, H_VERSION, H_DOMAIN, H_N, H_MODE, H_PERIOD, H_RK4, H_STATE = range(8)
+# (2: unused; the world's kernels are compiled into the scene's plugin, never looked up)
+H_MAGIC, H_VERSION, H_N, H_MODE, H_PERIOD, H_RK4, H_STATE = 0, 1, 3, 4, 5, 6, 7
 H_AGENT, H_AGENT_WIDTH, H_ADJ, H_EST, H_LAW, H_FAULT, H_PLANT, H_REF = range(8, 16)
 H_UD_STATUS, H_UD_GAIN, H_UD_BIAS, H_UD_COEF, H_UD_DSTATE, H_UD_SIGNAL = range(16, 22)
 H_UD_PLANT, H_UD_ZOH, H_UD_LEADER, H_NUSERDATA, H_NSIGNAL = range(22, 27)
@@ -65,10 +66,18 @@ FAULT_HEADER = 5
 S_KIND, S_START, S_END, S_GAIN, S_BIAS, S_AMPLITUDE, S_FREQUENCY, S_PHASE, S_PERIOD, S_DUTY = \
     range(10)
 SPEC_FIELDS = 10  # then one 0/1 mask entry per follower input (agent-major: 2 i + d)
-FAULT_KINDS = {"paper": 1, "constant": 2, "step": 3, "ramp": 4, "sinusoid": 5,
-               "sign_reversal": 6, "stuck": 7, "dead": 8, "intermittent": 9}
-COEFFICIENT_KINDS = {"none": 0, "constant": 1, "paper_agents": 2, "shifted_agents": 3,
-                     "paper_arms": 4}
+# the fault kinds' codes (S_KIND; ``ftf_mj.faults`` documents each); a kind registered from
+# outside the package (``ftf_mj.faults.register_fault_kind``) has a code >= K_REGISTERED
+K_PAPER, K_CONSTANT, K_STEP, K_RAMP, K_SINUSOID, K_SIGN_REVERSAL, K_STUCK, K_DEAD, \
+    K_INTERMITTENT = range(1, 10)
+K_REGISTERED = 1000
+FAULT_KINDS = {"paper": K_PAPER, "constant": K_CONSTANT, "step": K_STEP, "ramp": K_RAMP,
+               "sinusoid": K_SINUSOID, "sign_reversal": K_SIGN_REVERSAL, "stuck": K_STUCK,
+               "dead": K_DEAD, "intermittent": K_INTERMITTENT}
+# the control coefficient's kinds (F_COEF_KIND)
+G_NONE, G_CONSTANT, G_PAPER_AGENTS, G_SHIFTED_AGENTS, G_PAPER_ARMS = range(5)
+COEFFICIENT_KINDS = {"none": G_NONE, "constant": G_CONSTANT, "paper_agents": G_PAPER_AGENTS,
+                     "shifted_agents": G_SHIFTED_AGENTS, "paper_arms": G_PAPER_ARMS}
 
 # -- communication faults (ftf_mj.comm), only in a block whose graph has a schedule -----------
 # [n intervals, n stale], then one row per interval [start, end, a_i0 (N), a_ij (N x N,

@@ -4,12 +4,13 @@
 ``ftf_mj.controllers.compiled.NativeLaw``, or None: ctrl from outside) on ``domain``'s
 scenes, ``ftf_mj.<domain>.<law>`` (``ftf_mj.<domain>`` without a law). On first use in a
 process it composes the plugin's callbacks (``ftf_mj.native.engine``) from the kernels each
-side declares: the domain's world (``Domain.native_kernels``: ``control``, ``plant_force``) and
-the law's kernel(s), as numba ``cfunc``s with this process's struct offsets
-(``ftf_mj.native.mjstruct``) as literals, and registers them with MuJoCo
-(``ftf_mj.native.plugin_abi``). Nothing is dispatched at run time and nothing is global to the
-process but the plugin *type*: instances are per model, so other models, other plugins and a
-user's own ``mjcb_*`` callbacks are untouched.
+side declares: the domain's world (``Domain.native_kernels``: ``control``, ``plant_force``),
+the law's kernel(s) and the kernel of any registered fault kind its scene uses
+(``ftf_mj.faults.register_fault_kind``; the plugin's name then ends in ``+<kind>``), as numba
+``cfunc``s with this process's struct offsets (``ftf_mj.native.mjstruct``) as literals, and
+registers them with MuJoCo (``ftf_mj.native.plugin_abi``). Nothing is dispatched at run time
+and nothing is global to the process but the plugin *type*: instances are per model, so other
+models, other plugins and a user's own ``mjcb_*`` callbacks are untouched.
 
 The cfuncs live in a generated module, one per pair and MuJoCo build, under
 ``$FTF_MJ_CACHE_DIR`` (default ``~/.cache/ftf_mj``), so numba caches them on disk; its name
@@ -17,8 +18,8 @@ carries a hash of the offsets and of every source compiled into it (the package'
 sources and the law's kernel files), so an edited kernel is never run stale. Numba itself
 invalidates a cached function only when its own file changes, not when a kernel it calls (in
 another file) does, so the package's caches are keyed on a hash of every compiled source
-(``kernel_sources_key``): when it changes, the stale caches of ``ftf_mj/native`` and
-``ftf_mj/controllers`` are removed at import, before anything compiles.
+(``kernel_sources_key``): when it changes, the stale caches of ``ftf_mj/native``,
+``ftf_mj/controllers`` and ``ftf_mj/domains`` are removed at import, before anything compiles.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import inspect
 import json
 import os
 import re
@@ -38,18 +40,20 @@ import mujoco
 from ftf_mj.controllers.compiled import NATIVE_LAWS
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
+from ftf_mj.faults import FAULT_KINDS
 from ftf_mj.native import mjstruct
 from ftf_mj.native.kernels import no_law
 from ftf_mj.native.plugin_abi import ACTUATOR, PASSIVE, compiling, register_plugin, registered
 
 _PACKAGE = Path(__file__).resolve().parent.parent  # ftf_mj/
-_COMPILED_DIRS = ("native", "controllers")  # where the package's numba kernels live
+_COMPILED_DIRS = ("native", "controllers", "domains")  # where the package's kernels live
 #: the callbacks the plugin provides (``mjpPlugin`` fields) and their cfuncs' names below
 _FIELDS = ("nstate", "init", "reset", "compute", "actuator_act_dot")
 
 
 def kernel_sources_key() -> str:
-    """A hash of every source file in ftf_mj/native and ftf_mj/controllers that uses numba."""
+    """A hash of every source file in ftf_mj/native, ftf_mj/controllers and ftf_mj/domains
+    that uses numba."""
     digest = hashlib.sha256()
     for folder in _COMPILED_DIRS:
         for path in sorted((_PACKAGE / folder).glob("*.py")):
@@ -127,17 +131,22 @@ def offsets() -> tuple[int, ...]:
 _GENERATED = '''"""ftf_mj's engine plugin {name!r} for one MuJoCo build (generated; safe to delete).
 
 Its callbacks with this process's struct offsets as literals, the domain's world kernels
-(WORLD) and the law's (LAW0, LAW1) compiled in. The kernels are named as module attributes:
-numba then calls them directly (a dispatcher bound to a global name would be passed as a
-pointer to the Python object, which numba cannot cache)."""
+(WORLD), the law's (LAW0, LAW1) and the registered fault kinds' (``kinds``) compiled in. The
+kernels are named as module attributes: numba then calls them directly (a dispatcher bound to
+a global name would be passed as a pointer to the Python object, which numba cannot cache)."""
 import numba
 
 import {world} as WORLD
 import {law0_module} as LAW0
 import {law1_module} as LAW1
 from ftf_mj.native import engine
-
+{kind_imports}
 OFF = {offsets!r}
+
+
+@numba.njit(cache={cache}, error_model="numpy")
+def kinds(P, r, kind, t, phi, psi):
+{kind_branches}    return phi, psi
 
 
 @numba.cfunc(engine.SIG_NSTATE, cache={cache})
@@ -162,37 +171,54 @@ def compute(m, d, i, bit):
 
 @numba.cfunc(engine.SIG_ACT_DOT, cache={cache})
 def actuator_act_dot(m, d, i):
-    engine.act_dot(m, d, i, OFF, WORLD.control, LAW0.{law0}, LAW1.{law1})
+    engine.act_dot(m, d, i, OFF, WORLD.control, LAW0.{law0}, LAW1.{law1}, kinds)
 '''
 
 
-def plugin_name(domain, law=None) -> str:
-    """``ftf_mj.<domain>`` or ``ftf_mj.<domain>.<law>``: the plugin a scene declares."""
-    return f"ftf_mj.{domain.name}" + ("" if law is None else f".{law.name}")
+def plugin_name(domain, law=None, kinds: tuple = ()) -> str:
+    """``ftf_mj.<domain>`` or ``ftf_mj.<domain>.<law>``, then ``+<kind>`` for each registered
+    fault kind compiled in: the plugin a scene declares."""
+    return (f"ftf_mj.{domain.name}" + ("" if law is None else f".{law.name}")
+            + "".join(f"+{k.name}" for k in kinds))
 
 
-def _kernels(domain, law) -> dict[str, object]:
-    """The generated module's parameters: the domain's world module and the law's kernels
-    (``no_law`` in the slots a law does not fill), each as (module, attribute)."""
+def _module_function(fn, what: str) -> tuple[str, str]:
+    """(module, attribute) of a module-level numba function (the generated module imports it)."""
+    py = getattr(fn, "py_func", fn)
+    module = sys.modules.get(py.__module__)
+    if module is None or getattr(module, py.__name__, None) is not fn:
+        raise ConfigError(f"{what}: its kernel must be a module-level function "
+                          f"({py.__module__}.{py.__name__} is not)")
+    return py.__module__, py.__name__
+
+
+def _kernels(domain, law, kinds: tuple = ()) -> dict[str, object]:
+    """The generated module's parameters: the domain's world module, the law's kernels
+    (``no_law`` in the slots a law does not fill), each as (module, attribute), and the
+    registered fault kinds' kernels (a branch per code)."""
     laws = () if law is None else law.kernels
     if len(laws) > 2:
-        raise ConfigError(f"compiled law {law.name!r}: at most two kernels (one per kind)")
+        raise ConfigError(f"compiled law {law.name!r}: at most two kernels (one per part)")
     out = {"world": domain.native_kernels}
     for k, kernel in enumerate(laws + (no_law,) * (2 - len(laws))):
-        fn = getattr(kernel, "py_func", kernel)
-        module = sys.modules.get(fn.__module__)
-        if module is None or getattr(module, fn.__name__, None) is not kernel:
-            raise ConfigError(f"compiled law {law.name!r}: its kernel must be a module-level "
-                              f"function ({fn.__module__}.{fn.__name__} is not)")
-        out[f"law{k}_module"], out[f"law{k}"] = fn.__module__, fn.__name__
+        what = "compiled law" if law is None else f"compiled law {law.name!r}"
+        out[f"law{k}_module"], out[f"law{k}"] = _module_function(kernel, what)
+    imports, branches = [], []
+    for j, kind in enumerate(kinds):
+        module, attr = _module_function(kind.kernel, f"fault kind {kind.name!r}")
+        imports.append(f"import {module} as KIND{j}\n")
+        branches.append(f"    if kind == {kind.code}:\n"
+                        f"        return KIND{j}.{attr}(P, r, t, phi, psi)\n")
+    out["kind_imports"], out["kind_branches"] = "".join(imports), "".join(branches)
     return out
 
 
-def _sources_hash(domain, law, kernels: dict, off: tuple[int, ...]) -> str:
-    digest = hashlib.sha256((repr(off) + _SOURCES_KEY + plugin_name(domain, law)
+def _sources_hash(domain, law, kinds: tuple, kernels: dict, off: tuple[int, ...]) -> str:
+    digest = hashlib.sha256((repr(off) + _SOURCES_KEY + plugin_name(domain, law, kinds)
                              + repr(sorted(kernels.items()))).encode())
     files = [importlib.import_module(domain.native_kernels).__file__]
     files += list(law.sources) if law is not None else []
+    files += [inspect.getsourcefile(k.kernel.py_func) for k in kinds]
     for name in files:
         try:
             digest.update(Path(name).read_bytes())
@@ -229,9 +255,11 @@ def _compile(name: str, kernels: dict, off: tuple[int, ...], key: str) -> dict:
 
 
 def register_named(name: str) -> str:
-    """Register the plugin ``ftf_mj.<domain>[.<law>]`` by its name (e.g. one an exported MJCF
-    declares): the law must be registered in this process (its module imported)."""
-    parts = name.split(".", 2)
+    """Register the plugin ``ftf_mj.<domain>[.<law>][+<kind>...]`` by its name (e.g. one an
+    exported MJCF declares): the law and the fault kinds must be registered in this process
+    (their modules imported)."""
+    head, *kind_names = name.split("+")
+    parts = head.split(".", 2)
     if len(parts) < 2 or parts[0] != "ftf_mj":
         raise ConfigError(f"{name!r} is not an ftf_mj plugin (ftf_mj.<domain>[.<law>])")
     domain = domain_of(parts[1])
@@ -242,15 +270,22 @@ def register_named(name: str) -> str:
             raise ConfigError(f"plugin {name!r}: no compiled law {parts[2]!r} for "
                               f"{domain.name} in this process (import the module that "
                               f"registers it)")
-    return plugin_for(domain, law)
+    missing = [k for k in kind_names if k not in FAULT_KINDS or FAULT_KINDS[k].kernel is None]
+    if missing:
+        raise ConfigError(f"plugin {name!r}: no registered fault kind {missing[0]!r} in this "
+                          f"process (import the module that registers it)")
+    return plugin_for(domain, law, tuple(FAULT_KINDS[k] for k in kind_names))
 
 
-def plugin_for(domain, law=None) -> str:
-    """The engine plugin running ``law`` (a NativeLaw or None) on ``domain``: compiled and
-    registered with MuJoCo at the first call in a process; returns its name."""
-    name = plugin_name(domain, law)
-    kernels = _kernels(domain, law)
-    identity = (tuple(kernels.values()), () if law is None else law.kernels)
+def plugin_for(domain, law=None, kinds: tuple = ()) -> str:
+    """The engine plugin running ``law`` (a NativeLaw or None) on ``domain`` with the
+    registered fault ``kinds`` (``ftf_mj.faults.FaultKind``; the package's own kinds are
+    always in): compiled and registered with MuJoCo at the first call in a process; returns
+    its name."""
+    name = plugin_name(domain, law, kinds)
+    kernels = _kernels(domain, law, kinds)
+    identity = (tuple(kernels.values()), () if law is None else law.kernels,
+                tuple(k.kernel for k in kinds))
     with _lock:
         if name in _PLUGINS:
             if _PLUGINS[name][0] != identity:
@@ -262,7 +297,7 @@ def plugin_for(domain, law=None) -> str:
             raise ConfigError(f"a MuJoCo plugin named {name!r} is already registered by "
                               f"someone else in this process")
         off = offsets()
-        funcs = _compile(name, kernels, off, _sources_hash(domain, law, kernels, off))
+        funcs = _compile(name, kernels, off, _sources_hash(domain, law, kinds, kernels, off))
         register_plugin(name, {f: funcs[f].address for f in _FIELDS},
                         capabilities=ACTUATOR | PASSIVE)
         _PLUGINS[name] = (identity, funcs)
