@@ -28,11 +28,11 @@ import io
 import sys
 from pathlib import Path
 
+from ftf_mj.arguments import add_scenario_arguments, resolve_scenario
 from ftf_mj.controllers import controller_names, distinct_controllers, make_controller
 from ftf_mj.domains import domain_of
 from ftf_mj.entry import command
 from ftf_mj.errors import ConfigError
-from ftf_mj.run import add_scenario_arguments, resolve_scenario
 from ftf_mj.sim.io import (
     atomic_write_bytes,
     check_output_dir,

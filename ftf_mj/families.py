@@ -73,7 +73,7 @@ import numpy as np
 
 from ftf_mj.comm import resolve_schedule
 from ftf_mj.config import GraphConfig, LinkFault, Scenario, apply_overrides, override
-from ftf_mj.controllers.registry import PAPER
+from ftf_mj.controllers.registry import PAPER, controller_names
 from ftf_mj.distributions import Const, Dist, Integers, Sign, Uniform
 from ftf_mj.domains import Domain, domain_names, domain_of
 from ftf_mj.domains.manipulators import MANIPULATORS
@@ -82,7 +82,6 @@ from ftf_mj.faults import FaultSpec
 from ftf_mj.graph import LEADER, CommGraph, _random_edges, build_graph
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.io import config_hash, scenario_config
-from ftf_mj.suite_policies import is_env_policy
 
 LEVELS = ("easy", "medium", "hard")
 #: The suite's default domain (Example B, the atlas's main one); any of ``domain_names()``.
@@ -357,8 +356,6 @@ def _build_link_loss(params, rng, domain):
     """Drop ``n_edges`` random edges of a spanning tree of a random graph (``graph.preset =
     random``, ``extra_edges`` extra follower edges, graph seed ``graph_seed``), each at its own
     onset U(ONSET) for ``duration`` (drawn per level, one per edge, via ``rng``)."""
-    from ftf_mj.graph import CommGraph, build_graph
-
     config = GraphConfig(preset="random", extra_edges=int(params["extra_edges"]))
     graph = build_graph(config, N_FOLLOWERS, int(params["graph_seed"]))
     tree = _tree_edges(graph)
@@ -563,8 +560,8 @@ def draw_scenario(family: Family | str, domain: str, level: str, rng: np.random.
         sc = override(sc, "faults.enabled", False, text=False)
     for key, value in built.sets.items():
         sc = override(sc, key, value, text=False)
-    if not is_env_policy(controller):  # a policy acts through the env, the preset's law idle
-        sc = override(sc, "controller", controller, text=False)
+    if controller in controller_names():  # a policy (not a controller) acts through the env,
+        sc = override(sc, "controller", controller, text=False)  # the preset's law idle
     sc = apply_overrides(sc, list(overrides))
     sc = dataclasses.replace(sc, name=f"{fam.name}-{level}")
     depths = graph_depths(sc)

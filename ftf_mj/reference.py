@@ -114,6 +114,12 @@ class Circle:
     def initial_state(self) -> np.ndarray:
         return np.zeros(0)
 
+    def closed_path(self, samples: int) -> np.ndarray:
+        """(samples, 2) the whole circle (drawn closed: first point = last)."""
+        c, r = self.config.center, self.config.radius
+        a = np.linspace(0.0, 2 * math.pi, samples)
+        return np.asarray(c) + r * np.stack([np.sin(a), np.cos(a)], -1)
+
     def full(self, t: float) -> np.ndarray:
         """(3, 2): x_d, x_d', x_d''."""
         c, r, w = self.config.center, self.config.radius, self.config.omega
@@ -132,9 +138,27 @@ class Circle:
         return s
 
 
-def make_reference(config: LeaderConfig | CircleConfig) -> Leader | Circle:
-    if isinstance(config, LeaderConfig):
-        return Leader(config)
-    if isinstance(config, CircleConfig):
-        return Circle(config)
-    raise ConfigError(f"unknown reference config {type(config).__name__}")
+#: A reference's config dataclass -> its model (``register_reference`` adds one: a domain whose
+#: leader is neither Example A's nor Example B's).
+REFERENCES: dict[type, type] = {LeaderConfig: Leader, CircleConfig: Circle}
+
+
+def register_reference(config_type: type, model: type) -> type:
+    """Declare ``model(config)`` the reference model of configs of ``config_type`` (it has
+    ``order``, ``initial_state``, ``output``, ``acceleration``, ``step`` as ``Leader`` and, if
+    its path is known in closed form, ``closed_path(samples)``)."""
+    REFERENCES[config_type] = model
+    return model
+
+
+def make_reference(config):
+    """The reference model of a scenario's ``reference`` config."""
+    model = REFERENCES.get(type(config))
+    if model is None:
+        raise ConfigError(f"unknown reference config {type(config).__name__} "
+                          f"(ftf_mj.reference.register_reference)")
+    return model(config)
+
+
+__all__ = ["REFERENCES", "Circle", "CircleConfig", "Leader", "LeaderConfig", "make_reference",
+           "register_reference"]

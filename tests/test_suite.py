@@ -342,10 +342,10 @@ def test_an_env_policy_runs_the_drawn_scenario_through_the_env():
     that scenario) and its RMS is the one of the env's per-step errors over the run."""
     import numpy as np
 
-    from ftf_mj import suite_policies
     from ftf_mj.config import override
     from ftf_mj.sim.loop import rollout
     from ftf_mj.sim.metrics import tracking_errors
+    from ftf_mj.suite import policies as suite_policies
 
     rows = suite.run_family("paper", "agents", 2, controller="zero", progress=None,
                             overrides=["sim.duration=1"])

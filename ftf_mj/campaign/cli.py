@@ -7,11 +7,11 @@ import argparse
 import json
 import sys
 
+from ftf_mj.arguments import EXIT_CODES, add_memory_argument
 from ftf_mj.campaign.backends import run_campaign
 from ftf_mj.campaign.spec import BACKENDS, plan_campaign
-from ftf_mj.entry import command
+from ftf_mj.entry import OneLineParser, command, path_arg
 from ftf_mj.errors import ConfigError
-from ftf_mj.run import EXIT_CODES, OneLineParser, add_memory_argument, path_arg
 
 
 def positive_int(text: str) -> int:

@@ -26,6 +26,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from ftf_mj import raycluster
+from ftf_mj.arguments import MAX_MEMORY_GIB, check_memory
 from ftf_mj.config import GraphConfig, override, parse_path, set_fields, to_dict
 from ftf_mj.controllers import controller_names
 from ftf_mj.domains import domain_of
@@ -33,7 +34,6 @@ from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector
 from ftf_mj.graph import build_graph
 from ftf_mj.outputs import check_name
-from ftf_mj.run import MAX_MEMORY_GIB, check_memory
 from ftf_mj.scenarios import get_scenario
 from ftf_mj.sim.io import config_hash as _digest
 

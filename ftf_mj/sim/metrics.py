@@ -7,9 +7,10 @@ the recorded trajectory (every ``record_every`` steps).
 estimation_settling_time   first recorded time after which max_k ||x_hat_{i,k} - x_{0,k}|| stays
                            below ``estimation_tol`` (1e-3) until the end; null if never
 rms_tracking_error         RMS over the final window of ||y_i - y_0 - Delta_i|| (agents) or
-                           ||x_i - x_d|| (arms)
-window                     last 5 s (agents) / 10 s (arms), clipped to the second half of
-                           shorter runs
+                           ||x_i - x_d|| (arms): ``window_rms``, the one definition the suite's
+                           success test and the campaigns use too
+window                     the domain's ``metric_window`` (5 s agents, 10 s arms), clipped to
+                           the second half of shorter runs
 status                     "converged" (completed, every RMS error below ``tracking_tol``),
                            "not_converged", "diverged", "interrupted"
 =========================  =====================================================================
@@ -53,6 +54,35 @@ def settling_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
     return float(t[k]) if k < t.size else None
 
 
+def window_rms(t: np.ndarray, err: np.ndarray, window: float) -> np.ndarray:
+    """(N,) RMS of each follower's error ``err`` (K, N) over the final window: the samples at
+    times ``t`` (K,) with t >= t[-1] - window. The one definition of "RMS over the final
+    window": ``compute_metrics`` (the CLI, the campaigns) and the suite's success test
+    (``ftf_mj.suite.rows.window_metrics``, each family's window) call it."""
+    last = t >= t[-1] - window
+    return np.array([np.sqrt(np.mean(err[last, i] ** 2)) for i in range(err.shape[1])])
+
+
+def finite_number(value) -> float | None:
+    """``value`` (a number or its text, e.g. a CSV cell) as a finite float, else None."""
+    if value is None or value == "":
+        return None
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def finite_percentiles(values, q=(10, 50, 90)) -> list[float | None]:
+    """The percentiles ``q`` of the finite numbers among ``values`` (None each when there are
+    none): the statistics the suite's atlas and the campaigns' summaries report."""
+    vals = [x for x in (finite_number(v) for v in values) if x is not None]
+    if not vals:
+        return [None] * len(q)
+    return [float(p) for p in np.percentile(vals, q)]
+
+
 def tracking_errors(result: RunResult) -> tuple[np.ndarray, np.ndarray]:
     """(K, N) position error norms and velocity error norms against the leader / x_d."""
     return trajectory.tracking_errors(result.scenario, result.trajectory)
@@ -91,13 +121,14 @@ def compute_metrics(result: RunResult) -> dict:
     est_err = estimation_errors(result)
     nus = tr.get("signal/nussbaum")
     per_agent = []
+    pos_rms, vel_rms = window_rms(t, pos_err, window), window_rms(t, vel_err, window)
     for i in range(n):
         agent = {"agent": i + 1}
         agent["estimation_settling_time"] = (
             settling_time(t, est_err[:, i], ESTIMATION_TOL) if est_err is not None else None)
-        agent["rms_tracking_error"] = _f(np.sqrt(np.mean(pos_err[last, i] ** 2)))
+        agent["rms_tracking_error"] = _f(pos_rms[i])
         agent["max_tracking_error"] = _f(pos_err[last, i].max())
-        agent["rms_velocity_error"] = _f(np.sqrt(np.mean(vel_err[last, i] ** 2)))
+        agent["rms_velocity_error"] = _f(vel_rms[i])
         agent["max_velocity_error"] = _f(vel_err[last, i].max())
         agent["max_abs_input"] = _f(np.abs(tr["u"][:, i]).max())
         acts = np.flatnonzero(np.arange(tr["applied"].shape[1]) // 2 == i)

@@ -15,12 +15,10 @@ e_{i,2} the velocity error, x~_{i,k} = x_hat_{i,k} - x_{0,k} the estimation erro
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ftf_mj.domains import domain_of
-from ftf_mj.reference import CircleConfig, make_reference
+from ftf_mj.reference import make_reference
 
 Trajectory = dict[str, np.ndarray]
 
@@ -159,14 +157,15 @@ def link_points(scenario, q: np.ndarray) -> np.ndarray | None:
 
 
 def reference_path(scenario, tr: Trajectory | None = None) -> tuple[np.ndarray, bool]:
-    """(P, 2) the leader's output path in task space and whether it is closed: a circle x_d
-    is drawn whole (``CIRCLE_SAMPLES`` points); a leader path is the recorded one, continued
+    """(P, 2) the leader's output path in task space and whether it is closed: a reference
+    known in closed form (``closed_path``: the circle x_d) is drawn whole (``CIRCLE_SAMPLES``
+    points); a leader path is the recorded one, continued
     to the scenario's duration from its last finite row (RK4, ``REFERENCE_STEP``: a drawing)
     when the run stopped early."""
     ref = scenario.reference
-    if isinstance(ref, CircleConfig):
-        a = np.linspace(0.0, 2 * math.pi, CIRCLE_SAMPLES)
-        return np.asarray(ref.center) + ref.radius * np.stack([np.sin(a), np.cos(a)], -1), True
+    closed = getattr(make_reference(ref), "closed_path", None)  # known in closed form
+    if closed is not None:
+        return closed(CIRCLE_SAMPLES), True
     if tr is None or "leader" not in tr:
         return np.zeros((0, 2)), False
     lead = finite(tr["leader"][:, 0])

@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ftf_mj.arguments import EXIT_CODES
 from ftf_mj.domains import domain_of
-from ftf_mj.entry import command
+from ftf_mj.entry import OneLineParser, command, path_arg
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import CommGraph, build_graph
-from ftf_mj.run import EXIT_CODES, OneLineParser, path_arg
 from ftf_mj.scenarios import scenario_from_dict
 from ftf_mj.sim.io import (
     RUN_FILES,

@@ -2,7 +2,7 @@
 zero-action floor) on the very scenarios the controllers see.
 
 A controller of the registry (``paper``, ``pd``, ``consensus``, ``nussbaum-consensus``, ...)
-runs inside ``rollout`` (``ftf_mj.suite.chunk_rows``). A policy of the leaderboard
+runs inside ``rollout`` (``ftf_mj.suite.runner.chunk_rows``). A policy of the leaderboard
 (``ftf_mj.leaderboard.POLICIES``) that is not a controller acts through the env's
 observation, so each generated run is one episode of its domain's base task::
 
@@ -13,22 +13,29 @@ observation, so each generated run is one episode of its domain's base task::
   estimator and neighbour fields follow the schedule), initial state (``randomize=False``),
   duration (30 s, 60 s for the flip families) and dt (the preset's);
 * the v1 control period of 10 ms at which the policy was trained (``frame_skip = 10 ms / dt``);
-* the suite's own success test (``ftf_mj.suite.window_metrics``: every follower's RMS error
-  over the last 10 s below the domain's tolerance) on the env's per-step tracking errors,
+* the suite's own success test (``ftf_mj.suite.rows.window_metrics``: every follower's RMS
+  error over the family's final window below its tolerance) on the env's per-step tracking errors,
   sampled every 10 ms as the suite's records are.
 
 Columns a policy has no value for stay empty: ``peak_applied`` (the env logs the designed
 input, not the applied force) and ``kappa_max`` (no Nussbaum gain). A policy that raises
 ``ftf_mj.errors.Divergence`` (its own law overflowing) is a diverged run, as in the
 leaderboard. Runs go one after the other in this process (the policy holds a torch model).
+
+The leaderboard's registry and the envs are imported when a policy is asked for: they bring the
+envs' optional faces and the policies' models, which a suite of controllers never needs.
 """
 
 from __future__ import annotations
 
 import time
 
+import gymnasium as gym
+
+import ftf_mj
 from ftf_mj.controllers import controller_names
 from ftf_mj.errors import ConfigError, Divergence
+from ftf_mj.suite.rows import cause_class, success_test, window_metrics
 
 #: the v1 tasks' control period (s): the learned policy's step
 CONTROL_PERIOD = 0.01
@@ -39,7 +46,7 @@ def is_env_policy(name: str) -> bool:
     ``rollout``): ``ppo``, ``zero``, ``random`` or a user's registered policy."""
     if name in controller_names():
         return False
-    from ftf_mj.leaderboard import registered_policies
+    from ftf_mj.leaderboard import registered_policies  # the envs and the policies' models
 
     return name in registered_policies()
 
@@ -47,9 +54,8 @@ def is_env_policy(name: str) -> bool:
 def base_task(domain: str) -> str:
     """The base env id of a suite domain (the policy's training task): the leaderboard's base
     task whose registered class is the domain's v1 class (``ENV_CLASSES``)."""
-    import ftf_mj
-    from ftf_mj.envs.gym_env import ENV_CLASSES
-    from ftf_mj.leaderboard import BASE_TASKS
+    from ftf_mj.envs.gym_env import ENV_CLASSES  # the envs (their optional faces too)
+    from ftf_mj.leaderboard import BASE_TASKS  # the envs and the policies' models
 
     cls = ENV_CLASSES.get(domain)
     for task in BASE_TASKS:
@@ -62,8 +68,6 @@ def base_task(domain: str) -> str:
 
 def make_env(run, task: str):
     """The episode's env: ``run.scenario`` as drawn, at the 10 ms control period."""
-    import gymnasium as gym
-
     sc = run.scenario
     frame_skip = max(1, round(CONTROL_PERIOD / sc.sim.dt))
     steps = max(1, round(sc.sim.duration / (frame_skip * sc.sim.dt)))
@@ -73,8 +77,7 @@ def make_env(run, task: str):
 
 def policy_row(run, task: str) -> dict:
     """The metric columns of one episode of the leaderboard policy ``run.controller``."""
-    from ftf_mj.leaderboard import registered_policies
-    from ftf_mj.suite import cause_class, success_test, window_metrics  # the suite's own
+    from ftf_mj.leaderboard import registered_policies  # the envs and the policies' models
 
     entry = registered_policies()[run.controller]
     row: dict = {}
@@ -142,7 +145,7 @@ def check_controller(name: str, domain: str) -> None:
     if is_env_policy(name):
         base_task(domain)
         return
-    from ftf_mj.leaderboard import registered_policies
+    from ftf_mj.leaderboard import registered_policies  # the envs and the policies' models
 
     policies = [p for p in registered_policies() if is_env_policy(p)]
     raise ConfigError(f"unknown controller {name!r} for domain {domain!r}; controllers: "
