@@ -11,9 +11,12 @@ plugin instance, the controller states in ``act``): any ``mujoco.mj_step`` loop,
     import mujoco, ftf_mj
     model, data = ftf_mj.make_model("manipulators")
     for _ in range(30_000):
-        mujoco.mj_step(model, data)          # 30 s of Example B at dt = 1e-3
+        mujoco.mj_step(model, data)          # 6 s of Example B (its preset's dt = 2e-4)
     mujoco.mj_resetData(model, data)         # back to t = 0, controller included
 """
+
+import re
+from pathlib import Path
 
 __version__ = "0.1.0"
 
@@ -60,7 +63,7 @@ TASK_IDS = [env_id for env_id in ENV_SPECS if env_id.endswith("-v1")]
 
 def _register_envs() -> None:
     try:
-        from gymnasium.envs.registration import register, registry
+        from gymnasium.envs.registration import register, registry  # here: the guard below
     except ImportError:  # pragma: no cover - gymnasium is a dependency
         return
     for env_id, (entry_point, kwargs, max_steps) in ENV_SPECS.items():
@@ -107,9 +110,7 @@ def load_model(path):
     """(MjModel, MjData) of an MJCF file written by ``--export-xml`` (``Simulation.to_xml``):
     the ftf_mj engine plugins it declares are registered first (a user's compiled law: import
     its module before), the data starts at the keyframe ``initial``."""
-    import re
-    from pathlib import Path
-
+    # Imported here, as in make_model: ``import ftf_mj`` stays light.
     import mujoco
 
     from ftf_mj.native.plugin import register_named

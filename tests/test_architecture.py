@@ -1,7 +1,7 @@
 """The architecture's rules, checked on the source: the domains own what differs between the
 teams (no scenario-kind literal elsewhere), the two laws have their own registry names and
-``paper`` resolves per domain, every domain provides the whole interface, and imports sit at
-the top of the modules except for optional heavy dependencies."""
+``paper`` resolves per domain, every domain provides the whole interface (the imports' rules:
+tests/test_imports.py; the recipes of docs/architecture.md: tests/test_recipes.py)."""
 
 from __future__ import annotations
 
@@ -176,9 +176,12 @@ def test_every_domain_provides_the_interface(name):
     domain = domain_of(name)
     sc = get_scenario(name)
     n = sc.n_followers
+    own = ("native_row", "native_plant")  # a team of parts writes its parts' instead
+    parts = ("part_rows", "part_scenarios", "part_mocap")  # only a team of parts has them
     for f in dataclasses.fields(Domain):
         value = getattr(domain, f.name)
-        assert value is not None or f.name == "links", f.name
+        optional = f.name == "links" or f.name in (own if domain.parts else parts)
+        assert value is not None or optional, f.name
     assert [lv for lv, _ in domain.initial_shift] == list(LEVELS)
     for field, cls in domain.config_types:  # what config.json's sections are read back as
         assert type(getattr(sc, field)) is cls, field
@@ -208,44 +211,7 @@ def test_register_domain_refuses_a_second_one_of_a_name():
     assert register_domain(DOMAINS[clone.name]) is DOMAINS[clone.name]  # idempotent
 
 
-# -- imports -------------------------------------------------------------------------------------
-
-#: Modules this refactor owns, whose function bodies import only optional heavy dependencies
-#: or, where named, a module that would otherwise be an import cycle or a display / GL.
-OWN = ("ftf_mj/viz/", "ftf_mj/suite.py", "ftf_mj/campaign/", "ftf_mj/controllers/__init__.py",
-       "ftf_mj/controllers/registry.py", "ftf_mj/controllers/base.py",
-       "ftf_mj/controllers/consensus.py", "ftf_mj/controllers/baselines.py",
-       "ftf_mj/controllers/policies.py", "ftf_mj/domains/", "ftf_mj/compare.py", "ftf_mj/run.py",
-       "ftf_mj/sim/metrics.py", "ftf_mj/sim/batch.py", "ftf_mj/sim/io.py",
-       "ftf_mj/sim/trajectory.py", "ftf_mj/controllers/compiled.py",
-       "ftf_mj/controllers/oracle.py", "ftf_mj/controllers/nominal.py", "ftf_mj/native/plugin.py",
-       "ftf_mj/native/plugin_abi.py", "ftf_mj/native/engine.py", "ftf_mj/native/mixed_layout.py")
-HEAVY = ("matplotlib", "ray", "rerun", "torch", "pyarrow")
-LAZY = {("ftf_mj/run.py", "ftf_mj.envs.video"),  # offscreen GL and imageio
-        ("ftf_mj/run.py", "ftf_mj.viz.viewer"),  # a display
-        ("ftf_mj/run.py", "ftf_mj.viz.replay"),  # imports ftf_mj.run
-        ("ftf_mj/viz/replay.py", "ftf_mj.viz.rerun_recorder")}  # rerun
-
-
-def test_imports_are_at_the_top():
-    found = []
-    for rel, tree in _sources(()):
-        if not rel.startswith(OWN):
-            continue
-        for fn in ast.walk(tree):
-            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                continue
-            for node in ast.walk(fn):
-                if isinstance(node, ast.Import):
-                    mods = [a.name for a in node.names]
-                elif isinstance(node, ast.ImportFrom):
-                    mods = [node.module or ""]
-                else:
-                    continue
-                for mod in mods:
-                    if mod.split(".")[0] not in HEAVY and (rel, mod) not in LAZY:
-                        found.append(f"{rel}:{node.lineno}: {mod}")
-    assert not found, "move these imports to the top of the module:\n" + "\n".join(found)
+# -- the controllers' registry ----------------------------------------------------------------
 
 
 def test_the_registry_docstring_lists_every_controller():

@@ -164,8 +164,8 @@ def write_table(out: Path, columns: list[str], rows: list[dict]) -> list[Path]:
     atomic_write_bytes(out / "results.csv", buf.getvalue().encode())
     paths = [out / "results.csv"]
     if importlib.util.find_spec("pyarrow") is not None:  # optional: only when installed
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # optional: Parquet only when pyarrow is installed
+        import pyarrow.parquet as pq  # optional, as above
 
         data = {}
         for c in columns:
@@ -185,9 +185,10 @@ def write_table(out: Path, columns: list[str], rows: list[dict]) -> list[Path]:
 def write_figure(out: Path, rows: list[dict], group_by: list[str], title: str) -> Path | None:
     """RMS error distribution (log) and status counts per group, as summary.png."""
     try:
-        import matplotlib
+        import matplotlib  # heavy: only when a figure is drawn
+
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # heavy, as above
     except ImportError:  # pragma: no cover - matplotlib is a dependency
         return None
     labels, rms, status = [], [], []

@@ -119,10 +119,10 @@ def success_map(rows: list[dict], x: str, y: str, bins: int = 6, spans: dict | N
 
 def plot_map(rows: list[dict], family: str, title: str, path: Path) -> Path | None:
     """Success-rate map of a family over its two parameters ``MAPS[family]`` (PNG)."""
-    import matplotlib
+    import matplotlib  # heavy: only when a map is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy, as above
 
     x, y = MAPS.get(family, ("ic_dx", "ic_dy"))
     if not rows or any(all(_num(r.get(k)) is None for r in rows) for k in (x, y)):

@@ -70,7 +70,7 @@ def _positive(a) -> np.ndarray:
 
 
 def _new_figure(nrows: int, ncols: int, size: tuple[float, float]):
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # heavy: only when a figure is drawn
 
     fig = Figure(figsize=size, dpi=DPI, layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False)
@@ -80,7 +80,7 @@ def _new_figure(nrows: int, ncols: int, size: tuple[float, float]):
 def _legends(fig, n: int, components: list[str] | None = None, reference: str | None = None,
              extra: list | None = None) -> None:
     """One figure legend: agents i = 1..N by colour, then component line styles."""
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # heavy: only when a figure is drawn
 
     handles = [Line2D([], [], color=agent_color(i), lw=2, label=f"$i={i + 1}$")
                for i in range(n)]
@@ -99,7 +99,7 @@ def _title(ax, k: int, text: str) -> None:
 
 
 def _style(ax, ylabel: str, log: bool = False, xlabel: str = "$t$ (s)") -> None:
-    from matplotlib.ticker import MaxNLocator
+    from matplotlib.ticker import MaxNLocator  # heavy: only when a figure is drawn
 
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -271,7 +271,7 @@ def formation_figures(scenario, tr: dict, out: Path) -> list[Path]:
     paths.append(_save(fig, out / "fig2_leader_estimates.png"))
 
     # Fig. 3: formation paths
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # heavy: only when a figure is drawn
 
     fig, axes = _new_figure(1, 1, (8.0, 6.0))
     a = axes[0, 0]
@@ -409,7 +409,7 @@ def taskspace_figures(scenario, tr: dict, out: Path) -> list[Path]:
     paths.append(_save(fig, out / "fig7_end_effectors.png"))
 
     # Fig. 8: paths against the circle
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # heavy: only when a figure is drawn
 
     fig, axes = _new_figure(1, 1, (7.5, 6.0))
     a = axes[0, 0]
