@@ -18,7 +18,6 @@ import numpy as np
 from ftf_mj.config import override, require_positive
 from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.errors import ConfigError
-from ftf_mj.native import kernels
 from ftf_mj.native.common import template
 from ftf_mj.native.layout import (
     A_DOF0,
@@ -245,15 +244,6 @@ def markers(P, lead, mocap_pos):
     """The leader's marker (mocap body ``leader``, visual only) at x_{0,1}."""
     m = int(P[int(P[H_REF]) + R_MOCAP])
     mocap_pos[3 * m], mocap_pos[3 * m + 1], mocap_pos[3 * m + 2] = lead[0, 0], lead[0, 1], 0.0
-
-
-@template
-def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0, law1,
-            kinds):
-    """The engine plugin's stage for this team (``ftf_mj.native.kernels.stage``)."""
-    kernels.stage(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud,
-                  kinds, kernels.fault_gains, leader, markers, measure, kernels.one_law, law0,
-                  law1)
 
 
 AGENTS = register_domain(Domain(

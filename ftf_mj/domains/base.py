@@ -43,12 +43,13 @@ class Domain:
     # -- the law and the metrics
     law: str  # registry name of the domain's law (what controller "paper" resolves to)
     # -- the compiled world (ftf_mj.native): the domain's kernels and its part of the block
-    native_kernels: str  # the module of its kernels (usually the domain's own file):
-    #                      plant_force(P, t, qpos, qvel, qfrc, ud) and control(P, t, qpos,
-    #                      qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0,
-    #                      law1, kinds), which calls ftf_mj.native.kernels.stage with its
-    #                      leader, markers and measure kernels (ftf_mj.native.plugin compiles
-    #                      them with a law's into the scene's engine plugin)
+    native_kernels: str  # the module of its kernels (usually the domain's own file, numba
+    #                      templates): plant_force(P, t, qpos, qvel, qfrc, ud), leader(P, t,
+    #                      act, lead, ud), markers(P, lead, mocap_pos), measure(P, qpos, qvel,
+    #                      site_xpos, cvel, subtree_com, position, velocity, q, qd); a team of
+    #                      parts adds faults and laws (ftf_mj.native.team). ftf_mj.native.plugin
+    #                      compiles them with a law's into the stage of the scene's engine
+    #                      plugin (ftf_mj.native.kernels.stage)
     leader_in_act: bool  # the leader is a state integrated with the plant (an act block of
     #                      LEADER_SIZE: Example A's o_0 depends on it), else x_d(t) is analytic
     native_row: Callable  # (scenario, model, index, i, row) -> None: follower i's own fields of

@@ -20,7 +20,6 @@ from ftf_mj.config import override, require_positive
 from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.dynamics import inverse_kinematics, link_lengths
 from ftf_mj.errors import ConfigError
-from ftf_mj.native import kernels
 from ftf_mj.native.common import sign, template
 from ftf_mj.native.layout import (
     A_BASE_X,
@@ -382,15 +381,6 @@ def markers(P, lead, mocap_pos):
         mocap_pos[3 * m] = P[row + A_BASE_X] + lead[0, 0] / P[pl + P_SCALE]
         mocap_pos[3 * m + 1] = 0.0
         mocap_pos[3 * m + 2] = P[row + A_BASE_Z] + lead[0, 1] / P[pl + P_SCALE + 1]
-
-
-@template
-def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0, law1,
-            kinds):
-    """The engine plugin's stage for this team (``ftf_mj.native.kernels.stage``)."""
-    kernels.stage(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud,
-                  kinds, kernels.fault_gains, leader, markers, measure, kernels.one_law, law0,
-                  law1)
 
 
 MANIPULATORS = register_domain(Domain(

@@ -46,7 +46,7 @@ from ftf_mj.domains.manipulators import MANIPULATORS, ArmsInitial, TaskSpaceGain
 from ftf_mj.dynamics import link_lengths
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import paper_p
-from ftf_mj.native import kernels, team
+from ftf_mj.native import team
 from ftf_mj.native.common import template
 from ftf_mj.plant import AgentsPlant, ArmsPlant
 from ftf_mj.sim.scene import arm_spec, parent_spec, point_mass_spec
@@ -368,6 +368,10 @@ def part_mocap(model: mujoco.MjModel, k: int) -> np.ndarray:
 
 # -- the compiled world: each part's kernels on its rows (ftf_mj.native.team) -----------------
 
+#: the stage's slots a team of parts fills with its parts' (ftf_mj.native.plugin): each part's
+#: faults and law kernel on its block and rows, the arms' x_d(t) as the team's leader
+faults, laws, leader = team.faults, team.laws, arms_domain.leader
+
 
 @template
 def plant_force(P, t, qpos, qvel, qfrc, ud):
@@ -387,16 +391,6 @@ def measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, 
     """The arms' task-space tips, the point masses' positions."""
     team.measure(P, qpos, qvel, site_xpos, cvel, subtree_com, position, velocity, q, qd,
                  arms_domain.measure, agents_domain.measure)
-
-
-@template
-def control(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, law0, law1,
-            kinds):
-    """The stage of ``ftf_mj.native.kernels`` with each part's faults, markers, measurement
-    and law; the leader is the arms' x_d(t), on the team's block."""
-    kernels.stage(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud,
-                  kinds, team.faults, arms_domain.leader, markers, measure, team.laws, law0,
-                  law1)
 
 
 MIXED = register_domain(MixedDomain(

@@ -176,21 +176,22 @@ def compute(m, d, instance, bit, off, plant):
 
 
 @template
-def act_dot(m, d, instance, off, control, law0, law1, kinds):
-    """``actuator_act_dot``: the world and the law at this stage (``control`` of the domain's
-    kernels with the law's kernels and the registered fault kinds' ``kinds``), then the
-    states' derivatives into ``act_dot``."""
+def act_dot(m, d, instance, off, faults, leader, markers, measure, laws, law0, law1, kinds):
+    """``actuator_act_dot``: the world and the law at this stage (``kernels.stage`` with the
+    domain's kernels, the law's and the registered fault kinds' ``kinds``), then the states'
+    derivatives into ``act_dot``."""
     P = parameters(m, off, instance)
     if P.size == 0:
         return
     nq, nv, na, nu = int(P[H_NQ]), int(P[H_NV]), int(P[H_NA]), int(P[H_NU])
     ud = _data(d, off, O_USERDATA, int(P[H_NUSERDATA]))
-    control(P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq), _data(d, off, O_QVEL, nv),
-            _data(d, off, O_ACT, na), _data(d, off, O_SITE_XPOS, 3 * int(P[H_NSITE])),
-            _data(d, off, O_CVEL, 6 * int(P[H_NBODY])),
-            _data(d, off, O_SUBTREE_COM, 3 * int(P[H_NBODY])),
-            _data(d, off, O_MOCAP_POS, 3 * int(P[H_NMOCAP])), _data(d, off, O_CTRL, nu), ud,
-            law0, law1, kinds)
+    kernels.stage(P, load_f64(d + off[O_TIME]), _data(d, off, O_QPOS, nq),
+                  _data(d, off, O_QVEL, nv), _data(d, off, O_ACT, na),
+                  _data(d, off, O_SITE_XPOS, 3 * int(P[H_NSITE])),
+                  _data(d, off, O_CVEL, 6 * int(P[H_NBODY])),
+                  _data(d, off, O_SUBTREE_COM, 3 * int(P[H_NBODY])),
+                  _data(d, off, O_MOCAP_POS, 3 * int(P[H_NMOCAP])), _data(d, off, O_CTRL, nu),
+                  ud, kinds, faults, leader, markers, measure, laws, law0, law1)
     kernels.write_act_dot(P, _data(d, off, O_ACT_DOT, na), ud)
 
 

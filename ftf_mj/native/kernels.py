@@ -12,9 +12,12 @@ kernel              what it does (the domain's numpy reference)                 
 ``leader``          the leader / desired state (3, 2) (``ftf_mj.reference``)      (leaderinp.)
 ``markers``         moves the leader / desired-point markers (mocap, visual)
 ``measure``         each follower's output and joints (``Simulation.observe``)
-``control``         ``stage`` with the kernels above (a team of parts: theirs,
-                    composed by ``ftf_mj.native.team``)
+``faults``, ``laws``  a team of parts only: each part's (``ftf_mj.native.team``); one
+                    kind uses ``fault_gains`` and ``one_law`` below
 ==================  ============================================================  ============
+
+The engine plugin's act_dot callback runs ``stage`` with them (``ftf_mj.native.engine``), the
+compute callback ``plant_force`` and ``input_forces``.
 
 Shared here: the fault gains (``fault_gains``; reference ``ftf_mj.faults.FaultInjector``), the
 law's evaluation (``law``: measure, check, the estimator ``ftf_mj.native.estimator``, the law's

@@ -4,7 +4,8 @@
 ``ftf_mj.controllers.compiled.NativeLaw``, or None: ctrl from outside) on ``domain``'s
 scenes, ``ftf_mj.<domain>.<law>`` (``ftf_mj.<domain>`` without a law). On first use in a
 process it composes the plugin's callbacks (``ftf_mj.native.engine``) from the kernels each
-side declares: the domain's world (``Domain.native_kernels``: ``control``, ``plant_force``),
+side declares: the domain's world (``Domain.native_kernels``: ``plant_force``, ``leader``,
+``markers``, ``measure``, and for a team of parts ``faults`` and ``laws``),
 the law's kernel(s) and the kernel of any registered fault kind its scene uses
 (``ftf_mj.faults.register_fault_kind``; the plugin's name then ends in ``+<kind>``), as numba
 ``cfunc``s with this process's struct offsets (``ftf_mj.native.mjstruct``) as literals, and
@@ -33,6 +34,7 @@ import os
 import re
 import sys
 import threading
+import types
 from pathlib import Path
 
 import mujoco
@@ -139,14 +141,11 @@ import numba
 import {world} as WORLD
 import {law0_module} as LAW0
 import {law1_module} as LAW1
+import {kinds_module} as KINDS
 from ftf_mj.native import engine
-{kind_imports}
+from ftf_mj.native import kernels as STAGE
+
 OFF = {offsets!r}
-
-
-@numba.njit(cache={cache}, error_model="numpy")
-def kinds(P, r, kind, t, phi, psi):
-{kind_branches}    return phi, psi
 
 
 @numba.cfunc(engine.SIG_NSTATE, cache={cache})
@@ -171,7 +170,8 @@ def compute(m, d, i, bit):
 
 @numba.cfunc(engine.SIG_ACT_DOT, cache={cache})
 def actuator_act_dot(m, d, i):
-    engine.act_dot(m, d, i, OFF, WORLD.control, LAW0.{law0}, LAW1.{law1}, kinds)
+    engine.act_dot(m, d, i, OFF, {faults}, WORLD.leader, WORLD.markers, WORLD.measure, {laws},
+                   LAW0.{law0}, LAW1.{law1}, KINDS.{kinds})
 '''
 
 
@@ -192,6 +192,53 @@ def _module_function(fn, what: str) -> tuple[str, str]:
     return py.__module__, py.__name__
 
 
+_KINDS = '''"""ftf_mj's fault kinds {names} for the engine plugins (generated; safe to delete).
+
+One branch per kind's code, each calling the kind's kernel (a module attribute, so that numba
+calls it directly and caches this dispatcher)."""
+import numba
+
+{imports}
+
+@numba.njit(cache={cache}, error_model="numpy")
+def kinds(P, r, kind, t, phi, psi):
+{branches}    return phi, psi
+'''
+
+
+def _load_kinds(kernels: dict, cache: bool) -> tuple[str, str]:
+    """(module, attribute) of the dispatcher of the registered fault kinds ``kernels``
+    declares (``ftf_mj.native.kernels.no_fault_kind`` for none): a generated module, written
+    beside the plugins' (or, without a writable cache, executed in memory)."""
+    if not kernels["kind_branches"]:
+        return "ftf_mj.native.kernels", "no_fault_kind"
+    source = _KINDS.format(names=kernels["kind_names"], imports=kernels["kind_imports"],
+                           branches=kernels["kind_branches"], cache=cache)
+    name = f"ftf_mj_kinds_{hashlib.sha256(source.encode()).hexdigest()[:16]}"
+    if name in sys.modules:
+        return name, "kinds"
+    if cache:
+        path = _cache_root() / f"{name}.py"
+        try:
+            if not path.exists() or path.read_text() != source:
+                _atomic_write(path, source)
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module  # numba's cache finds the module by name
+            spec.loader.exec_module(module)
+            return name, "kinds"
+        except OSError:  # an unwritable cache: in memory instead
+            sys.modules.pop(name, None)
+    module = types.ModuleType(name)
+    exec(compile(source, f"<{name}>", "exec"), module.__dict__)  # noqa: S102
+    sys.modules[name] = module
+    return name, "kinds"
+
+
+def _cache_root() -> Path:
+    return Path(os.environ.get("FTF_MJ_CACHE_DIR", Path.home() / ".cache" / "ftf_mj"))
+
+
 def _kernels(domain, law, kinds: tuple = ()) -> dict[str, object]:
     """The generated module's parameters: the domain's world module, the law's kernels
     (``no_law`` in the slots a law does not fill), each as (module, attribute), and the
@@ -200,6 +247,15 @@ def _kernels(domain, law, kinds: tuple = ()) -> dict[str, object]:
     if len(laws) > 2:
         raise ConfigError(f"compiled law {law.name!r}: at most two kernels (one per part)")
     out = {"world": domain.native_kernels}
+    world = importlib.import_module(domain.native_kernels)
+    missing = [k for k in ("plant_force", "leader", "markers", "measure")
+               if not hasattr(world, k)]
+    if missing:
+        raise ConfigError(f"domain {domain.name!r}: its kernels' module {domain.native_kernels} "
+                          f"has no {', '.join(missing)} (ftf_mj.native.kernels)")
+    # a team of parts brings its own faults and laws; one kind uses the stage's
+    out["faults"] = "WORLD.faults" if hasattr(world, "faults") else "STAGE.fault_gains"
+    out["laws"] = "WORLD.laws" if hasattr(world, "laws") else "STAGE.one_law"
     for k, kernel in enumerate(laws + (no_law,) * (2 - len(laws))):
         what = "compiled law" if law is None else f"compiled law {law.name!r}"
         out[f"law{k}_module"], out[f"law{k}"] = _module_function(kernel, what)
@@ -210,6 +266,7 @@ def _kernels(domain, law, kinds: tuple = ()) -> dict[str, object]:
         branches.append(f"    if kind == {kind.code}:\n"
                         f"        return KIND{j}.{attr}(P, r, t, phi, psi)\n")
     out["kind_imports"], out["kind_branches"] = "".join(imports), "".join(branches)
+    out["kind_names"] = ", ".join(k.name for k in kinds)
     return out
 
 
@@ -231,10 +288,11 @@ def _compile(name: str, kernels: dict, off: tuple[int, ...], key: str) -> dict:
     """Execute the generated module (from the disk cache's file when ``key``, else in
     memory) and return its cfuncs."""
     if key:
-        root = Path(os.environ.get("FTF_MJ_CACHE_DIR", Path.home() / ".cache" / "ftf_mj"))
         slug = re.sub(r"[^A-Za-z0-9_]", "_", name)
-        path = root / f"plugin_{slug}_{key}.py"
-        source = _GENERATED.format(name=name, offsets=off, cache=True, **kernels)
+        path = _cache_root() / f"plugin_{slug}_{key}.py"
+        module_kinds, kinds = _load_kinds(kernels, cache=True)
+        source = _GENERATED.format(name=name, offsets=off, cache=True, kinds_module=module_kinds,
+                                   kinds=kinds, **kernels)
         try:
             if not path.exists() or path.read_text() != source:
                 _atomic_write(path, source)
@@ -248,8 +306,10 @@ def _compile(name: str, kernels: dict, off: tuple[int, ...], key: str) -> dict:
             sys.modules[module_name] = module  # numba's cache finds the module by name
             spec.loader.exec_module(module)
             return {f: getattr(module, f) for f in _FIELDS}
+    module_kinds, kinds = _load_kinds(kernels, cache=False)
     namespace = {"__name__": f"ftf_mj_plugin_{name}"}
-    exec(compile(_GENERATED.format(name=name, offsets=off, cache=False, **kernels),  # noqa: S102
+    exec(compile(_GENERATED.format(name=name, offsets=off, cache=False,  # noqa: S102
+                                   kinds_module=module_kinds, kinds=kinds, **kernels),
                  f"<ftf_mj plugin {name}>", "exec"), namespace)
     return {f: namespace[f] for f in _FIELDS}
 
