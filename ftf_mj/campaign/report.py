@@ -22,7 +22,13 @@ import numpy as np
 from ftf_mj.campaign.spec import Plan
 from ftf_mj.domains import domain_of
 from ftf_mj.sim.io import atomic_write_bytes, write_json
-from ftf_mj.sim.metrics import compute_metrics, settling_time, tracking_errors
+from ftf_mj.sim.metrics import (
+    compute_metrics,
+    finite_number,
+    finite_percentiles,
+    settling_time,
+    tracking_errors,
+)
 
 #: Result columns after the run's parameters (see ``docs/performance.md``).
 COLUMNS = ("scenario", "controller", "status", "diverged_at", "diverged_agent",
@@ -112,11 +118,10 @@ def build_table(plan: Plan, stored: dict[str, dict]) -> tuple[list[str], list[di
     return columns, rows
 
 def _percentiles(values: list[float]) -> dict:
-    vals = [v for v in values if v is not None and math.isfinite(v)]
-    if not vals:
-        return {"n": 0, "p10": None, "p50": None, "p90": None}
-    p = np.percentile(vals, [10, 50, 90])
-    return {"n": len(vals), "p10": float(p[0]), "p50": float(p[1]), "p90": float(p[2])}
+    """n, p10, p50, p90 of the finite values (the suite's statistics, ``finite_percentiles``)."""
+    p10, p50, p90 = finite_percentiles(values)
+    n = sum(1 for v in values if finite_number(v) is not None)
+    return {"n": n, "p10": p10, "p50": p50, "p90": p90}
 
 def summarize(rows: list[dict], group_by: list[str]) -> list[dict]:
     """Per value of ``group_by``: runs, success rate (converged / runs), status counts, and

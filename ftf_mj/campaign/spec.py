@@ -27,8 +27,17 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 from ftf_mj import raycluster
 from ftf_mj.arguments import MAX_MEMORY_GIB, check_memory
-from ftf_mj.config import GraphConfig, override, parse_path, set_fields, to_dict
+from ftf_mj.config import override, parse_path, set_fields, to_dict
 from ftf_mj.controllers import controller_names
+from ftf_mj.distributions import (
+    Choice,
+    Dist,
+    Integers,
+    LogUniform,
+    Normal,
+    SpanningTree,
+    Uniform,
+)
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector
@@ -58,56 +67,46 @@ MAX_WORKERS = 256
 # -- random draws ------------------------------------------------------------------------------
 
 
-def _check_distribution(key: str, spec: Any) -> tuple[str, Any]:
+def _check_distribution(key: str, spec: Any, n_followers: int) -> Dist:
+    """The distribution a ``[random]`` entry names (``ftf_mj.distributions``), checked."""
     if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
         raise ConfigError(f"random.{key} must be a table with one of {', '.join(DISTRIBUTIONS)}"
                           f" (e.g. {{ uniform = [0.0, 1.0] }}), got {spec!r}")
-    kind, arg = next(iter(spec.items()))
-    if kind in ("uniform", "loguniform", "normal", "integers"):
+    name, arg = next(iter(spec.items()))
+    if name in ("uniform", "loguniform", "normal", "integers"):
         if (not isinstance(arg, list) or len(arg) != 2
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in arg)):
-            raise ConfigError(f"random.{key}: {kind} needs two numbers [a, b], got {arg!r}")
+            raise ConfigError(f"random.{key}: {name} needs two numbers [a, b], got {arg!r}")
         a, b = arg
-        if kind == "integers" and not (isinstance(a, int) and isinstance(b, int) and b > a):
+        if name == "integers" and not (isinstance(a, int) and isinstance(b, int) and b > a):
             raise ConfigError(f"random.{key}: integers needs integers lo < hi, got {arg!r}")
-        if kind in ("uniform", "loguniform") and not b > a:
-            raise ConfigError(f"random.{key}: {kind} needs a < b, got {arg!r}")
-        if kind == "loguniform" and a <= 0:
+        if name in ("uniform", "loguniform") and not b > a:
+            raise ConfigError(f"random.{key}: {name} needs a < b, got {arg!r}")
+        if name == "loguniform" and a <= 0:
             raise ConfigError(f"random.{key}: loguniform needs 0 < a < b, got {arg!r}")
-        if kind == "normal" and not b >= 0:
+        if name == "normal" and not b >= 0:
             raise ConfigError(f"random.{key}: normal needs [mean, std >= 0], got {arg!r}")
-    elif kind == "choice":
+        return {"uniform": Uniform, "loguniform": LogUniform, "normal": Normal}[name](a, b) \
+            if name != "integers" else Integers(a, b - 1)  # [a, b): b excluded
+    if name == "choice":
         if not isinstance(arg, list) or not arg:
             raise ConfigError(f"random.{key}: choice needs a non-empty list, got {arg!r}")
-    else:  # spanning_tree
-        if key != "graph":
-            raise ConfigError(f"random.{key}: spanning_tree draws a whole graph; use the key "
-                              f"'graph'")
-        if not isinstance(arg, dict) or set(arg) - {"extra_edges"}:
-            raise ConfigError(f"random.graph: spanning_tree takes {{ extra_edges = k }}, got "
-                              f"{arg!r}")
-        k = arg.get("extra_edges", 0)
-        if not isinstance(k, int) or k < 0:
-            raise ConfigError(f"random.graph: extra_edges must be an integer >= 0, got {k!r}")
-    return kind, arg
+        return Choice(tuple(arg))
+    if key != "graph":  # spanning_tree
+        raise ConfigError(f"random.{key}: spanning_tree draws a whole graph; use the key "
+                          f"'graph'")
+    if not isinstance(arg, dict) or set(arg) - {"extra_edges"}:
+        raise ConfigError(f"random.graph: spanning_tree takes {{ extra_edges = k }}, got "
+                          f"{arg!r}")
+    k = arg.get("extra_edges", 0)
+    if not isinstance(k, int) or k < 0:
+        raise ConfigError(f"random.graph: extra_edges must be an integer >= 0, got {k!r}")
+    return SpanningTree(k, n_followers)
 
-def draw(key: str, spec: tuple[str, Any], seed: int, sample: int, n_followers: int) -> Any:
+
+def draw(key: str, dist: Dist, seed: int, sample: int) -> Any:
     """The value of ``key`` in sample ``sample``: a function of (seed, sample, key) only."""
-    rng = np.random.default_rng([seed, sample, zlib.crc32(key.encode())])
-    kind, arg = spec
-    if kind == "uniform":
-        return float(rng.uniform(arg[0], arg[1]))
-    if kind == "loguniform":
-        return float(math.exp(rng.uniform(math.log(arg[0]), math.log(arg[1]))))
-    if kind == "normal":
-        return float(rng.normal(arg[0], arg[1]))
-    if kind == "integers":
-        return int(rng.integers(arg[0], arg[1]))
-    if kind == "choice":
-        return copy.deepcopy(arg[int(rng.integers(len(arg)))])
-    graph = build_graph(GraphConfig(preset="random", extra_edges=int(arg.get("extra_edges", 0))),
-                        n_followers, int(rng.integers(2**31)))
-    return {"preset": "custom", "edges": [[j, i] for j, i, _ in graph.edges]}
+    return dist.draw(np.random.default_rng([seed, sample, zlib.crc32(key.encode())]))
 
 
 # -- planning ----------------------------------------------------------------------------------
@@ -286,7 +285,8 @@ def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
     if planned > MAX_RUNS:
         raise ConfigError(f"the campaign plans {planned:,} runs (grid points x samples), above "
                           f"the limit of {MAX_RUNS:,}; split it into several campaigns")
-    random_specs = {key: _check_distribution(key, s) for key, s in spec.get("random", {}).items()}
+    random_specs = {key: _check_distribution(key, s, base.n_followers)
+                    for key, s in spec.get("random", {}).items()}
     for key in random_specs:
         parse_path(key)
     if opts["samples"] > 1 and not random_specs:
@@ -294,12 +294,11 @@ def plan_campaign(path_or_dict: str | Path | dict, **overrides) -> Plan:
                           f"the samples would be identical runs")
     grid_points = list(itertools.product(*grid.values())) if grid else [()]
     runs: list[Run] = []
-    n = base.n_followers
     for g, point in enumerate(grid_points):
         for s in range(opts["samples"]):
             params = dict(zip(grid.keys(), point))
             for key, dist in random_specs.items():
-                params[key] = draw(key, dist, opts["seed"], s, n)
+                params[key] = draw(key, dist, opts["seed"], s)
             index = len(runs)
             try:
                 sc = base

@@ -75,6 +75,12 @@ Regressor = Callable[[np.ndarray, np.ndarray], np.ndarray]
 FORMATION_STATE = Fields(*ESTIMATOR_STATE, ("kappa", ()), ("eps_hat", (2,)), ("theta_hat", (2,)))
 #: One follower's signal row.
 FORMATION_SIGNALS = Fields(("nussbaum", ()), ("z1", (2,)), ("z2_tilde", (2,)), ("u_bar", (2,)))
+#: Where the kernel finds them: offsets in the act block (after the estimator's X_*) and in the
+#: signal row.
+X_KAPPA, X_EPS_HAT, X_THETA_HAT = (FORMATION_STATE.offsets[k][0]
+                                   for k in ("kappa", "eps_hat", "theta_hat"))
+SIG_NUSSBAUM, SIG_Z1, SIG_Z2, SIG_U_BAR = (FORMATION_SIGNALS.offsets[k][0]
+                                           for k in ("nussbaum", "z1", "z2_tilde", "u_bar"))
 #: The law section of the parameter block: Eq. (Controller)'s gains, then N(kappa)'s row.
 (L_K1, L_K2, L_K_KAPPA, L_GAMMA_EPS, L_GAMMA_THETA, L_DELTA0, L_DELTA_DECAY, L_FEEDFORWARD,
  L_NUSSBAUM, L_NUSSBAUM_SCALE, L_KAPPA_MAX, L_NUSSBAUM_OFFSET) = range(12)
@@ -227,7 +233,7 @@ def formation_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
     for i in range(n):
         row = agent0 + i * width
         base = int(P[row + A_ACT])
-        kappa = act[base + 10]
+        kappa = act[base + X_KAPPA]
         if not abs(kappa) <= P[law + L_KAPPA_MAX]:
             diverge(ud, status, t, i, Q_KAPPA, kappa)
         # (S11)
@@ -235,7 +241,7 @@ def formation_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
                              P[law + L_NUSSBAUM_OFFSET], kappa)
         y0, y1 = position[i, 0], position[i, 1]
         v0, v1 = velocity[i, 0], velocity[i, 1]
-        th0, th1 = act[base + 13], act[base + 14]
+        th0, th1 = act[base + X_THETA_HAT], act[base + X_THETA_HAT + 1]
         # f = [[-sin y1, v2], [v1, -y2]] (rows: parameters); drift = f^T theta_hat
         f00, f01, f10, f11 = -math.sin(y0), v1, v0, -y1
         drift0 = f00 * th0 + f10 * th1
@@ -247,18 +253,18 @@ def formation_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
             dz2_star = -k1 * (velocity[i, d] - dstate[i, X_XHAT + d])  # (S4)
             z_delta = z2 / math.sqrt(z2 ** 2 + delta_sq)  # (S13)
             drift = drift0 if d == 0 else drift1
-            ub = k2 * z2 + z1 - dz2_star + drift + z_delta * act[base + 11 + d]  # (S12)
+            ub = k2 * z2 + z1 - dz2_star + drift + z_delta * act[base + X_EPS_HAT + d]  # (S12)
             if feedforward:
                 ub = ub - dstate[i, X_XHAT + 2 + d]
             u[i, d] = nu * ub  # (S11)
-            dstate[i, 11 + d] = gamma_eps * z_delta * z2  # (S13)
+            dstate[i, X_EPS_HAT + d] = gamma_eps * z_delta * z2  # (S13)
             dkappa += z2 * ub
-            signals[i, 1 + d], signals[i, 3 + d], signals[i, 5 + d] = z1, z2, ub
-        z2_0, z2_1 = signals[i, 3], signals[i, 4]
-        dstate[i, 10] = k_kappa * dkappa  # (S14)
-        dstate[i, 13] = gamma_theta * (f00 * z2_0 + f01 * z2_1)  # (S14)
-        dstate[i, 14] = gamma_theta * (f10 * z2_0 + f11 * z2_1)
-        signals[i, 0] = nu
+            signals[i, SIG_Z1 + d], signals[i, SIG_Z2 + d], signals[i, SIG_U_BAR + d] = z1, z2, ub
+        z2_0, z2_1 = signals[i, SIG_Z2], signals[i, SIG_Z2 + 1]
+        dstate[i, X_KAPPA] = k_kappa * dkappa  # (S14)
+        dstate[i, X_THETA_HAT] = gamma_theta * (f00 * z2_0 + f01 * z2_1)  # (S14)
+        dstate[i, X_THETA_HAT + 1] = gamma_theta * (f10 * z2_0 + f11 * z2_1)
+        signals[i, SIG_NUSSBAUM] = nu
 
 
 PAPER_FORMATION = register_native_law(NativeLaw(

@@ -95,6 +95,12 @@ TASKSPACE_STATE = Fields(*ESTIMATOR_STATE, ("int_sx", (2,)), ("kappa", ()), ("ep
                          ("theta_hat", (N_THETA,)), ("a_hat", (N_A,)))
 #: One arm's signal row.
 TASKSPACE_SIGNALS = Fields(("nussbaum", ()), ("e_x", (2,)), ("s", (2,)), ("det_J_hat", ()))
+#: Where the kernel finds them: offsets in the act block (after the estimator's X_*) and in the
+#: signal row.
+X_INT_SX, X_KAPPA, X_EPS_HAT, X_THETA_HAT, X_A_HAT = (
+    TASKSPACE_STATE.offsets[k][0] for k in ("int_sx", "kappa", "eps_hat", "theta_hat", "a_hat"))
+SIG_NUSSBAUM, SIG_E_X, SIG_S, SIG_DET_J_HAT = (TASKSPACE_SIGNALS.offsets[k][0]
+                                               for k in ("nussbaum", "e_x", "s", "det_J_hat"))
 #: The law section of the parameter block: the gains, gravity, then N(kappa)'s row.
 (T_ALPHA_X, T_ALPHA_R, T_K_S, T_GAMMA_THETA, T_LAMBDA_A, T_GAMMA_EPS, T_K_KAPPA, T_DELTA0,
  T_DELTA_DECAY, T_SINGULAR_TOL, T_GRAVITY, T_NUSSBAUM, T_NUSSBAUM_SCALE, T_KAPPA_MAX,
@@ -348,8 +354,8 @@ def taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
         xd0, xd1 = velocity[i, 0], velocity[i, 1]
         chi0, chi1 = act[base + X_XHAT], act[base + X_XHAT + 1]
         vt0, vt1 = act[base + X_XHAT + 2], act[base + X_XHAT + 3]
-        int0, int1 = act[base + 10], act[base + 11]
-        kappa = act[base + 12]
+        int0, int1 = act[base + X_INT_SX], act[base + X_INT_SX + 1]
+        kappa = act[base + X_KAPPA]
         e_x0, e_x1 = x0 - chi0, x1 - chi1  # (SlidingError)
         s_x0 = (xd0 - vt0) + ax * e_x0
         s_x1 = (xd1 - vt1) + ax * e_x1
@@ -357,7 +363,8 @@ def taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
         qd1, qd2 = qd[i, 0], qd[i, 1]
         s1, s2, s12 = math.sin(q1), math.sin(q2), math.sin(q1 + q2)
         c1, c2, c12 = math.cos(q1), math.cos(q2), math.cos(q1 + q2)
-        a1, a2, a3, a4 = act[base + 20], act[base + 21], act[base + 22], act[base + 23]
+        a = base + X_A_HAT
+        a1, a2, a3, a4 = act[a], act[a + 1], act[a + 2], act[a + 3]
         # J_hat = J(q; a_hat), Eq. (Kinematicscartesian) with a -> a_hat
         j12 = -a2 * s12
         j22 = a4 * c12
@@ -398,38 +405,39 @@ def taskspace_kernel(P, t, position, velocity, q, qd, act, dstate, u, signals, u
         y23 = c2 * acc1 + s2 * qd1 * r1
         y14 = grav * c1
         y15 = grav * c12
-        th1, th2, th3 = act[base + 15], act[base + 16], act[base + 17]
-        th4, th5 = act[base + 18], act[base + 19]
+        th = base + X_THETA_HAT
+        th1, th2, th3, th4, th5 = act[th], act[th + 1], act[th + 2], act[th + 3], act[th + 4]
         yth1 = th1 * acc1 + th2 * y12 + th3 * y13 + th4 * y14 + th5 * y15
         yth2 = th2 * y12 + th3 * y23 + th5 * y15
         sd1 = sv1 / math.sqrt(sv1 * sv1 + delta * delta)  # (B777)
         sd2 = sv2 / math.sqrt(sv2 * sv2 + delta * delta)
         ks_js1, ks_js2 = k_s * js1, k_s * js2
         # (B77): u = Y theta_hat - J_hat^T K_s J_hat s - diag(s_delta) eps_hat
-        u1 = (yth1 - (j11 * ks_js1 + j21 * ks_js2)) - sd1 * act[base + 13]
-        u2 = (yth2 - (j12 * ks_js1 + j22 * ks_js2)) - sd2 * act[base + 14]
+        u1 = (yth1 - (j11 * ks_js1 + j21 * ks_js2)) - sd1 * act[base + X_EPS_HAT]
+        u2 = (yth2 - (j12 * ks_js1 + j22 * ks_js2)) - sd2 * act[base + X_EPS_HAT + 1]
         if not abs(kappa) <= P[law + T_KAPPA_MAX]:
             diverge(ud, status, t, i, Q_KAPPA, kappa)
         nu = nussbaum_kernel(P[law + T_NUSSBAUM], P[law + T_NUSSBAUM_SCALE],
                              P[law + T_NUSSBAUM_OFFSET], kappa)
         u[i, 0] = nu * u1  # (B7)
         u[i, 1] = nu * u2
-        dstate[i, 10] = s_x0  # d/dt int s_x
-        dstate[i, 11] = s_x1
-        dstate[i, 12] = -k_kappa * (sv1 * u1 + sv2 * u2)  # (B77)
-        dstate[i, 13] = gamma_eps * sd1 * sv1  # (B777)
-        dstate[i, 14] = gamma_eps * sd2 * sv2
+        dstate[i, X_INT_SX] = s_x0  # d/dt int s_x
+        dstate[i, X_INT_SX + 1] = s_x1
+        dstate[i, X_KAPPA] = -k_kappa * (sv1 * u1 + sv2 * u2)  # (B77)
+        dstate[i, X_EPS_HAT] = gamma_eps * sd1 * sv1  # (B777)
+        dstate[i, X_EPS_HAT + 1] = gamma_eps * sd2 * sv2
         # (AdaptiveLawY): theta_hat' = -Gamma_theta Y^T s
-        dstate[i, 15] = -gamma_theta * (acc1 * sv1)
-        dstate[i, 16] = -gamma_theta * (y12 * (sv1 + sv2))
-        dstate[i, 17] = -gamma_theta * (y13 * sv1 + y23 * sv2)
-        dstate[i, 18] = -gamma_theta * (y14 * sv1)
-        dstate[i, 19] = -gamma_theta * (y15 * (sv1 + sv2))
-        dstate[i, 20], dstate[i, 21], dstate[i, 22], dstate[i, 23] = ad1, ad2, ad3, ad4
-        signals[i, 0] = nu
-        signals[i, 1], signals[i, 2] = e_x0, e_x1
-        signals[i, 3], signals[i, 4] = sv1, sv2
-        signals[i, 5] = det
+        dstate[i, X_THETA_HAT] = -gamma_theta * (acc1 * sv1)
+        dstate[i, X_THETA_HAT + 1] = -gamma_theta * (y12 * (sv1 + sv2))
+        dstate[i, X_THETA_HAT + 2] = -gamma_theta * (y13 * sv1 + y23 * sv2)
+        dstate[i, X_THETA_HAT + 3] = -gamma_theta * (y14 * sv1)
+        dstate[i, X_THETA_HAT + 4] = -gamma_theta * (y15 * (sv1 + sv2))
+        dstate[i, X_A_HAT], dstate[i, X_A_HAT + 1] = ad1, ad2
+        dstate[i, X_A_HAT + 2], dstate[i, X_A_HAT + 3] = ad3, ad4
+        signals[i, SIG_NUSSBAUM] = nu
+        signals[i, SIG_E_X], signals[i, SIG_E_X + 1] = e_x0, e_x1
+        signals[i, SIG_S], signals[i, SIG_S + 1] = sv1, sv2
+        signals[i, SIG_DET_J_HAT] = det
 
 
 # The builder (the scenario's nominal prior for theta_hat(0), a_hat(0)) is registered by

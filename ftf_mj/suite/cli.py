@@ -7,6 +7,7 @@ import argparse
 import os
 import sys
 
+from ftf_mj.arguments import import_modules
 from ftf_mj.domains import domain_names
 from ftf_mj.entry import OneLineParser, command
 from ftf_mj.errors import ConfigError
@@ -25,7 +26,12 @@ def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
     p.add_argument("family", nargs="?", help="family name (see --list), or 'report'")
     p.add_argument("results", nargs="?", help="for 'report': the folder of suite_*.csv")
     p.add_argument("--list", action="store_true", help="list the families and exit")
-    p.add_argument("--domain", default=DEFAULT_DOMAIN, choices=domain_names())
+    p.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
+                   help="import a module first (a dotted name, or a path to a .py file), e.g. "
+                        "one that registers its own family, fault kind or domain (repeatable)")
+    p.add_argument("--domain", default=DEFAULT_DOMAIN,
+                   help=f"the followers' domain ({', '.join(domain_names())}, or one an "
+                        f"--import registers)")
     p.add_argument("--level", default="medium", choices=LEVELS)
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
@@ -52,6 +58,10 @@ def parser(prog: str = "python -m ftf_mj.suite") -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
+        import_modules(args.imports)
+        if args.domain not in domain_names():
+            raise ConfigError(f"--domain: unknown domain {args.domain!r}; domains: "
+                              f"{', '.join(domain_names())}")
         if args.list:
             print(list_families())
             return 0
