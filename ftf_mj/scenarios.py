@@ -11,6 +11,10 @@ manipulators           Example B (Section V-B), all printed values, omitted ones
 manipulators-no-prior  Example B from no model knowledge (theta_hat(0) = 0, a_hat(0) perturbed)
 manipulators-paper     Example B as close to print as it runs (paper's N(kappa))
 mixed                  three arms and three point masses, one leader x_d(t), one estimator
+agents-v1,             the legacy v1 tasks' presets (as this module had them before the
+manipulators-v1        ladder's round)
+agents-ladder,         the ladder's tasks (ftf_mj.ladder): |g_i| in [0.5, 3], 10 s
+manipulators-ladder
 =====================  ======================================================================
 """
 
@@ -131,6 +135,15 @@ MANIPULATORS_ESTIMATOR = EstimatorGains(kappa=(15.0, 5.0), kappa_eta=8.0, kappa_
                                         kappa_rho=4.0, alpha=0.6, beta=0.6, gamma=0.6)
 
 
+#: Example B's first gains (the preset until the gain study's set 4): the arms of the ladder and
+#: of the mixed team keep them (the ladder's sign reversals and the mixed team's measurements
+#: are made with them, docs/ladder.md, docs/mixed.md).
+FIRST_ARMS_GAINS = TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0,
+                                  lambda_a=10.0, gamma_eps=1.0, k_kappa=2.0, delta0=0.05,
+                                  delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
+                                  singular_tol=1e-3)
+
+
 @register("manipulators")
 def manipulators() -> Scenario:
     return Scenario(
@@ -149,8 +162,12 @@ def manipulators() -> Scenario:
         plant=ArmsPlant(),
         reference=CircleConfig(),
         estimator=MANIPULATORS_ESTIMATOR,
-        gains=TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0,
-                             lambda_a=10.0, gamma_eps=1.0, k_kappa=2.0, delta0=0.05,
+        # the gain study's set 4 (benchmarks/gain_study.py, docs/benchmark.md): k_s, alpha_x,
+        # k_kappa, gamma_eps; it halves the error of the earlier FIRST_ARMS_GAINS (0.0050 m
+        # against 0.0104 over the last 10 s of 30 s) at the price of sign reversals
+        # (docs/scenarios.md)
+        gains=TaskSpaceGains(alpha_x=3.98, alpha_r=1.0, k_s=39.36, gamma_theta=50.0,
+                             lambda_a=10.0, gamma_eps=0.5673, k_kappa=1.063, delta0=0.05,
                              delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
                              singular_tol=1e-3),
         # theta_hat(0) = 0.8 theta, a_hat(0) = 0.9 a: a wrong but scaled prior. The harder prior
@@ -185,6 +202,28 @@ def manipulators_paper() -> Scenario:
                     "and constant delta",
         gains=dataclasses.replace(base.gains, nussbaum="paper", delta_decay=0.0),
     )
+
+
+# -- the legacy v1 tasks' presets (ftf_mj.envs.gym_env: FormationEnv, ManipulatorsEnv) ----------
+
+
+@register("agents-v1")
+def agents_v1() -> Scenario:
+    """``agents`` as the v1 tasks were made on it: k1 = 0.8 (the env sets dt = 1e-3)."""
+    base = agents()
+    return dataclasses.replace(
+        base, name="agents-v1", sim=dataclasses.replace(base.sim, dt=1e-3, record_every=10),
+        description="the legacy v1 Formation tasks' preset: `agents` with k1 = 0.8 at dt 1e-3",
+        gains=dataclasses.replace(base.gains, k1=0.8))
+
+
+@register("manipulators-v1")
+def manipulators_v1() -> Scenario:
+    """``manipulators`` as the v1 tasks were made on it: the first Example B gains."""
+    return dataclasses.replace(
+        manipulators(), name="manipulators-v1", gains=FIRST_ARMS_GAINS,
+        description="the legacy v1 Manipulators tasks' preset: `manipulators` with its first "
+                    "gains (the env sets dt = 1e-3)")
 
 
 # -- the ladder's tasks (ftf_mj.ladder, docs/ladder.md) ---------------------------------------
@@ -223,10 +262,7 @@ def manipulators_ladder() -> Scenario:
         sim=SimConfig(duration=10.0, dt=2e-4, integrator="RK4", record_every=50),
         faults=FaultConfig(coefficient=CoefficientSpec(kind="paper_arms", offset=2.0,
                                                        p=LADDER_P), faults=()),
-        gains=TaskSpaceGains(alpha_x=2.0, alpha_r=1.0, k_s=20.0, gamma_theta=50.0,
-                             lambda_a=10.0, gamma_eps=1.0, k_kappa=2.0, delta0=0.05,
-                             delta_decay=0.1, nussbaum="kappa2_cos", nussbaum_scale=1.0,
-                             singular_tol=1e-3))
+        gains=FIRST_ARMS_GAINS)
 
 
 # -- a heterogeneous team (docs/mixed.md) -----------------------------------------------------
@@ -264,11 +300,12 @@ def mixed() -> Scenario:
         # one estimator for both: Example B's exponents 0.6 (the arms' chi, vartheta settle
         # in < 0.5 s; Example A found 0.6 and 0.7 equal); the kappa's are the same in both
         estimator=MANIPULATORS_ESTIMATOR,
-        # the arms: Example B's gains, unchanged. The point masses: Example A's with k1 0.8 ->
-        # 4 and k2 80 -> 240: at this dt (5x Example A's) RK4 admits a 5x stiffer loop, and
-        # the follower with p_i < 0 (agent2, p_5 = -0.5) sits on the flat first lobe of the
-        # paper's N (|N| <= 2), where Example A's gains leave 0.053 (docs/mixed.md)
-        gains=MixedGains(taskspace=arms.gains,
+        # the arms: Example B's first gains (FIRST_ARMS_GAINS). The point masses: Example A's
+        # with k1 -> 4 and k2 80 -> 240: at this dt (5x Example A's former one) RK4 admits a
+        # 5x stiffer loop, and the follower with p_i < 0 (agent2, p_5 = -0.5) sits on the
+        # flat first lobe of the paper's N (|N| <= 2), where Example A's gains leave 0.053
+        # (docs/mixed.md)
+        gains=MixedGains(taskspace=FIRST_ARMS_GAINS,
                          formation=dataclasses.replace(agents_.gains, k1=4.0, k2=240.0)),
         # the arms as in Example B (tips 7 cm from x_d(0)); the point masses start 0.3-0.4 m
         # from x_d(0) + Delta_i at rest, their estimate at their own (position - Delta_i,

@@ -429,7 +429,7 @@ def test_sampled_paper_law_through_env_reproduces_rollout(scenario):
 def test_native_paper_env_equals_the_compiled_rollout():
     # controller="paper", no randomisation: the env steps the same compiled closed loop as
     # rollout's native law, so positions agree exactly at the recorded frames.
-    env = make_env("manipulators", duration=0.3, randomize=False, controller="paper",
+    env = make_env("manipulators-v1", duration=0.3, randomize=False, controller="paper",
                    observation="dict", observation_dtype="float64")
     sc = override(env.scenario, "sim.record_every", 10)
     result = rollout(sc)

@@ -1080,7 +1080,7 @@ class FormationEnv(FtfEnvBase):
     (dict observation ``offset`` = Delta_i; no ``q``/``qdot``; cameras "overview", "follow")."""
 
     DOMAIN = AGENTS
-    DEFAULT_SCENARIO = AGENTS.name  # the domain's base preset carries its name
+    DEFAULT_SCENARIO = "agents-v1"  # the preset as it was when v1 was made (legacy)
 
 
 class ManipulatorsEnv(FtfEnvBase):
@@ -1089,7 +1089,7 @@ class ManipulatorsEnv(FtfEnvBase):
     ``FtfEnvBase`` (adds joint features; actions are joint torques)."""
 
     DOMAIN = MANIPULATORS
-    DEFAULT_SCENARIO = MANIPULATORS.name
+    DEFAULT_SCENARIO = "manipulators-v1"  # the preset as it was when v1 was made (legacy)
 
 
 #: The v0 defaults (``FtfEnvBase`` Version History).

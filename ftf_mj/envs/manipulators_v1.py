@@ -11,10 +11,9 @@ Every keyword argument of ``ftf_mj.envs.gym_env.FtfEnvBase`` is accepted, plus
 
 from __future__ import annotations
 
-from ftf_mj.domains.manipulators import MANIPULATORS
 from ftf_mj.envs.parallel_env import FtfParallelEnv, aec_env
 
-SCENARIO = MANIPULATORS.name  # the domain's base preset carries its name
+SCENARIO = "manipulators-v1"  # the legacy v1 preset (ftf_mj.scenarios)
 
 
 def parallel_env(**kwargs) -> FtfParallelEnv:

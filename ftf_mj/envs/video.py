@@ -42,8 +42,10 @@ def _policy_env(scenario, policy: str, width: int, height: int, camera, seed,
     from ftf_mj.leaderboard import registered_policies
 
     entry = registered_policies()[check_policy(policy)]
-    kwargs = {**entry.env_kwargs, **dict(env_kwargs or {}), "render_mode": "rgb_array",
-              "width": int(width), "height": int(height), "camera": camera}
+    # the scenario's own step (a v1 env's default dt = 1e-3 is too coarse for Example B's law)
+    kwargs = {"dt": None, **entry.env_kwargs, **dict(env_kwargs or {}),
+              "render_mode": "rgb_array", "width": int(width), "height": int(height),
+              "camera": camera}
     env = make_env(scenario, **kwargs)
     pol = entry.factory(env)
     obs, _ = env.reset(seed=seed)
