@@ -8,7 +8,9 @@ references ``zero`` and ``oracle`` on the same seeds where they were not asked f
 one record per asked (task, policy): ``task``, ``policy``, ``episodes``, ``success``,
 ``success_ci95``, ``score``, ``score_ci95`` (and the mean return, divergences, median RMS).
 ``--store`` keeps every episode in a JSON-lines file and resumes from it; ``--out`` and
-``--figure`` write the page and its plot; ``--from-store`` redraws them without playing.
+``--figure`` write the page and its plot, ``--calibration`` the ladder's calibration table;
+``--from-store`` draws them from stores without playing (their episodes of the asked seeds,
+tasks and policies; every policy when ``--policies`` is not given).
 """
 
 from __future__ import annotations
@@ -118,14 +120,18 @@ def main(argv: list[str] | None = None) -> int:
                                   f"run keeps with --store (task, policy, seed, return, ...)")
             for r in found:  # a later store's episode replaces an earlier one's
                 rows[(r["task"], r["policy"], r["seed"])] = r
-        rows = list(rows.values())
+        seeds = range(args.seed_start, args.seed_start + args.seeds)  # the asked seeds only
+        rows = [r for r in rows.values() if r["seed"] in seeds
+                and (args.tasks is None or r["task"] in tasks)
+                and (args.policies is None or r["policy"] in asked + [FLOOR, CEILING])]
     else:
         seeds = list(range(args.seed_start, args.seed_start + args.seeds))
         played = asked + [r for r in (FLOOR, CEILING) if r not in asked]
         rows = evaluate(tasks, played, seeds, workers=args.workers, store=args.store,
                         imports=args.imports, progress=print_progress)
-    shown = [r for r in rows if args.from_store or r["policy"] in asked]
-    recs = [r for r in records(rows) if args.from_store or r["policy"] in asked]
+    show_all = args.from_store and args.policies is None
+    shown = [r for r in rows if show_all or r["policy"] in asked]
+    recs = [r for r in records(rows) if show_all or r["policy"] in asked]
     if args.json:
         write_text(args.json, json.dumps(recs, indent=1) + "\n", "--json")
     if args.out:
