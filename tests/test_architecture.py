@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sources import docstring_ids
 
 import ftf_mj.domains
 from ftf_mj.config import apply_overrides
@@ -50,23 +51,12 @@ def _sources(skip: tuple[str, ...]):
             yield rel, ast.parse(path.read_text(), filename=rel)
 
 
-def _docstrings(tree: ast.AST) -> set[int]:
-    """ids of the docstring nodes (a module's, class's or function's first string)."""
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
-            body = node.body
-            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
-                out.add(id(body[0].value))
-    return out
-
-
 def kind_literals(tree: ast.AST, rel: str) -> list[str]:
     """Where ``tree`` names a scenario kind or a domain's actuator in a string (docstrings
     aside), or tests ``is_arms``."""
     names = set(domain_names())
     names |= {inp for d in DOMAINS.values() for inp in d.inputs}
-    docs = _docstrings(tree)
+    docs = docstring_ids(tree)
     found = []
     for node in ast.walk(tree):
         if (isinstance(node, ast.Constant) and isinstance(node.value, str)

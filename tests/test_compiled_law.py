@@ -24,7 +24,9 @@ RTOL = 1e-12  # relative: the kernel is the numpy law's arithmetic, compiled
 #: states (time, joints, estimator and leader states) and runs it in the env by its name.
 _CHECK = textwrap.dedent("""
     import importlib.util, json, sys, zlib
-    import mujoco, numpy as np
+    import numpy as np
+    sys.path.insert(0, "tests")  # kernel_check (the working directory is the repository)
+    from kernel_check import law_errors, scramble
     path, module, name = sys.argv[1:4]
     spec = importlib.util.spec_from_file_location(module, path)
     law_module = importlib.util.module_from_spec(spec)
@@ -38,28 +40,10 @@ _CHECK = textwrap.dedent("""
     graph = Simulation(sc).graph
     sim = Simulation(sc, graph, law=make_controller(sc, graph))
     rng = np.random.default_rng(zlib.crc32(name.encode()))
-    ud, size, worst = sim.native.userdata, sim.native.state_size, 0.0
-
-    def err(got, want):
-        return float(np.max(np.abs(got - want) / np.maximum(np.abs(want), 1e-9)))
-
+    worst = 0.0
     for _ in range(25):
-        m, d = sim.model, sim.data
-        sim.reset()
-        d.time = rng.uniform(0, 12)
-        d.qpos[:] += rng.normal(size=m.nq) * 0.3
-        d.qvel[:] = rng.normal(size=m.nv)
-        for a in sim.native.act_adr:
-            d.act[a:a + size] += rng.normal(size=size) * 0.3
-        d.act[sim.native.leader_act:sim.native.leader_act + 4] += rng.normal(size=4)
-        mujoco.mj_forward(m, d)
-        u, dstate, signals = sim.law(sim.observe(), sim.controller_state())
-        worst = max(worst, err(d.ctrl[sim.index.actuator_ids], u))
-        rows = d.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in sim.native.unpack_state(rows).items():
-            worst = max(worst, err(value, dstate[key]))
-        for key, value in sim.signals().items():
-            worst = max(worst, err(value, signals[key]))
+        scramble(sim, rng)
+        worst = max(worst, *law_errors(sim)[0].values())
     import gymnasium as gym
     env = gym.make("ftf_mj/FormationNoFaults-v1", controller=name, duration=0.2)
     env.reset(seed=0)
@@ -70,7 +54,8 @@ _CHECK = textwrap.dedent("""
         if terminated or truncated:
             break
     law = native_law_of("agents", sim.law)
-    print(json.dumps({"worst": worst, "status": float(d.userdata[ud["status"]]),
+    status = float(sim.data.userdata[sim.native.userdata["status"]])
+    print(json.dumps({"worst": worst, "status": status,
                       "plugin": sim.native.plugin, "kernel_file": law.sources[0],
                       "env_steps": steps, "env_law": type(env.unwrapped.simulation.law).__name__}))
 """)

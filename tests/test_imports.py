@@ -18,6 +18,7 @@ from pathlib import Path
 
 import networkx as nx
 import pytest
+from sources import docstring_ids
 
 import ftf_mj
 
@@ -58,16 +59,6 @@ def modules(root: Path) -> dict[str, Path]:
     return out
 
 
-def _docstrings(tree: ast.AST) -> set[int]:
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
-            body = node.body
-            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
-                out.add(id(body[0].value))
-    return out
-
-
 def import_graph(root: Path) -> nx.DiGraph:
     """The import graph of the package at ``root`` (see the module docstring)."""
     mods = modules(root)
@@ -102,7 +93,7 @@ def import_graph(root: Path) -> nx.DiGraph:
                 targets += [(m, node.lineno) for m in mods
                             if m.rpartition(".")[0] == name]  # a package importing its modules
         if calls_import_module:
-            docs = _docstrings(tree)
+            docs = docstring_ids(tree)
             targets += [(node.value.split(":")[0], node.lineno) for node in ast.walk(tree)
                         if isinstance(node, ast.Constant) and isinstance(node.value, str)
                         and id(node) not in docs and "." in node.value

@@ -16,6 +16,7 @@ import mujoco.rollout
 import numpy as np
 import pytest
 from conftest import short
+from kernel_check import law_errors, scramble
 
 import ftf_mj
 from ftf_mj.config import CoefficientSpec, FaultConfig, FaultSpec, override
@@ -33,26 +34,6 @@ def native(sc):
     return Simulation(sc, graph, law=make_controller(sc, graph))
 
 
-def scramble(sim, rng):
-    """A random state: time, joints, controller and leader states (seeded by the caller)."""
-    m, d = sim.model, sim.data
-    sim.reset()
-    d.time = rng.uniform(0, 12)
-    d.qpos[:] += rng.normal(size=m.nq) * 0.3
-    d.qvel[:] = rng.normal(size=m.nv)
-    size = sim.native.state_size
-    for a in sim.native.act_adr:
-        d.act[a:a + size] += rng.normal(size=size) * 0.3
-    if sim.native.leader_act >= 0:
-        d.act[sim.native.leader_act:sim.native.leader_act + 4] += rng.normal(size=4)
-    mujoco.mj_forward(m, d)
-
-
-def assert_close(got, want, label):
-    scale = np.maximum(np.abs(want), 1e-9)
-    assert np.all(np.abs(got - want) <= RTOL * scale), (label, np.max(np.abs(got - want) / scale))
-
-
 CASES = [("agents", ()), ("agents", ("gains.feedforward=false",)),
          ("agents", ("gains.delta_decay=0",)), ("manipulators", ()),
          ("manipulators", ("gains.delta_decay=0",))]
@@ -67,19 +48,12 @@ def test_compiled_law_equals_the_numpy_law(name, sets):
     (kappa' = -k s^T u) are each their own kernel; every Nussbaum function is compiled."""
     sim = native(short(name, 1.0, "sim.record_every=1", *sets))
     rng = np.random.default_rng(zlib.crc32(repr((name, sets)).encode()))  # same draw every process
-    law = sim.law
     ud = sim.native.userdata
-    size = sim.native.state_size
     for _ in range(25):
         scramble(sim, rng)
-        u, dstate, signals = law(sim.observe(), sim.controller_state())
+        errors, _ = law_errors(sim)
         assert sim.data.userdata[ud["status"]] == 0.0
-        assert_close(sim.data.ctrl[sim.index.actuator_ids], u, "ctrl")
-        rows = sim.data.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in sim.native.unpack_state(rows).items():
-            assert_close(value, dstate[key], key)
-        for key, value in sim.signals().items():
-            assert_close(value, signals[key], key)
+        assert max(errors.values()) <= RTOL, errors
 
 
 def test_every_nussbaum_function_has_a_kernel():

@@ -7,6 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import short
+from kernel_check import law_errors, scramble
 
 from ftf_mj.config import FaultSpec, override
 from ftf_mj.controllers import make_controller
@@ -22,43 +23,17 @@ def oracle_sim(sc):
     return Simulation(sc, graph, law=make_controller(sc, graph, "oracle"))
 
 
-def scramble(sim, rng):
-    """A random state: time (all three fault phases), joints, controller and leader states."""
-    m, d = sim.model, sim.data
-    sim.reset()
-    d.time = rng.uniform(0, 12)
-    d.qpos[:] += rng.normal(size=m.nq) * 0.3
-    d.qvel[:] = rng.normal(size=m.nv)
-    size = sim.native.state_size
-    for a in sim.native.act_adr:
-        d.act[a:a + size] += rng.normal(size=size) * 0.3
-        d.act[a + sim.native.state.offsets["kappa"][0]] = 0.0  # the oracle holds kappa at 0
-    if sim.native.leader_act >= 0:
-        d.act[sim.native.leader_act:sim.native.leader_act + 4] += rng.normal(size=4)
-    mujoco.mj_forward(m, d)
-
-
-def assert_close(got, want, label):
-    scale = np.maximum(np.abs(want), 1e-9)
-    assert np.all(np.abs(got - want) <= RTOL * scale), (label, np.max(np.abs(got - want) / scale))
-
-
 @pytest.mark.parametrize("name", ["agents", "manipulators"])
 def test_the_compiled_oracle_equals_its_numpy_reference(name):
     sim = oracle_sim(short(name, 1.0, "sim.record_every=1"))
     rng = np.random.default_rng(zlib.crc32(name.encode()))
-    ud, size = sim.native.userdata, sim.native.state_size
+    ud = sim.native.userdata
     for _ in range(25):
-        scramble(sim, rng)
-        u, dstate, signals = sim.law(sim.observe(), sim.controller_state())
+        scramble(sim, rng, hold=("kappa",))  # the oracle holds kappa at 0
+        errors, (_, dstate, _) = law_errors(sim)
         assert sim.data.userdata[ud["status"]] == 0.0
-        assert_close(sim.data.ctrl[sim.index.actuator_ids], u, "ctrl")
-        rows = sim.data.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in sim.native.unpack_state(rows).items():
-            assert_close(value, dstate[key], key)
+        assert max(errors.values()) <= RTOL, errors
         assert not dstate["kappa"].any()
-        for key, value in sim.signals().items():
-            assert_close(value, signals[key], key)
 
 
 @pytest.mark.parametrize("name", ["agents", "manipulators"])
@@ -70,7 +45,7 @@ def test_the_actuators_apply_what_the_law_designs(name):
     paper_law = type(law).__bases__[0].control  # the paper's class, here with N = 1
     rng = np.random.default_rng(7)
     for _ in range(10):
-        scramble(sim, rng)
+        scramble(sim, rng, hold=("kappa",))
         obs, state = sim.observe(), sim.controller_state()
         dest = law.estimator.derivative({k: state[k] for k in ("xhat", "eta", "xi", "rho")},
                                         obs.leader, obs.t)

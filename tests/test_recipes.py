@@ -28,6 +28,8 @@ FADE_SET = 'faults.faults=[{"kind": "fade", "start": 1.0, "period": 2.0}]'
 _CHECK = textwrap.dedent("""
     import importlib.util, json, sys, zlib
     import mujoco, numpy as np
+    sys.path.insert(0, "tests")  # kernel_check (the working directory is the repository)
+    from kernel_check import law_errors, relative_error as err, scramble
 
     def load(path, name):
         spec = importlib.util.spec_from_file_location(name, path)
@@ -44,31 +46,15 @@ _CHECK = textwrap.dedent("""
     from ftf_mj.sim.loop import Simulation, rollout
     from ftf_mj.sim.metrics import compute_metrics
 
-    def err(got, want):
-        return float(np.max(np.abs(np.asarray(got) - want) / np.maximum(np.abs(want), 1e-9)))
-
     out = {}
     sc = apply_overrides(get_scenario("sliders"), ["sim.duration=0.5"])
     graph = Simulation(sc).graph
     sim = Simulation(sc, graph, law=make_controller(sc, graph))
     rng = np.random.default_rng(zlib.crc32(b"sliders"))
-    ud, size, worst = sim.native.userdata, sim.native.state_size, 0.0
+    worst = 0.0
     for _ in range(25):
-        m, d = sim.model, sim.data
-        sim.reset()
-        d.time = rng.uniform(0, 12)
-        d.qpos[:] += rng.normal(size=m.nq) * 0.3
-        d.qvel[:] = rng.normal(size=m.nv)
-        for a in sim.native.act_adr:
-            d.act[a:a + size] += rng.normal(size=size) * 0.3
-        mujoco.mj_forward(m, d)
-        u, dstate, signals = sim.law(sim.observe(), sim.controller_state())
-        worst = max(worst, err(d.ctrl[sim.index.actuator_ids], u))
-        rows = d.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in sim.native.unpack_state(rows).items():
-            worst = max(worst, err(value, dstate[key]))
-        for key, value in sim.signals().items():
-            worst = max(worst, err(value, signals[key]))
+        scramble(sim, rng)
+        worst = max(worst, *law_errors(sim)[0].values())
         q, qd = sim.joint_state()
         worst = max(worst, err(sim.frame().plant_force, sc.plant.force(sim.t, q, qd)))
     out["domain_worst"], out["domain_plugin"] = worst, sim.native.plugin

@@ -1,59 +1,8 @@
 """Benchmark suite: named scenario families (domains x tasks x difficulty levels), seeded.
 
-A *family* is a seeded generator of scenarios for a domain (any registered in
-``ftf_mj.domains``: ``agents`` = Example A, ``manipulators`` = Example B), in the spirit of
-dm_control's domains x tasks. Each family draws, per run, a few *parameters* from documented
-distributions (one table per difficulty level, ``easy`` / ``medium`` / ``hard``) and turns
-them into overrides of the domain's preset (``ftf_mj.scenarios.get_scenario(domain)``,
-whatever its current gains and dt). Every family also draws a shift of the initial condition
-(``ic_dx``, ``ic_dy``; the domain's ``Domain.initial_shift`` and ``shift_initial``) so that no
-two runs of one family are the same simulation.
-
-Determinism: run ``index`` of ``(family, domain, level, seed)`` draws from
-``numpy.random.default_rng([seed, index, crc32(family/domain/level)])``: it does not depend on
-``n_runs`` (a longer suite extends a shorter one) nor on the controller (the paper's law and
-the baselines see the very same scenarios).
-
-Families (ranges per level ``easy | medium | hard``; U = uniform, U{a..b} = uniform integer,
-``agents`` = a random subset of the followers of that size, every actuator of each):
-
-======================  ==========================================================================
-nominal                 faults off (``faults.enabled=false``; the signed coefficient g stays)
-paper                   the paper's piecewise profile phi(t), psi(t) on every actuator
-loss                    loss of effectiveness from a random onset: phi *= phi_level for
-                        t >= onset; phi U(0.5,1) | U(0.2,0.5) | U(0.05,0.2); onset U(1,10) s;
-                        agents U{1..2} | U{1..4} | U{1..6}
-float                   float (bias) fault from a random onset: psi += psi_level (random sign);
-                        |psi| U(0.5,2) | U(2,5) | U(5,10); onset U(1,10) s; agents as ``loss``
-stuck                   single actuators (one joint / one axis) frozen at output ``bias`` on
-                        [onset, onset + duration): duration U(0.5,2) | U(2,5) | permanent;
-                        |bias| U(0,1) | U(0,3) | U(0,5) (random sign); actuators 1 | U{1..2} |
-                        U{1..3}; onset U(2,10) s
-intermittent            actuators of random agents drop to phi_on = 0.5 | 0.2 | 0 during the first
-                        ``duty`` of every ``period`` after onset: period U(0.5,5) s; duty
-                        U(0.1,0.3) | U(0.2,0.5) | U(0.4,0.8); agents U{1..2} | U{1..4} | U{1..6};
-                        onset U(1,5) s
-sign-flip               the control direction of random agents reverses at t_flip (phi, psi
-                        *= -1): t_flip U(5,40) s of a 60 s run; agents 1 | U{1..3} | U{4..6}
-time-varying-direction  phi *= c + A sin(2 pi f t + phase), A > c so that g changes sign twice
-                        per period: c U(0.3,1); A/c U(1.1,1.5) | U(1.5,3) | U(3,6); f U(0.01,0.03)
-                        | U(0.03,0.1) | U(0.1,0.3) Hz; phase U(0, 2 pi); agents U{1..2} |
-                        U{1..4} | U{1..6}; 60 s run
-random-graph            faults off, ``graph.preset=random`` (random recursive spanning tree
-                        rooted at the leader + extra follower edges): extra U{3..6} | U{1..3} |
-                        0; graph seed U{0..2^31-1}
-A+B                     any two families combined (their fault lists concatenated, the graph of
-                        the one that sets it, the longer duration); registered: paper+random-graph,
-                        loss+random-graph, sign-flip+random-graph, loss+float
-======================  ==========================================================================
-
-Initial shift (every family, ``Domain.initial_shift``): Example B ``initial.start_offset`` =
-preset + (ic_dx, ic_dy), each U(-0.02,0.02) | U(-0.05,0.05) | U(-0.1,0.1) m; Example A every
-follower's initial position + (ic_dx, ic_dy), each U(-0.25,0.25) | U(-0.5,0.5) | U(-1,1).
-
-Derived columns (computed from the built scenario): ``depth`` (graph depth of the deepest
-faulty follower, leader = 0; for families without targeted agents, the graph's depth) and
-``n_faulty``.
+The families (seeded generators of scenarios for a registered domain, their distributions per
+level ``easy`` / ``medium`` / ``hard``, the initial shift, the derived columns and the
+determinism of a run's draws) are ``ftf_mj.families``, whose docstring is their table.
 
 Running: ``run_family`` runs a family through ``ftf_mj.sim.batch.batch_rollout`` in chunks and
 appends one CSV row per run (resumable: rows already in the file are skipped; rows appended
