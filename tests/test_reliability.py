@@ -726,9 +726,15 @@ def _sweep(path: Path, out: Path, *extra: str) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
+def _stored_runs(out: Path) -> list[Path]:
+    """The run records a sweep has stored (a write under way is a temporary ``.*.tmp.json``,
+    which a kill can leave behind and the next sweep removes)."""
+    return [p for p in (out / "runs").glob("*.json") if not run_io.is_temporary(p)]
+
+
 def _wait_for_runs(out: Path, n: int, proc: subprocess.Popen, timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
-    while len(list((out / "runs").glob("*.json"))) < n:
+    while len(_stored_runs(out)) < n:
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.01)
@@ -757,7 +763,7 @@ def test_killing_the_main_process_leaves_no_orphans_and_resumes_exactly(tmp_path
     proc.kill()
     proc.communicate()
     assert _gone(children), "orphaned worker processes"
-    done = len(list((out / "runs").glob("*.json")))
+    done = len(_stored_runs(out))
     assert 2 <= done < 8, done
     resumed = campaign.run_campaign(SLOW, out=out, log=quiet)
     assert resumed.skipped == done and resumed.ran == 8 - done
@@ -778,7 +784,7 @@ def test_ctrl_c_stops_a_sweep_with_what_is_done_saved(tmp_path, slow_reference):
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1].startswith("interrupted")
     assert _gone(children)
-    stored = {p.stem for p in (out / "runs").glob("*.json")}
+    stored = {p.stem for p in _stored_runs(out)}
     partial = _run_ids((out / "results.csv").read_text())
     assert set(partial) == stored and len(partial) == len(stored) < 8
     campaign.run_campaign(SLOW, out=out, log=quiet)
