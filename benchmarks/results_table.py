@@ -64,13 +64,14 @@ def _row(label: str, m: dict, arms: bool) -> str:
         effort += f" / {max(a['max_abs_applied'] for a in agents):.1e}"
     kappas = [max(abs(k) for k in a["kappa_range"]) for a in agents if a.get("kappa_range")]
     kappa = f"{max(kappas):.2f}" if kappas else "—"
-    return f"| {label} | {_status(m)} | {settle} | {rms} | {effort} | {kappa} | {m['wall_time']:.1f} |"
+    return (f"| {label} | {_status(m)} | {settle} | {rms} | {effort} | {kappa} "
+            f"| {m['wall_time']:.1f} |")
 
 
 def table(name: str) -> str:
     arms = name == "manipulators"
-    head = ("| run | status | settle (s) | RMS ‖x_i − x_d‖ (m), arms 1..6 | max \\|τ\\| commanded / "
-            "applied | max κ | wall (s) |" if arms else
+    head = ("| run | status | settle (s) | RMS ‖x_i − x_d‖ (m), arms 1..6 "
+            "| max \\|τ\\| commanded / applied | max κ | wall (s) |" if arms else
             "| run | status | settle (s) | RMS ‖y_i − y_0 − Δ_i‖, followers 1..6 | max \\|u\\| | "
             "max κ | wall (s) |")
     lines = [head, "|---|---|---|---|---|---|---|"]
