@@ -19,6 +19,13 @@ eps_hat (the drift / dynamics and the disturbance bound remain unknown), and a_h
 arms. kappa is held at 0 and N(kappa) at 1 (``UNIT``), so the state and signal layouts are the
 paper laws' own.
 
+Gains: the point masses' oracle runs k1 and k2 ``ORACLE_GAIN_FACTOR`` = 6 times the scenario's
+(the paper's gains are set for a Nussbaum search that must stay slow; an exact inversion need not):
+measured on the ladder's point-mass rungs (two draws each of L0, L1, L3, L4), the return rises from
+about 818 to 960 of 1000 and the settling time falls from 4.2 s to 0.8 s, so that the oracle bounds
+a fast PD or a learned policy as well as the paper's law (with the paper's gains PD's return, 899,
+beat it). The arms' oracle keeps the paper's gains (it already beats PD there by a wide margin).
+
 Guard: where |b_k| < ``MIN_GAIN`` (1e-6; a dead or stuck actuator, phi = 0, or a coefficient
 crossing zero as Example A's printed g_i does) the input has no authority and the inversion no
 meaning: the oracle commands u_k = 0 there (the actuator then applies its bias beta_k alone).
@@ -31,6 +38,8 @@ inversion through the scenario's ``FaultInjector`` (``tests/test_oracle.py`` che
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -178,10 +187,17 @@ def _oracle_row(row: tuple[float, ...], k_kappa: int) -> tuple[float, ...]:
     return tuple(row) + _UNIT_ROW
 
 
+# k1 and k2 of the point masses' oracle over the scenario's (module docstring: measured)
+ORACLE_GAIN_FACTOR = 6.0
+
+
 def oracle_agents(scenario, graph) -> OracleFormation:
-    """The paper's Example A structure with the true fault inverted instead of N(kappa)."""
+    """The paper's Example A structure with the true fault inverted instead of N(kappa), its
+    k1 and k2 ``ORACLE_GAIN_FACTOR`` times the scenario's."""
     law = paper_formation(scenario, graph)
-    return OracleFormation(law.graph, scenario.estimator, law.gains, law.offsets, law.regressor,
+    gains = dataclasses.replace(law.gains, k1=ORACLE_GAIN_FACTOR * law.gains.k1,
+                                k2=ORACLE_GAIN_FACTOR * law.gains.k2)
+    return OracleFormation(law.graph, scenario.estimator, gains, law.offsets, law.regressor,
                            theta_hat0=law.theta_hat0, eps_hat0=law.eps_hat0, xhat0=law.xhat0,
                            faults=fault_injector(scenario))
 
@@ -210,5 +226,5 @@ ORACLE_ARMS = register_native_law(NativeLaw(
     description=_DESCRIPTION),
     build=oracle_arms)
 
-__all__ = ["MIN_GAIN", "ORACLE_AGENTS", "ORACLE_ARMS", "UNIT", "OracleFormation",
+__all__ = ["MIN_GAIN", "ORACLE_AGENTS", "ORACLE_GAIN_FACTOR", "ORACLE_ARMS", "UNIT", "OracleFormation",
            "OracleTaskSpace", "fault_injector", "invert_fault", "oracle_agents", "oracle_arms"]
