@@ -92,7 +92,9 @@ class LadderEnv(FtfEnvBase):
     closer). A divergence ends the episode (terminated) with reward 0, the worst per-step
     reward, for that step and, implicitly, every step it no longer plays: diverging never pays.
     ``info`` holds the terms (``reward_tracking`` = mean s / (s + e_i), ``reward_effort`` the
-    rest), the true fault state and the rest of ``FtfEnvBase``'s info.
+    rest), ``agent_rewards`` (N,) = s / (s + e_i) (1 - w effort_i), follower i's term of the
+    mean (0 on a divergence; the PettingZoo face's ``agent_rewards=True`` gives each agent its
+    own), the true fault state and the rest of ``FtfEnvBase``'s info.
 
     ## Starting State
 
@@ -226,7 +228,8 @@ class LadderEnv(FtfEnvBase):
             return super()._reward_terms(e, ev, u, effort)
         s = self.tracking_scale
         tracking = s / (s + np.asarray(e))
-        reward = float(np.mean(tracking * (1.0 - self.effort_weight * effort)))
+        self._agent_rewards = tracking * (1.0 - self.effort_weight * np.asarray(effort))
+        reward = float(np.mean(self._agent_rewards))
         tracking_mean = float(np.mean(tracking))
         return {"reward_tracking": tracking_mean, "reward_effort": reward - tracking_mean}
 
@@ -253,7 +256,11 @@ class LadderEnv(FtfEnvBase):
     def finish_step(self, step: PendingStep):
         if step.u is not None:
             self._last_input = np.asarray(step.u, dtype=float)
-        return super().finish_step(step)
+        self._agent_rewards = np.zeros(self.n_agents)  # a divergence: 0 for every follower
+        obs, reward, terminated, truncated, info = super().finish_step(step)
+        if self._ratio:
+            info["agent_rewards"] = self._agent_rewards.copy()
+        return obs, reward, terminated, truncated, info
 
 
 class FormationLadderEnv(LadderEnv):

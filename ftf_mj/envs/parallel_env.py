@@ -4,9 +4,10 @@
 scenario (every keyword argument of ``FtfEnvBase`` is accepted and validated there; ``max_cycles``
 sets the episode length in env steps, PettingZoo's convention). Agents are ``agent_1`` ..
 ``agent_N`` (point masses) or ``arm_1`` .. ``arm_N`` (arms), the paper's followers 1..N; all
-of them act at every step, and they share one team reward. The modules
-``ftf_mj.envs.formation_v1`` and ``ftf_mj.envs.manipulators_v1`` follow PettingZoo's layout
-(``env()``, ``raw_env()``, ``parallel_env()``).
+of them act at every step, and they share one team reward (a ladder task with
+``agent_rewards=True``: each agent its own term of the team's mean, ``LadderEnv``, Reward).
+The modules ``ftf_mj.envs.formation_v1`` and ``ftf_mj.envs.manipulators_v1`` follow
+PettingZoo's layout (``env()``, ``raw_env()``, ``parallel_env()``).
 
 Per agent, with the default ``observation="flat"``: ``Box(-100, 100, (F,), float32)``, the
 agent's row of the Gymnasium env's flat observation (``FormationTrackingEnv``, Observation
@@ -62,7 +63,9 @@ class FtfParallelEnv(ParallelEnv):
                                 "is_parallelizable": True}
 
     def __init__(self, scenario: str | None = None, *, task: str | None = None,
-                 max_cycles: int | None = None, render_mode: str | None = None, **kwargs):
+                 max_cycles: int | None = None, render_mode: str | None = None,
+                 agent_rewards: bool = False, **kwargs):
+        self._own_rewards = bool(agent_rewards)
         if task is not None:  # a registered id: its class and registered kwargs
             if scenario is not None:
                 kwargs["scenario"] = scenario
@@ -102,6 +105,10 @@ class FtfParallelEnv(ParallelEnv):
 
     def _init_env(self, env: FtfEnvBase, render_mode: str | None) -> None:
         self.env: FtfEnvBase = env
+        if self._own_rewards and getattr(env, "reward_mode", None) != "ratio":
+            raise ConfigError("agent_rewards=True needs a ladder task with its ratio reward "
+                              "(ftf_mj/<Domain>-L<k>-v2), whose team reward is the mean of "
+                              "the followers' terms")
         self.render_mode = render_mode
         self.max_cycles = self.env.episode_steps
         self._viewer = None
@@ -141,6 +148,17 @@ class FtfParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
         return spaces.Box(-self._action_high, self._action_high, (2,), np.float32)
+
+    @property
+    def observation_spaces(self) -> dict[str, spaces.Space]:
+        """PettingZoo's ``observation_spaces`` mapping (the cached per-agent spaces; libraries
+        such as skrl read the mapping, not the method)."""
+        return {a: self.observation_space(a) for a in self.possible_agents}
+
+    @property
+    def action_spaces(self) -> dict[str, spaces.Box]:
+        """PettingZoo's ``action_spaces`` mapping (the cached per-agent spaces)."""
+        return {a: self.action_space(a) for a in self.possible_agents}
 
     def _check_agent(self, agent: str) -> None:
         if agent not in self._index:
@@ -197,7 +215,11 @@ class FtfParallelEnv(ParallelEnv):
         obs, reward, terminated, truncated, info = self.env.step(u)
         agents = list(self.agents)
         observations = self._split(obs)
-        rewards = {a: float(reward) for a in agents}
+        if self._own_rewards:  # follower i's term of the team's mean
+            own = info["agent_rewards"]
+            rewards = {a: float(own[self._index[a]]) for a in agents}
+        else:
+            rewards = {a: float(reward) for a in agents}
         terminations = {a: bool(terminated) for a in agents}
         truncations = {a: bool(truncated) for a in agents}
         infos = self._infos(info)

@@ -12,8 +12,9 @@ A policy enters with one registration call::
 (the compiled references need ``controller="paper"`` / ``"oracle"``). A factory that raises
 ``LookupError`` for a task (no trained model, other spaces) skips that task.
 ``examples/custom_controller.py`` is a worked example. The built-in policies: ``zero``,
-``random``, ``pd``, ``consensus``, ``nussbaum-consensus``, ``paper``, ``oracle`` and the
-trained ``ppo`` of the v1 tasks.
+``random``, ``pd``, ``consensus``, ``nussbaum-consensus``, ``paper``, ``oracle``, the
+trained ``ppo`` of the v1 tasks and the learned baselines of the ladder (``ppo-history``,
+``ippo``, ``mappo``, trained by ``benchmarks/train_rl.py`` on the rungs that ship a model).
 """
 
 from __future__ import annotations
@@ -94,6 +95,8 @@ def _builtin() -> None:
                                 "known (no Nussbaum search), natively inside the physics: the "
                                 "upper reference of the normalised score")
     register_policy("ppo", ppo_policy, description=ppo_description())
+    for algo, text in LEARNED.items():
+        register_policy(algo, _learned_factory(algo), description=text)
 
 
 BASE_TASKS = ("ftf_mj/Formation-v1", "ftf_mj/Manipulators-v1")
@@ -187,3 +190,44 @@ def ppo_policy(env):
     return _PPO()
 
 
+
+
+#: The ladder's learned baselines (``benchmarks/train_rl.py``, docs/learning.md).
+LEARNED = {
+    "ppo-history": "SB3 PPO, one policy shared by the followers on each follower's last 4 "
+                   "observations (SuperSuit frame stack), trained on the follower's own term "
+                   "of the team reward (benchmarks/train_rl.py; seed 0's model)",
+    "ippo": "skrl IPPO, one policy and critic per follower on its own observation "
+            "(benchmarks/train_rl.py; seed 0's model)",
+    "mappo": "skrl MAPPO, one policy per follower, centralised critics on the privileged "
+             "state (benchmarks/train_rl.py; seed 0's model)",
+}
+#: The training seed whose model the leaderboard plays.
+LEARNED_SEED = 0
+
+
+def learned_model_stem(algo: str, task: str, seed: int = LEARNED_SEED) -> Path:
+    """Where ``benchmarks/train_rl.py`` writes ``algo``'s model of ``task`` (no suffix)."""
+    return PPO_DIR / f"{algo}_{task.replace('/', '_')}_s{seed}"
+
+
+def _learned_factory(algo: str) -> Callable:
+    def factory(env):
+        task = env.spec.id if env.spec is not None else ""
+        stem = learned_model_stem(algo, task)
+        meta = stem.with_suffix(".json")
+        if not meta.exists():
+            raise LookupError(f"no {algo} model trained for {task} (train one with python "
+                              f"benchmarks/train_rl.py --algo {algo} --task {task})")
+        settings = json.loads(meta.read_text())
+        try:
+            from ftf_mj import rl
+
+            if settings["library"] == "stable-baselines3":
+                return rl.sb3_policy(stem.with_suffix(".zip"), env, settings["frame_stack"])
+            return rl.skrl_policy(stem.with_suffix(".pt"), env, algo)
+        except ImportError as exc:
+            raise LookupError(str(exc)) from None
+
+    factory.__doc__ = f"The {algo} model trained for the env's task (LookupError if none)."
+    return factory
