@@ -62,6 +62,9 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--frame-stack", type=int, default=4)
     p.add_argument("--reward", choices=("own", "team"), default="own",
                    help="each follower's own term of the team reward, or the team's")
+    p.add_argument("--train-tracking-scale", type=float, default=None,
+                   help="s of the training reward s / (s + e_i) (default: the task's; the "
+                        "leaderboard scores the task's own)")
     p.add_argument("--duration", type=float, default=None, help="episode length (s; tests)")
     p.add_argument("--out", type=Path, default=ROOT / "ftf_mj" / "assets" / "models")
     return p.parse_args(argv)
@@ -75,6 +78,8 @@ def main(argv=None) -> dict:
     timesteps = args.timesteps or DEFAULT_TIMESTEPS[(args.algo, domain(args.task))]
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["agent_rewards"] = args.reward == "own"
+    if args.train_tracking_scale is not None:
+        env_kwargs["tracking_scale"] = args.train_tracking_scale
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / stem(args.algo, args.task, args.seed)
     start = time.perf_counter()
@@ -91,6 +96,7 @@ def main(argv=None) -> dict:
                      "timesteps": timesteps, "wall_time": wall,
                      "env_steps_per_s": timesteps / wall, **env_kwargs})
     settings.pop("agent_rewards", None)
+    settings["train_tracking_scale"] = settings.pop("tracking_scale", None)
     path.with_suffix(".json").write_text(json.dumps(settings, indent=1) + "\n")
     with path.with_suffix(".curve.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
