@@ -3,11 +3,13 @@
     python benchmarks/learning_curves.py                   # every run in ftf_mj/assets/models
 
 Reads ``<algo>_<task>_s<seed>.curve.csv`` (per ended training episode: env steps, team
-return, success) and ``.json`` (wall time, env steps/s), bins the episodes by env steps
-(``--bins``), and writes ``docs/figures/learning_curves.png`` (the team return over T = 10 s,
-i.e. 1000 x the mean per-step reward, mean +- std over seeds, one panel per task) and prints
-one Markdown row per (algo, task): seeds, env steps, wall time, env steps/s, the last bin's
-return and training success (stochastic policy).
+return, success) and ``.json`` (wall time, env steps/s), averages each seed's episodes that
+ended at the same env step (the copies end together), and writes
+``docs/figures/learning_curves.png`` (the team return over T = 10 s, i.e. 1000 x the mean
+per-step reward, mean +- std over seeds, one panel per task; the
+diagnosis runs of ``benchmarks/results/rl`` dashed) and prints one Markdown row per (algo,
+task): seeds, env steps, wall time, env steps/s, the last point's return and training
+success (stochastic policy).
 """
 
 from __future__ import annotations
@@ -45,26 +47,43 @@ def runs(folder: Path) -> dict:
     return dict(found)
 
 
-def binned(seeds: dict, bins: int):
-    """Bin edges' centres and (seeds, bins) arrays of the mean return and success per bin."""
-    top = max(float(s[0].max()) for s in seeds.values() if len(s[0]))
-    edges = np.linspace(0, top, bins + 1)
-    centre = 0.5 * (edges[1:] + edges[:-1])
-    ret = np.full((len(seeds), bins), np.nan)
-    ok = np.full((len(seeds), bins), np.nan)
+def by_steps(seeds: dict):
+    """The env-step points where episodes ended and (seeds, points) arrays of each seed's mean
+    return and success there (NaN where a seed ended none)."""
+    points = np.unique(np.concatenate([s[0] for s in seeds.values()]))
+    ret = np.full((len(seeds), len(points)), np.nan)
+    ok = np.full((len(seeds), len(points)), np.nan)
     for k, (steps, r, s, _) in enumerate(seeds.values()):
-        idx = np.clip(np.searchsorted(edges, steps, side="left") - 1, 0, bins - 1)
-        for b in range(bins):
-            sel = idx == b
+        for j, x in enumerate(points):
+            sel = steps == x
             if sel.any():
-                ret[k, b], ok[k, b] = r[sel].mean(), s[sel].mean()
-    return centre, ret, ok
+                ret[k, j], ok[k, j] = r[sel].mean(), s[sel].mean()
+    return points, ret, ok
+
+
+def evidence(folder: Path) -> list:
+    """The diagnosis runs kept in ``benchmarks/results/rl``: (task, label, steps, returns)."""
+    out = []
+    for path, task, label in [
+            (folder / "diagnosis_team_reward.curve.csv", "Formation-L0-v2",
+             "ppo-history, team reward (diagnosis)"),
+            (folder / "first_ppo-history_ftf_mj_Manipulators-L0-v2_s0.curve.csv",
+             "Manipulators-L0-v2", "ppo-history, task reward (first run)")]:
+        if path.exists():
+            with path.open() as fh:
+                rows = list(csv.DictReader(fh))
+            steps = np.array([float(r["env_steps"]) for r in rows])
+            ret = np.array([float(r["return"]) for r in rows])
+            points = np.unique(steps)
+            out.append((task, label, points,
+                        np.array([ret[steps == x].mean() for x in points])))
+    return out
 
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--models", type=Path, default=ROOT / "ftf_mj" / "assets" / "models")
-    p.add_argument("--bins", type=int, default=10)
+    p.add_argument("--evidence", type=Path, default=ROOT / "benchmarks" / "results" / "rl")
     p.add_argument("--figure", type=Path, default=ROOT / "docs" / "figures" /
                    "learning_curves.png")
     args = p.parse_args(argv)
@@ -81,17 +100,21 @@ def main(argv=None) -> None:
     print("|---|---|---|---|---|---|---|---|")
     for (algo, task), seeds in sorted(found.items()):
         ax = axes[0, tasks.index(task)]
-        centre, ret, ok = binned(seeds, args.bins)
+        centre, ret, ok = by_steps(seeds)
         mean, std = np.nanmean(ret, axis=0), np.nanstd(ret, axis=0)
-        line, = ax.plot(centre / 1e3, mean, label=f"{algo} ({len(seeds)} seeds)")
+        settings = [s[3] for s in seeds.values()]
+        shaped = settings[0].get("train_tracking_scale")
+        label = f"{algo} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})"
+        if shaped:
+            label += f", training reward s = {shaped}"
+        line, = ax.plot(centre / 1e3, mean, label=label)
         ax.fill_between(centre / 1e3, mean - std, mean + std, alpha=0.25,
                         color=line.get_color())
         ax.set_title(task, fontsize=9)
         ax.set_xlabel("env steps (thousands)")
         ax.set_ylabel("team return over 10 s")
         ax.set_ylim(0, 1000)
-        ax.legend(fontsize=7, loc="lower right")
-        settings = [s[3] for s in seeds.values()]
+        ax.legend(fontsize=7, loc="center right")
         wall = np.mean([s.get("wall_time", np.nan) for s in settings]) / 60
         sps = np.mean([s.get("env_steps_per_s", np.nan) for s in settings])
         steps = settings[0].get("timesteps", "?")
@@ -99,6 +122,11 @@ def main(argv=None) -> None:
         print(f"| {algo} | {task} | {len(seeds)} | {steps:,} | {wall:.1f} | {sps:.0f} | "
               f"{np.nanmean(last_r):.0f} ± {np.nanstd(last_r):.0f} | "
               f"{np.nanmean(ok[:, -1]):.0%} |")
+    for task, label, steps, ret in evidence(args.evidence):
+        if task in tasks:
+            ax = axes[0, tasks.index(task)]
+            ax.plot(steps / 1e3, ret, "--", color="grey", label=label)
+            ax.legend(fontsize=7, loc="center right")
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=110)
