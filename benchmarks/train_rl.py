@@ -65,6 +65,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--train-tracking-scale", type=float, default=None,
                    help="s of the training reward s / (s + e_i) (default: the task's; the "
                         "leaderboard scores the task's own)")
+    p.add_argument("--log-std-init", type=float, default=POLICY["log_std_init"],
+                   help="initial log std of the Gaussian policy (ppo-history)")
     p.add_argument("--duration", type=float, default=None, help="episode length (s; tests)")
     p.add_argument("--out", type=Path, default=ROOT / "ftf_mj" / "assets" / "models")
     return p.parse_args(argv)
@@ -139,13 +141,14 @@ def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path):
             return True
 
     batch = min(PPO["batch_size"], args.n_steps * venv.num_envs)
+    policy = {**POLICY, "log_std_init": args.log_std_init}
     model = SB3PPO("MlpPolicy", venv, **{**PPO, "n_steps": args.n_steps, "batch_size": batch},
-                   policy_kwargs=POLICY, seed=args.seed, device="cpu", verbose=0)
+                   policy_kwargs=policy, seed=args.seed, device="cpu", verbose=0)
     model.learn(total_timesteps=timesteps * n_agents, callback=Curve())
     model.save(path.with_suffix(".zip"))
     venv.close()
     settings = {"frame_stack": args.frame_stack, "n_envs": args.n_envs, "ppo": PPO,
-                "n_steps": args.n_steps, "policy": POLICY, "library": "stable-baselines3"}
+                "n_steps": args.n_steps, "policy": policy, "library": "stable-baselines3"}
     return curve, settings
 
 

@@ -96,7 +96,7 @@ def _builtin() -> None:
                                 "upper reference of the normalised score")
     register_policy("ppo", ppo_policy, description=ppo_description())
     for algo, text in LEARNED.items():
-        register_policy(algo, _learned_factory(algo), description=text)
+        register_policy(algo, learned_factory(algo), description=text)
 
 
 BASE_TASKS = ("ftf_mj/Formation-v1", "ftf_mj/Manipulators-v1")
@@ -211,10 +211,13 @@ def learned_model_stem(algo: str, task: str, seed: int = LEARNED_SEED) -> Path:
     return PPO_DIR / f"{algo}_{task.replace('/', '_')}_s{seed}"
 
 
-def _learned_factory(algo: str) -> Callable:
+def learned_factory(algo: str, seed: int = LEARNED_SEED) -> Callable:
+    """The policy factory of ``algo``'s model of the env's task trained with ``seed`` (the
+    registered rows use ``LEARNED_SEED``; ``benchmarks/rl_seed_policies.py`` the others)."""
+
     def factory(env):
         task = env.spec.id if env.spec is not None else ""
-        stem = learned_model_stem(algo, task)
+        stem = learned_model_stem(algo, task, seed)
         meta = stem.with_suffix(".json")
         if not meta.exists():
             raise LookupError(f"no {algo} model trained for {task} (train one with python "
@@ -229,5 +232,6 @@ def _learned_factory(algo: str) -> Callable:
         except ImportError as exc:
             raise LookupError(str(exc)) from None
 
-    factory.__doc__ = f"The {algo} model trained for the env's task (LookupError if none)."
+    factory.__doc__ = (f"The {algo} model trained for the env's task with seed {seed} "
+                       f"(LookupError if none).")
     return factory
