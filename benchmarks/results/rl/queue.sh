@@ -17,3 +17,6 @@ run --algo ippo --task ftf_mj/Formation-L0-v2 --seed 0
 run --algo mappo --task ftf_mj/Formation-L0-v2 --seed 0
 run --algo ppo-history --task ftf_mj/Formation-L0-v2 --seed 1
 run --algo ppo-history --task ftf_mj/Formation-L0-v2 --seed 2
+# probe (probe_logstd-2_*): a smaller initial exploration on the arms
+run --algo ppo-history --task ftf_mj/Manipulators-L0-v2 --seed 0 --train-tracking-scale 0.5 \
+    --log-std-init -2 --out $diag/probe
