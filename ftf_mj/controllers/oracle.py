@@ -226,5 +226,6 @@ ORACLE_ARMS = register_native_law(NativeLaw(
     description=_DESCRIPTION),
     build=oracle_arms)
 
-__all__ = ["MIN_GAIN", "ORACLE_AGENTS", "ORACLE_GAIN_FACTOR", "ORACLE_ARMS", "UNIT", "OracleFormation",
-           "OracleTaskSpace", "fault_injector", "invert_fault", "oracle_agents", "oracle_arms"]
+__all__ = ["MIN_GAIN", "ORACLE_AGENTS", "ORACLE_ARMS", "ORACLE_GAIN_FACTOR", "UNIT",
+           "OracleFormation", "OracleTaskSpace", "fault_injector", "invert_fault",
+           "oracle_agents", "oracle_arms"]

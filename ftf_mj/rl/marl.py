@@ -15,8 +15,9 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+from gymnasium import spaces
 
-from ftf_mj.rl import require
+from ftf_mj.rl.faces import StackedPolicy, require, skrl_env
 
 HIDDEN = [64, 64]
 INITIAL_LOG_STD = -1.0
@@ -66,7 +67,6 @@ def train_skrl(algorithm: str, task: str, timesteps: int, seed: int, env_kwargs:
     memories = require("skrl.memories.torch")
     preprocessors = require("skrl.resources.preprocessors.torch")
     trainers = require("skrl.trainers.torch")
-    from ftf_mj.rl import skrl_env
 
     skrl_utils.set_seed(seed, deterministic=True)
     env = skrl_env(task, **env_kwargs)
@@ -134,7 +134,6 @@ def load_policies(path, algorithm: str, n_features: int, n_agents: int) -> list:
     """The followers' policies of a ``train_skrl`` checkpoint (``policy(x) -> mean action``,
     x of shape (1, F)), in follower order."""
     torch = require("torch")
-    from gymnasium import spaces
 
     modules = torch.load(path, map_location="cpu", weights_only=False)
     obs = spaces.Box(-10.0, 10.0, (n_features,), np.float32)
@@ -154,3 +153,20 @@ def load_policies(path, algorithm: str, n_features: int, n_agents: int) -> list:
         policies.append(mean)
     del algorithm
     return policies
+
+
+def skrl_policy(path, env, algorithm: str) -> StackedPolicy:
+    """The skrl IPPO / MAPPO policies at ``path`` (one per follower, their means) as a
+    ``StackedPolicy`` on ``env`` (no stacking)."""
+    torch = require("torch")
+    torch.set_num_threads(1)
+
+    base = env.unwrapped
+    policies = load_policies(path, algorithm, base.n_features, base.n_agents)
+
+    def act_rows(rows: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            x = torch.as_tensor(rows, dtype=torch.float32)
+            return np.stack([p(x[i:i + 1])[0].numpy() for i, p in enumerate(policies)])
+
+    return StackedPolicy(act_rows, base.n_agents, base.n_features, 1)
