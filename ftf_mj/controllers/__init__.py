@@ -14,12 +14,13 @@
 ``pd``                  PD + the leader estimator, nominal direction (agents, manipulators)
 ``consensus``           leader-following PD consensus, no estimator (agents, manipulators)
 ``nussbaum-consensus``  Nussbaum-gain consensus, no estimator, unknown direction (agents,
-                        manipulators)
+                        manipulators; compiled, ``controllers.nussbaum_consensus``)
 ======================  =======================================================================
 
 The paper's laws register themselves, each with its compiled twin, in their own modules
 (``formation``, ``taskspace`` with its builder in ``nominal``, ``mixed``;
-``ftf_mj.controllers.compiled``), as does the ``oracle``; the baselines are registered here.
+``ftf_mj.controllers.compiled``), as do the ``oracle`` and the compiled baseline
+``nussbaum-consensus``; the other baselines are registered here.
 A new controller is one decorated builder (here, or in the user's own module)::
 
     from ftf_mj.controllers import register_controller
@@ -39,7 +40,6 @@ from ftf_mj.controllers.baselines import FormationPD, TaskSpacePD
 from ftf_mj.controllers.compiled import native_law_names, native_law_of, register_native_law
 from ftf_mj.controllers.consensus import FormationConsensus, TaskSpaceConsensus
 from ftf_mj.controllers.nominal import nominal_arm_model, nominal_arm_parameters
-from ftf_mj.controllers.nussbaum_consensus import NussbaumConsensus, NussbaumConsensusGains
 from ftf_mj.controllers.registry import (
     CONTROLLERS,
     PAPER,
@@ -84,27 +84,9 @@ def _consensus_taskspace(scenario, graph):
     return TaskSpaceConsensus(graph, *nominal_arm_model(scenario))
 
 
-_NUSSBAUM_CONSENSUS = ("Nussbaum-gain adaptive consensus on neighbours' measured states (no "
-                       "estimator, control direction unknown; Ye & Jiang 1998, Chen et al. 2014)")
-
-
-# Gains: a coarse hand search on the preset scenarios (30 s, the preset's dt and faults). Agents:
-# (lam, k, gamma) = (5, 400, 3e-5) ends at RMS 0.23 (0.18 with faults off); k = 50 or gamma =
-# 1e-3 diverge, smaller k or lam settle slower. Arms: (20, 100, 1e-3) ends at 0.0199 m; (10,
-# 100, 1e-3) 0.043 m, gamma = 3e-3 or k = 400 diverge (|zeta| past kappa_max or a state blow-up).
-@register_controller("nussbaum-consensus", domains=(AGENTS,), description=_NUSSBAUM_CONSENSUS)
-def _nussbaum_consensus_formation(scenario, graph):
-    return NussbaumConsensus(graph, NussbaumConsensusGains(lam=5.0, k=400.0, gamma=3e-5),
-                             offsets=np.asarray(scenario.plant.offsets))
-
-
-@register_controller("nussbaum-consensus", domains=(MANIPULATORS,),
-                     description=_NUSSBAUM_CONSENSUS)
-def _nussbaum_consensus_taskspace(scenario, graph):
-    theta, a = nominal_arm_model(scenario)
-    return NussbaumConsensus(graph, NussbaumConsensusGains(lam=20.0, k=100.0, gamma=1e-3),
-                             theta_nominal=theta, a_nominal=a)
-
+# nussbaum-consensus, a compiled baseline, registers itself in its own module (its gains per
+# preset there); imported after the baselines above so that the registry lists it after them
+from ftf_mj.controllers import nussbaum_consensus  # noqa: E402, F401 (registered)
 
 __all__ = ["CONTROLLERS", "PAPER", "Controller", "Observation", "State", "controller_names",
            "describe_controllers", "distinct_controllers", "make_controller",

@@ -69,6 +69,7 @@ def _builtin() -> None:
     _BUILTIN["done"] = True
     from ftf_mj.controllers.policies import (
         ControllerPolicy,
+        NativePolicy,
         OraclePolicy,
         PaperPolicy,
         RandomPolicy,
@@ -82,10 +83,11 @@ def _builtin() -> None:
                     description="PD + distributed estimator, nominal control direction, 100 Hz")
     register_policy("consensus", lambda env: ControllerPolicy.for_env(env, "consensus"),
                     description="leader-following PD consensus, no estimator, 100 Hz")
-    register_policy("nussbaum-consensus",
-                    lambda env: ControllerPolicy.for_env(env, "nussbaum-consensus"),
+    register_policy("nussbaum-consensus", NativePolicy.factory("nussbaum-consensus"),
+                    env_kwargs=NativePolicy.env_kwargs_for("nussbaum-consensus"),
                     description="Nussbaum-gain consensus, no estimator, control direction "
-                                "unknown (Ye & Jiang 1998, Chen et al. 2014), 100 Hz")
+                                "unknown (Ye & Jiang 1998, Chen et al. 2014), natively inside "
+                                "the physics (continuous time)")
     register_policy("paper", PaperPolicy.for_env, env_kwargs=PaperPolicy.env_kwargs,
                     description="Feng & Hu's law running natively inside the physics "
                                 "(model-based reference, continuous time)")
