@@ -43,7 +43,7 @@ estimate.
 
 **Gains per preset** (``gains_for``): Example A / B keep the gains of their hand search; the
 ladder's presets (``agents-ladder``, ``manipulators-ladder``, every rung's draw keeps the
-preset's name) have their own, measured on L0-L2 draws (the table ``GAINS`` says how).
+preset's name) have their own, measured on L0 and L2 draws (the table ``GAINS`` says how).
 
 Symbols: ``lam`` the sliding slope lambda, ``k`` the feedback gain, ``gamma`` the adaptation
 rate of zeta_i (state key ``"kappa"``, the name of every Nussbaum argument in this package),
@@ -106,12 +106,25 @@ class NussbaumConsensusGains:
 #:   (5, 400, 3e-5) ends at RMS 0.23 (0.18 with faults off); k = 50 or gamma = 1e-3 diverge,
 #:   smaller k or lam settle slower. Arms: (20, 100, 1e-3) ends at 0.0199 m; (10, 100, 1e-3)
 #:   0.043 m, gamma = 3e-3 or k = 400 diverge (|zeta| past kappa_max or a state blow-up).
-#: * ``agents-ladder``, ``manipulators-ladder``: see the ladder's gain study below them.
+#: * ``agents-ladder``, ``manipulators-ladder``: a grid search on ladder draws (the suite's L0
+#:   and L2 runs 0-3 of seed 1, then 0-5 of seed 2 for the survivors; 10 s, the preset's dt,
+#:   compiled; success = the ladder's: RMS over the last 2 s below 0.1 m | 0.04 m).
+#:   Point masses (dt 1e-3, |g_i| in [0.5, 3] against Example A's [0.02, 1.3]): Example A's
+#:   (5, 400, 3e-5) blows up within 0.08 s on every L0 draw. Over lam {1, 2, 3, 5, 10},
+#:   k {5, 10, 20, 40}, gamma {1e-3 .. 0.3}, (2, 10, 0.1) succeeds 10 of 10 on L0 (worst RMS
+#:   0.022) and 10 of 10 on L2 (0.075), and so do k = 5 and 20 and gamma = 0.3 beside it;
+#:   k = 40 diverges (4 of 4 on L2); gamma = 1e-3 .. 3e-2 (1-4 of 4-6) and lam = 1 (4 of 6)
+#:   miss the tolerance on L2.
+#:   Arms (dt 2e-4): Example B's (20, 100, 1e-3) ends L2 at 0.037-0.057 (2 of 4; lam = 10 or
+#:   gamma = 3e-4 there: 0 of 4); accuracy grows with lam k up to about lam k = 8000, where
+#:   runs diverge (40 x 200 and 80 x 100 at gamma 1e-3: 1 and 2 of 4). (40, 100, 3e-3)
+#:   succeeds 10 of 10 on L0 (worst RMS 0.007) and 10 of 10 on L2 (0.020); (40, 100, 1e-3),
+#:   (40, 50, 1e-3) and (40, 200, 3e-3) beside it succeed on every draw tried too.
 GAINS: dict[str, NussbaumConsensusGains] = {
     AGENTS.name: NussbaumConsensusGains(lam=5.0, k=400.0, gamma=3e-5),
     MANIPULATORS.name: NussbaumConsensusGains(lam=20.0, k=100.0, gamma=1e-3),
-    "agents-ladder": NussbaumConsensusGains(lam=5.0, k=400.0, gamma=3e-5),  # TUNE
-    "manipulators-ladder": NussbaumConsensusGains(lam=20.0, k=100.0, gamma=1e-3),  # TUNE
+    "agents-ladder": NussbaumConsensusGains(lam=2.0, k=10.0, gamma=0.1),
+    "manipulators-ladder": NussbaumConsensusGains(lam=40.0, k=100.0, gamma=3e-3),
 }
 
 
