@@ -63,7 +63,7 @@ from ftf_mj.config import EstimatorGains
 from ftf_mj.controllers.base import Observation, State
 from ftf_mj.controllers.compiled import NativeLaw, register_native_law
 from ftf_mj.controllers.consensus import _disagreement, _Graph
-from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator, comm_interval
+from ftf_mj.controllers.estimator import STATE_KEYS, LeaderEstimator
 from ftf_mj.controllers.nominal import nominal_arm_model
 from ftf_mj.controllers.nussbaum import kappa2_cos
 from ftf_mj.domains import DOMAINS, domain_of
@@ -72,6 +72,7 @@ from ftf_mj.domains.manipulators import MANIPULATORS
 from ftf_mj.dynamics import GRAVITY, gravity, jacobian_from_params
 from ftf_mj.graph import CommGraph
 from ftf_mj.native.common import diverge, jit
+from ftf_mj.native.estimator import comm_interval
 from ftf_mj.native.layout import (
     A_ACT,
     A_OFFSET0,
