@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import short
+from kernel_check import law_errors, scramble
 
 import ftf_mj  # noqa: F401  (registers the ids)
 import ftf_mj.ladder  # noqa: F401  (registers the rungs L0..L4 as families)
@@ -92,27 +93,14 @@ def _l4(domain: str):
                            ["sim.duration=1", "sim.record_every=1"])
 
 
-def _scramble(sim: Simulation, rng, t_max: float) -> None:
-    """A random state: time, joints, controller states (zeta_i of either sign, in range) and
-    the leader's state."""
-    m, d = sim.model, sim.data
-    sim.reset()
-    d.time = rng.uniform(0, t_max)
-    d.qpos[:] += rng.normal(size=m.nq) * 0.3
-    d.qvel[:] = rng.normal(size=m.nv)
-    size = sim.native.state_size
+def _scramble(sim: Simulation, rng) -> None:
+    """``kernel_check.scramble``, then zeta_i anywhere in [-10, 10] (three lobes of N either
+    side, both signs of N; kappa_max is 60): the state's 0.3 spread alone stays in the first."""
+    scramble(sim, rng)
     zeta = sim.native.state.offsets["kappa"][0]
     for a in sim.native.act_adr:
-        d.act[a:a + size] += rng.normal(size=size) * 0.3
-        d.act[a + zeta] = rng.uniform(-10.0, 10.0)
-    if sim.native.leader_act >= 0:
-        d.act[sim.native.leader_act:sim.native.leader_act + 4] += rng.normal(size=4)
-    mujoco.mj_forward(m, d)
-
-
-def _assert_close(got, want, label):
-    scale = np.maximum(np.abs(want), 1e-9)
-    assert np.all(np.abs(got - want) <= RTOL * scale), (label, np.max(np.abs(got - want) / scale))
+        sim.data.act[a + zeta] = rng.uniform(-10.0, 10.0)
+    mujoco.mj_forward(sim.model, sim.data)
 
 
 @pytest.mark.parametrize("make", [
@@ -126,25 +114,20 @@ def _assert_close(got, want, label):
         "manipulators-L4"])
 def test_the_compiled_law_equals_its_numpy_reference(make):
     """ctrl, every state derivative (the carried estimator's included) and the signals, on
-    random states; L4: the graph of the interval containing t (10 s spans its switches)."""
+    random states; L4: on the graph of the interval containing t."""
     sc = make()
     sim = _law_sim(sc)
     assert sim.native.plugin.endswith(".nussbaum-consensus")
     rng = np.random.default_rng(zlib.crc32(sc.name.encode()))
-    ud, size = sim.native.userdata, sim.native.state_size
-    schedule, intervals = sim.law._schedule, set()
+    ud = sim.native.userdata
+    schedule, intervals = sim.law.graph.schedule, set()
     for _ in range(20):
-        _scramble(sim, rng, 10.0)
+        _scramble(sim, rng)  # t in [0, 12): L4's draw switches graphs every 2-4 s
         if schedule is not None:
             intervals.add(schedule.index(sim.data.time))
-        u, dstate, signals = sim.law(sim.observe(), sim.controller_state())
+        errors, _ = law_errors(sim)
         assert sim.data.userdata[ud["status"]] == 0.0
-        _assert_close(sim.data.ctrl[sim.index.actuator_ids], u, "ctrl")
-        rows = sim.data.userdata[ud["dstate"]:ud["dstate"] + sim.n * size].reshape(sim.n, size)
-        for key, value in sim.native.unpack_state(rows).items():
-            _assert_close(value, dstate[key], key)
-        for key, value in sim.signals().items():
-            _assert_close(value, signals[key], key)
+        assert max(errors.values()) <= RTOL, errors
     assert schedule is None or len(intervals) >= 3, intervals  # L4: several graphs checked
 
 
