@@ -170,6 +170,17 @@ def test_registered_and_runs_natively_on_both_examples(name):
     assert result.status == "completed", result.cause
     assert np.all(np.isfinite(result.trajectory["position"]))
     assert "state/kappa" in result.trajectory and "signal/s" in result.trajectory
+    assert "state/xhat" not in result.trajectory  # carried, never read: not reported
+
+
+def test_the_numpy_reference_records_what_the_compiled_law_records():
+    """``sim.law=numpy`` (the reference sampled at every step): the same columns."""
+    sc = apply_overrides(get_scenario("agents-ladder"), [
+        "sim.duration=0.05", "sim.law=numpy", "controller=nussbaum-consensus"])
+    result = rollout(sc)
+    assert result.controller == "nussbaum-consensus"
+    assert result.status == "completed", result.cause
+    assert "state/kappa" in result.trajectory and "state/xhat" not in result.trajectory
 
 
 def test_runs_inside_the_ladder_env_and_is_a_native_policy():

@@ -55,7 +55,11 @@ class NativeLaw:
 
     ``parts``: a team of kinds (the mixed team) declares one law per kind, in the order of
     the domain's kinds, instead of ``state``/``signals``/``kernel``/``gains`` of its own: each
-    kind's rows run that law's kernel on that kind's sub-block."""
+    kind's rows run that law's kernel on that kind's sub-block.
+
+    ``reads_estimate`` False: the kernel never reads the estimator's fields it carries (every
+    compiled law carries them, the engine integrates them); a run's trajectory then leaves
+    them out, so that no metric reports an estimate the law does not use."""
 
     name: str
     domain: str
@@ -66,6 +70,7 @@ class NativeLaw:
     gains: Callable[[object], Sequence[float]] | None = None
     parts: tuple[NativeLaw, ...] = ()
     description: str = ""
+    reads_estimate: bool = True
 
     @property
     def kernels(self) -> tuple[Callable, ...]:

@@ -34,12 +34,14 @@ in time. It is the fair "unknown direction, no fault model" reference.
 physics (``nussbaum_consensus_agents_kernel``, ``nussbaum_consensus_arms_kernel``, at every
 integrator stage; ``ftf_mj.controllers.compiled``); ``NussbaumConsensus`` is the numpy
 reference (``tests/test_nussbaum_consensus.py`` checks the two to 1e-12 on random states).
-Sampled at a 10 ms period behind the env's input bound it cannot work: zeta' ~ gamma k |s|^2
-winds past any bound before N(zeta) turns, or the state blows up first. The compiled layout
+Sampled at the ladder's 10 ms control period behind the env's input bound (the numpy law as
+a ``ControllerPolicy``) it fails: with the ladder's gains below, every episode tried (seeds
+0-2 of Formation and Manipulators L0 and L2) ends with |zeta_i| past kappa_max, where the
+compiled law succeeds on all of them. The compiled layout
 starts with the estimator's fields, as every compiled law's does (the engine integrates the
 distributed estimator on them); this law carries them and never reads them, so the reference
-integrates them too (``LeaderEstimator``), and the recorded ``state/xhat`` is that unused
-estimate.
+integrates them too (``LeaderEstimator``), and a run's trajectory leaves them out
+(``reads_estimate=False``): no metric reports an estimate the law does not use.
 
 **Gains per preset** (``gains_for``): Example A / B keep the gains of their hand search; the
 ladder's presets (``agents-ladder``, ``manipulators-ladder``, every rung's draw keeps the
@@ -363,11 +365,11 @@ _DESCRIPTION = ("Nussbaum-gain adaptive consensus on neighbours' measured states
 NUSSBAUM_CONSENSUS_AGENTS = register_native_law(NativeLaw(
     name="nussbaum-consensus", domain=AGENTS, reference=NussbaumConsensus, state=STATE,
     signals=SIGNALS, kernel=nussbaum_consensus_agents_kernel, gains=_agents_section,
-    description=_DESCRIPTION), build=nussbaum_consensus_agents)
+    description=_DESCRIPTION, reads_estimate=False), build=nussbaum_consensus_agents)
 NUSSBAUM_CONSENSUS_ARMS = register_native_law(NativeLaw(
     name="nussbaum-consensus", domain=MANIPULATORS, reference=NussbaumConsensus, state=STATE,
     signals=SIGNALS, kernel=nussbaum_consensus_arms_kernel, gains=_arms_section,
-    description=_DESCRIPTION), build=nussbaum_consensus_arms)
+    description=_DESCRIPTION, reads_estimate=False), build=nussbaum_consensus_arms)
 
 __all__ = ["GAINS", "NUSSBAUM_CONSENSUS_AGENTS", "NUSSBAUM_CONSENSUS_ARMS", "NussbaumConsensus",
            "NussbaumConsensusGains", "gains_for", "nussbaum_consensus_agents",

@@ -540,10 +540,22 @@ def rollout(scenario: Scenario, controller: Controller | None = None, *, progres
     return result
 
 
-def _record(sim: Simulation, rec: Recorder, state: State, signals: State, callback, k: int
-            ) -> None:
+_ESTIMATOR_KEYS = frozenset(key for key, _ in L.ESTIMATOR_STATE)
+
+
+def _dropped_keys(sim: Simulation, ctrl) -> frozenset[str] | None:
+    """The state keys a frame of ``ctrl``'s run leaves out: the estimator's of a compiled law
+    that carries them unread (``NativeLaw.reads_estimate``), else none (None)."""
+    law = native_law_of(sim.domain, ctrl)
+    return None if law is None or law.reads_estimate else _ESTIMATOR_KEYS
+
+
+def _record(sim: Simulation, rec: Recorder, state: State, signals: State, callback, k: int,
+            drop: frozenset[str] | None = None) -> None:
     obs = sim.observe()
     u = sim.data.ctrl[sim.index.actuator_ids]  # (N, 2), follower-major
+    if drop:
+        state = {key: v for key, v in state.items() if key not in drop}
     values = frame_values(obs, u, sim.frame(), sim.leader_state(), sim.leader_acceleration(),
                           state, signals)
     rec.record(values)
@@ -555,10 +567,11 @@ def _run_native(sim: Simulation, rec: Recorder, n_steps: int, every: int, callba
     """The compiled closed loop: ``mj_step`` in chunks of ``every`` steps, a frame between."""
     k = 0
     sim.check()
+    drop = _dropped_keys(sim, sim.law)
     while k < n_steps:
         if STOP.is_set():
             raise KeyboardInterrupt
-        _record(sim, rec, sim.controller_state(), sim.signals(), callback, k)
+        _record(sim, rec, sim.controller_state(), sim.signals(), callback, k, drop)
         nstep = min(every, n_steps - k)
         sim.advance(nstep)
         k += nstep
@@ -573,6 +586,7 @@ def _run_sampled(sim: Simulation, ctrl: Controller, rec: Recorder, n_steps: int,
     per = sim.scenario.sim.steps_per_control
     obs = sim.observe()
     state: State = {}
+    drop = _dropped_keys(sim, ctrl)
     try:
         state = ctrl.initial_state(obs)
     except Divergence as exc:
@@ -590,7 +604,7 @@ def _run_sampled(sim: Simulation, ctrl: Controller, rec: Recorder, n_steps: int,
         nstep = min(per, n_steps - k)
         if k % every == 0 or (k // every) != ((k + nstep - 1) // every):
             mujoco.mj_forward(sim.model, sim.data)  # gains and plant terms at t, with this u
-            _record(sim, rec, state, signals, callback, k)
+            _record(sim, rec, state, signals, callback, k, drop)
         sim.advance(nstep)
         for key, dv in dstate.items():
             state[key] = state[key] + (nstep * sim.dt) * dv
