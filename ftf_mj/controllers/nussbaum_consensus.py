@@ -109,6 +109,11 @@ class NussbaumConsensusGains:
 #:   (5, 400, 3e-5) ends at RMS 0.23 (0.18 with faults off); k = 50 or gamma = 1e-3 diverge,
 #:   smaller k or lam settle slower. Arms: (20, 100, 1e-3) ends at 0.0199 m; (10, 100, 1e-3)
 #:   0.043 m, gamma = 3e-3 or k = 400 diverge (|zeta| past kappa_max or a state blow-up).
+#:   That search ran the numpy law at every physics step (zeta by explicit Euler); compiled,
+#:   the presets end at 0.24 and 0.0201 m. A steeper slope does better, lam = 20 (A: 0.036)
+#:   and lam = 40 (B: 0.0094 m; 12 of 12 suite runs of nominal, paper, loss against 8 of 12),
+#:   kept out of these entries because the atlas's rows were measured with them
+#:   (docs/results.md).
 #: * ``agents-ladder``, ``manipulators-ladder``: a grid search on ladder draws (the suite's L0
 #:   and L2 runs 0-3 of seed 1, then 0-5 of seed 2 for the survivors; 10 s, the preset's dt,
 #:   compiled; success = the ladder's: RMS over the last 2 s below 0.1 m | 0.04 m).
