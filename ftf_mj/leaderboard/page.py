@@ -111,6 +111,10 @@ def figure(rows: Sequence[dict], path: Path) -> None:
     domains = [d for d in TASK_NAMES if any(split_task(r["task"])[0] == d for r in recs)]
     fig, axes = plt.subplots(2, max(len(domains), 1), figsize=(6 * max(len(domains), 1), 7),
                              squeeze=False, sharex=True)
+    # one colour and marker per policy in every panel (tab20 has room for the usual rows)
+    palette = plt.get_cmap("tab20").colors
+    style = {p: (palette[i % len(palette)], "osD^v<>"[i // len(palette) % 7])
+             for i, p in enumerate(dict.fromkeys(r["policy"] for r in recs))}
     for c, domain in enumerate(domains):
         mine = [r for r in recs if split_task(r["task"])[0] == domain]
         rungs = sorted({split_task(r["task"])[1] for r in mine})
@@ -119,8 +123,10 @@ def figure(rows: Sequence[dict], path: Path) -> None:
             sel = sorted((r for r in mine if r["policy"] == policy),
                          key=lambda r: x[split_task(r["task"])[1]])
             xs = [x[split_task(r["task"])[1]] for r in sel]
-            axes[0, c].plot(xs, [r["score"] for r in sel], "o-", label=policy)
-            axes[1, c].plot(xs, [r["success"] for r in sel], "o-", label=policy)
+            colour, marker = style[policy]
+            for row, key in ((0, "score"), (1, "success")):
+                axes[row, c].plot(xs, [r[key] for r in sel], marker=marker, ls="-",
+                                  color=colour, label=policy)
         axes[0, c].set_title(DOMAIN_TITLES[domain], fontsize=10)
         axes[0, c].axhline(0, color="k", lw=0.5)
         axes[0, c].axhline(1, color="k", lw=0.5, ls=":")
