@@ -15,21 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import TINY, one_line  # tests/ is on the path (pytest)
 
 import ftf_mj
 from ftf_mj.errors import ConfigError
 from ftf_mj.run import main
-
-TINY = ["--duration", "0.02", "--quiet"]
-
-
-def one_line(capsys, match: str | None = None) -> str:
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    if match is not None:
-        assert match in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_checks import one_line  # tests/ is on the path (pytest)
 
 from ftf_mj import campaign
 from ftf_mj.errors import ConfigError
@@ -33,14 +34,7 @@ from ftf_mj.viz import replay
 LINUX = sys.platform.startswith("linux") and Path("/proc/self/stat").exists()
 
 
-def one_line_error(capsys, match: str | None = None) -> str:
-    """The captured stderr, asserted to be one line (no traceback) containing ``match``."""
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    if match is not None:
-        assert match in lines[0], lines[0]
-    return lines[0]
+one_line_error = one_line  # the shared check (cli_checks)
 
 
 def _writable(path: Path) -> bool:

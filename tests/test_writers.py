@@ -21,23 +21,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_checks import TINY, one_line  # tests/ is on the path (pytest)
 
 from ftf_mj import outputs
 from ftf_mj.errors import ConfigError
 from ftf_mj.run import main
 from ftf_mj.sim import io as run_io
 from ftf_mj.viz import replay
-
-TINY = ["--duration", "0.02", "--quiet"]
-
-
-def one_line(capsys, match: str | None = None) -> str:
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    if match is not None:
-        assert match in lines[0], lines[0]
-    return lines[0]
 
 
 def state(root: Path) -> dict[str, tuple]:
