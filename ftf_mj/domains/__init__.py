@@ -9,7 +9,14 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from ftf_mj.domains.base import DOMAINS, Domain, domain_names, domain_of, register_domain
+from ftf_mj.domains.base import (
+    DOMAINS,
+    Domain,
+    Outputs,
+    domain_names,
+    domain_of,
+    register_domain,
+)
 
 
 def _import_domains() -> None:
@@ -20,4 +27,4 @@ def _import_domains() -> None:
 
 _import_domains()
 
-__all__ = ["DOMAINS", "Domain", "domain_names", "domain_of", "register_domain"]
+__all__ = ["DOMAINS", "Domain", "Outputs", "domain_names", "domain_of", "register_domain"]

@@ -29,6 +29,26 @@ Point3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
+class Outputs:
+    """Where a compiled scene keeps its followers' outputs (``Domain.outputs``). Follower i's
+    output y_i (a position, or an arm's task-space tip) and its velocity are::
+
+        y_i  = (data.<position>[position_adr[i]] - origin[i]) * scale[i]
+        y_i' = data.<velocity>[velocity_adr[i]] * scale[i]
+
+    ``position`` / ``velocity`` name an ``mjData`` array ("qpos", "qvel" or "sensordata"),
+    the addresses are (N, 2) indices into it, ``origin`` and ``scale`` (N, 2). The runner,
+    the envs and the env's compiled step read the outputs this way, whatever the domain."""
+
+    position: str
+    position_adr: np.ndarray
+    velocity: str
+    velocity_adr: np.ndarray
+    origin: np.ndarray
+    scale: np.ndarray
+
+
+@dataclass(frozen=True)
 class Domain:
     """One kind of follower team (see the module docstring)."""
 
@@ -55,6 +75,8 @@ class Domain:
     # -- scene and initial state
     build_spec: Callable  # (scenario) -> mujoco.MjSpec
     locate: Callable  # (model, n) -> (tip_site (N,), base (N, 3), mocap (K,))
+    outputs: Callable  # (model, scenario, index: ftf_mj.sim.scene.SceneIndex) -> Outputs: where
+    #                    the followers' outputs y_i, y_i' are read in mjData
     offsets: Callable  # (scenario) -> (N, 2) formation offsets Delta_i (zeros: none)
     initial_state: Callable  # (scenario) -> (N, 2) joint positions, (N, 2) velocities at t = 0
     # -- the benchmark suite: a seeded shift of the initial condition

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 
 from ftf_mj.config import ArmsInitial, TaskSpaceGains, override
-from ftf_mj.domains.base import Domain, register_domain
+from ftf_mj.domains.base import Domain, Outputs, register_domain
 from ftf_mj.dynamics import inverse_kinematics, link_lengths
 from ftf_mj.errors import ConfigError
 from ftf_mj.native import layout
@@ -68,6 +68,17 @@ def locate(model: mujoco.MjModel, n: int):
     base = np.array([base_position(i) for i in range(n)])
     mocap = np.array([model.body(f"target{i}").mocapid[0] for i in range(1, n + 1)])
     return tip, base, mocap
+
+
+def outputs(model: mujoco.MjModel, scenario, index) -> Outputs:
+    """The tip sensors' world (x, z), in the arm's base frame scaled by (v1, v2): x_i =
+    (v1, v2) (tip - base), x_i' = (v1, v2) tip' (the task space of Section IV)."""
+    n = scenario.n_followers
+    xz = np.array([0, 2])
+    pos = np.array([model.sensor(f"arm{i}/tip_pos").adr[0] + xz for i in range(1, n + 1)])
+    vel = np.array([model.sensor(f"arm{i}/tip_vel").adr[0] + xz for i in range(1, n + 1)])
+    scale = np.broadcast_to(np.asarray(scenario.plant.scale, dtype=float), (n, 2)).copy()
+    return Outputs("sensordata", pos, "sensordata", vel, index.base[:, (0, 2)].copy(), scale)
 
 
 def offsets(scenario) -> np.ndarray:
@@ -164,7 +175,7 @@ MANIPULATORS = register_domain(Domain(
     scene_fields=("arms", "plant.scale", "reference"),
     config_types=(("plant", ArmsPlant), ("reference", CircleConfig), ("gains", TaskSpaceGains),
                   ("initial", ArmsInitial)),
-    build_spec=build_spec, locate=locate,
+    build_spec=build_spec, locate=locate, outputs=outputs,
     offsets=offsets, initial_state=initial_state,
     initial_shift=(("easy", 0.02), ("medium", 0.05), ("hard", 0.1)), shift_initial=shift_initial,
     figure_set="taskspace", task_plane=(0, 2), task_scale=task_scale, frames=frames,

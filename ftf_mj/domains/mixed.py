@@ -21,7 +21,7 @@ import numpy as np
 from ftf_mj.config import CircleConfig, FaultConfig, Scenario, override
 from ftf_mj.domains import agents as agents_domain
 from ftf_mj.domains import manipulators as arms_domain
-from ftf_mj.domains.base import Domain, register_domain
+from ftf_mj.domains.base import Domain, Outputs, register_domain
 from ftf_mj.dynamics import link_lengths
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import paper_p
@@ -64,6 +64,12 @@ class MixedDomain(Domain):
             base.append(arm_base(i)[[0, 2]] if arm else np.zeros(2))
             scale.append(np.asarray(scenario.plant.arms.scale, float) if arm else np.ones(2))
         return np.array(pos), np.array(vel), np.array(base), np.array(scale)
+
+
+def outputs(model: mujoco.MjModel, scenario, index) -> Outputs:
+    """Every follower's output from its tip sensor (``MixedDomain.task_sensors``)."""
+    pos, vel, base, scale = MIXED.task_sensors(model, scenario)
+    return Outputs("sensordata", pos, "sensordata", vel, base, scale)
 
 
 def check_team(scenario) -> None:
@@ -275,7 +281,7 @@ MIXED = register_domain(MixedDomain(
     scene_fields=("arms", "plant", "reference"),
     config_types=(("plant", MixedPlant), ("reference", CircleConfig), ("gains", MixedGains),
                   ("initial", MixedInitial)),
-    build_spec=build_spec, locate=locate,
+    build_spec=build_spec, locate=locate, outputs=outputs,
     offsets=offsets, initial_state=initial_state,
     initial_shift=(("easy", 0.02), ("medium", 0.05), ("hard", 0.1)), shift_initial=shift_initial,
     figure_set="mixed", task_plane=(0, 2), task_scale=task_scale, frames=frames,
