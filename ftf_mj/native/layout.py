@@ -39,7 +39,8 @@ H_AGENT, H_AGENT_WIDTH, H_ADJ, H_EST, H_LAW, H_FAULT, H_PLANT, H_REF = range(8, 
 H_UD_STATUS, H_UD_GAIN, H_UD_BIAS, H_UD_COEF, H_UD_DSTATE, H_UD_SIGNAL = range(16, 22)
 H_UD_PLANT, H_UD_ZOH, H_UD_LEADER, H_NUSERDATA, H_NSIGNAL = range(22, 27)
 H_LEADER_ACT, H_LEADER_ACTUATOR, H_FIRST_LAW_ACTUATOR, H_DT = range(27, 31)
-H_MAX_CTRL = 35  # (31-34: unused; a law's Nussbaum function is in its own law section)
+H_ESTIMATE = 31  # the env's estimator, a sub-block (ftf_mj.native.estimate; 0: none)
+H_MAX_CTRL = 35  # (32-34: unused; a law's Nussbaum function is in its own law section)
 H_NU, H_NQ, H_NV, H_NA, H_NSITE, H_NBODY, H_NMOCAP, H_UD_SCRATCH = range(36, 44)
 H_COMM, H_UD_COMM = 44, 45  # 0: no communication faults (the fixed graph: H_ADJ, A_PINNING)
 # the plugin instance the block belongs to (its id in the model), and the keyframe that
