@@ -42,6 +42,7 @@ import numba
 from numba import types
 
 from ftf_mj.native import kernels
+from ftf_mj.native.estimate import estimate
 from ftf_mj.native.layout import (
     H_INSTANCE,
     H_NA,
@@ -194,6 +195,9 @@ def act_dot(m, d, instance, off, control, law0, law1):
             _data(d, off, O_MOCAP_POS, 3 * int(P[H_NMOCAP])), _data(d, off, O_CTRL, nu), ud,
             law0, law1)
     kernels.write_act_dot(P, _data(d, off, O_ACT_DOT, na), ud)
+    # the env's own estimator, where the scene has one (ftf_mj.native.estimate)
+    estimate(P, load_f64(d + off[O_TIME]), _data(d, off, O_ACT, na), _data(d, off, O_ACT_DOT, na),
+             ud)
 
 
 __all__ = ["SIG_ACT_DOT", "SIG_COMPUTE", "SIG_INIT", "SIG_NSTATE", "SIG_RESET", "act_dot",

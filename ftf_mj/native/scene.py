@@ -33,6 +33,7 @@ from ftf_mj.controllers.compiled import NativeLaw, native_law_of
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector, paper_p
+from ftf_mj.native import estimate as E
 from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
 from ftf_mj.native.mixed_layout import RowFields
@@ -61,6 +62,7 @@ class NativeLayout:
     state: L.Fields | RowFields | None = None  # a follower's act block (None: no law)
     signals: L.Fields | RowFields | None = None  # a follower's signal row
     plugin: str = ""  # the engine plugin the scene instantiates
+    estimate_adr: np.ndarray | None = None  # (N,) act of the env's estimator (None: none)
 
     def unpack_state(self, block: np.ndarray) -> dict[str, np.ndarray]:
         """(..., N, state_size) act blocks -> the law's state dict (copies)."""
@@ -117,7 +119,7 @@ def arm_reset(model: mujoco.MjModel, key: int = 0) -> None:
     model.numeric_data[adr + L.H_RESET_KEY] = key
 
 
-def _userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0
+def _userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0, estimate: bool = False
               ) -> tuple[dict[str, int], int]:
     sections = (("status", L.STATUS_WIDTH), ("gain", nu), ("bias", nu), ("coef", nu),
                 ("dstate", n * size), ("signal", n * nsig), ("plant", 2 * n),
@@ -125,6 +127,8 @@ def _userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0
                 ("scratch", 10 * n + 6))  # the kernels' working arrays (no allocation)
     if n_stale:  # held broadcasts of stale followers (only then: no change to other scenes)
         sections += (("comm", L.W_SOURCE + n + n_stale * L.HELD_WIDTH),)
+    if estimate:  # the env's estimator (only then: no change to other scenes)
+        sections += (("estimate", E.userdata_size(n)),)
     out, start = {}, 0
     for name, width in sections:
         out[name] = start
@@ -201,7 +205,7 @@ def header(h: np.ndarray, scenario, domain: int, n: int, mode: int, size: int, n
 
 
 def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex | None,
-           mode: int, nu: int) -> tuple[np.ndarray, NativeLayout]:
+           mode: int, nu: int, estimate: bool = False) -> tuple[np.ndarray, NativeLayout]:
     """The parameter block (addresses 0 when ``model`` is None: only its size matters)."""
     team = domain_of(scenario)
     domain = team.native_code
@@ -209,7 +213,7 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
     n = scenario.n_followers
     native = compiled_law(team, law)
     size, nsig = _sizes(native)
-    ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))
+    ud, nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph), estimate)
     b = L.Block()
     h = b.header
     header(h, scenario, domain, n, mode, size, nsig, ud, nuserdata)
@@ -275,12 +279,22 @@ def _block(scenario, graph, law, model: mujoco.MjModel | None, index: SceneIndex
         ref[L.R_MOCAP] = index.mocap[0] if index is not None else 0
     b.add(L.H_PLANT, plant)
     b.add(L.H_REF, ref)
+    comm = None
     if graph.schedule is not None:  # last, and only then: a fixed graph's block is unchanged
-        b.add(L.H_COMM, comm_section(graph.schedule, n))
+        comm = comm_section(graph.schedule, n)
+        b.add(L.H_COMM, comm)
+    estimate_adr = None
+    if estimate:  # the env's estimator's sub-block, after everything else
+        estimate_adr = np.zeros(n, dtype=int)
+        if model is not None:
+            estimate_adr = np.array([model.actuator_actadr[model.actuator(
+                team.element(i, "estimate")).id] for i in range(n)])
+        b.add(L.H_ESTIMATE, E.section(scenario, graph, estimate_adr, ud["estimate"], comm))
     inputs = index.actuator_ids.copy() if index is not None else np.zeros((n, 2), int)
     return b.array(), NativeLayout(domain, mode, n, size, nsig, act_adr, int(leader_act), ud,
                                    inputs, None if native is None else native.state,
-                                   None if native is None else native.signals)
+                                   None if native is None else native.signals,
+                                   estimate_adr=estimate_adr)
 
 
 def estimator_row(law) -> tuple[float, ...]:
@@ -298,13 +312,14 @@ def _law_name(scenario, i: int) -> str:
     return domain_of(scenario).element(i, "law")
 
 
-def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
-                  ) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
+def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None,
+                  estimate: bool = False) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
     """Turn ``spec`` (the scenario's scene) into a native ftf_mj model.
 
     ``mode``: "external" (ctrl written from outside; faults, plant terms and leader inside),
     "continuous" or "zoh" (``law``: a controller with a compiled law,
-    ``ftf_mj.controllers.compiled``, whose gains are compiled into the block).
+    ``ftf_mj.controllers.compiled``, whose gains are compiled into the block). ``estimate``:
+    the env's own distributed estimator inside the physics as well (``ftf_mj.native.estimate``).
     """
     code = MODES[mode]
     team = domain_of(scenario)
@@ -312,6 +327,8 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
         raise ConfigError("the native law needs a controller with a compiled law")
     native = compiled_law(team, law if code != L.EXTERNAL else None)
     if team.native_code == L.MIXED:  # one team of two kinds
+        if estimate:
+            raise ConfigError("the env's estimator runs on a team of one kind")
         from ftf_mj.native.mixed_scene import compile_mixed_scene
         return compile_mixed_scene(scenario, graph, spec, mode, law, native)
     n = scenario.n_followers
@@ -327,12 +344,16 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
     if not arms:
         add_state_actuator(spec, plug, "leader/state", team.element(0, team.joints[0]),
                            L.LEADER_SIZE)
+    if estimate:  # after every other actuator: their act addresses stay where they were
+        for i in range(n):
+            add_state_actuator(spec, plug, team.element(i, "estimate"),
+                               team.element(i, team.joints[0]), E.ESTIMATE_SIZE)
     nu = len(spec.actuators)
-    nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph))[1]
+    nuserdata = _userdata(n, nu, size, nsig, _n_stale(graph), estimate)[1]
     return compile_with_block(
         spec, team, n, nuserdata, plugin,
         lambda model, index: _block(scenario, graph, law if native else None, model, index,
-                                    code, nu))
+                                    code, nu, estimate))
 
 
 def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, plugin: str,
