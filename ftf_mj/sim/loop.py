@@ -11,9 +11,16 @@ controller, all evaluated by the scene's MuJoCo engine plugin at every integrato
   step. At each frame: ``mj_forward`` (the plugin evaluates ctrl, signals and derivatives at
   the frame's time), record, check the status word and MuJoCo's warnings.
 * **a Python controller** (the numpy reference law with ``sim.law = "numpy"``, the PD and
-  consensus baselines, a user's own): sampled once per control period. At a sample:
-  ``obs = sim.observe()``; ``u, dstate, signals = controller(obs, state)``; ``ctrl = u``
-  (held); ``mj_step(nstep=steps_per_control)``; ``state += period * dstate`` (explicit Euler).
+  consensus baselines, a user's own): sampled once per control period (``Sampled``, the loop
+  the envs' ``ControllerPolicy`` shares). At a sample: ``obs = sim.observe()``;
+  ``u, dstate, signals = controller(obs, state)``; ``ctrl = u`` (held);
+  ``mj_step(nstep=steps_per_control)``; ``state = integrate(state, dstate, period)``
+  (explicit Euler, the one copy of it).
+
+``Simulation`` owns input (``set_input``), advance (``advance``: ``nstep`` ``mj_step`` s, the
+checks, ``mj_forward``, compiled: ``ftf_mj.native.envstep``) and the checks; the envs step K
+simulations with the same compiled advance, followed by their task's readouts, in one native
+call (``ftf_mj.envs.core``).
 
 Any ``mj_step`` loop on ``Simulation.model`` / ``.data`` (or ``ftf_mj.make_model``; a new
 ``MjData`` and ``mj_resetData`` restore the keyframe ``initial``) runs the same closed loop;
@@ -42,26 +49,25 @@ from ftf_mj.controllers.compiled import native_law_of
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import Divergence
 from ftf_mj.graph import CommGraph, build_graph
+from ftf_mj.native import envstep as S
 from ftf_mj.native import layout as L
 from ftf_mj.native.layout import MAX_CTRL
 from ftf_mj.native.scene import arm_reset, compile_scene
 from ftf_mj.reference import make_reference
+from ftf_mj.sim.checks import (
+    BAD_WARNINGS,
+    MAX_POSITION,
+    MAX_SPEED,
+    all_finite,
+    input_divergence,
+    inputs_ok,
+    state_divergence,
+    warning_divergence,
+)
 
 #: Set to stop every rollout running in this process at its next frame, as Ctrl-C does (threads
 #: do not receive signals: ``ftf_mj.sim.batch`` sets it when the main thread is interrupted).
 STOP = threading.Event()
-
-#: Physical ranges: a run whose state leaves them has diverged (reported with the cause), even
-#: if the numbers are still finite. Far beyond anything the examples reach when they work
-#: (|q'| < 50 rad/s, |x| < 100 m over 30 s), far below where floating point gives out.
-MAX_SPEED = 1e4  # rad/s (arms) or m/s (point masses)
-MAX_POSITION = 1e6  # rad or m
-_BAD_WARNINGS = {
-    int(mujoco.mjtWarning.mjWARN_BADQACC): "qacc",
-    int(mujoco.mjtWarning.mjWARN_BADQVEL): "qvel",
-    int(mujoco.mjtWarning.mjWARN_BADQPOS): "qpos",
-    int(mujoco.mjtWarning.mjWARN_BADCTRL): "ctrl",
-}
 
 
 def build_model(scenario: Scenario) -> mujoco.MjModel:
@@ -72,71 +78,6 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     """The scenario's plain scene (its domain's builder), before the native parts."""
     return domain_of(scenario).build_spec(scenario)
-
-
-# -- the checks of one step (shared with the batch runner, ftf_mj/sim/batch.py) ----------------
-
-
-def all_finite(x: np.ndarray) -> bool:
-    """``np.isfinite(x).all()``, cheaper on small arrays (count_nonzero is no ufunc reduction)."""
-    return np.count_nonzero(np.isfinite(x)) == np.size(x)
-
-
-def inputs_ok(u: np.ndarray) -> bool:
-    """Whether every |u| < MAX_CTRL (False for NaN too): the check (3) of the loop."""
-    return np.count_nonzero(np.abs(u) < MAX_CTRL) == np.size(u)
-
-
-def input_divergence(u: np.ndarray, t: float) -> Divergence | None:
-    """The check (3) of the loop on one simulation's input u (N, n): a Divergence naming the
-    first follower whose input is not finite or beyond MAX_CTRL, else None."""
-    bad = ~(np.abs(u) < MAX_CTRL)  # NaN compares False
-    if not bad.any():
-        return None
-    i = int(np.argwhere(bad)[0][0])
-    return Divergence(f"commanded input {np.asarray(u)[i].tolist()} is not finite or exceeds "
-                      f"{MAX_CTRL:g} (MuJoCo would silently zero it)", t=t, agent=i + 1,
-                      quantity="ctrl")
-
-
-def warning_divergence(number, lastinfo, dof_adr: np.ndarray, t: float) -> Divergence | None:
-    """A Divergence for the first MuJoCo bad-qacc / bad-qvel / bad-qpos / bad-ctrl warning of
-    one simulation, else None. ``number[code]``, ``lastinfo[code]``: MuJoCo's warning counters
-    (``MjData.warning``), ``dof_adr`` (N, 2) to name the follower."""
-    for code, name in _BAD_WARNINGS.items():
-        if number[code] > 0:
-            dof = int(lastinfo[code])
-            agent = None
-            for i, adr in enumerate(dof_adr):
-                if dof in adr:
-                    agent = i + 1
-            return Divergence(f"MuJoCo warning mjWARN_BAD{name.upper()} (info {dof})", t=t,
-                              agent=agent, quantity=name)
-    return None
-
-
-def state_divergence(qpos: np.ndarray, qvel: np.ndarray, qpos_adr: np.ndarray,
-                     dof_adr: np.ndarray, t: float) -> Divergence | None:
-    """A Divergence naming the first follower with a non-finite joint position (then
-    velocity) in one simulation's qpos / qvel, else None."""
-    if all_finite(qvel) and all_finite(qpos):
-        return None
-    for name, arr, adr in (("qpos", qpos, qpos_adr), ("qvel", qvel, dof_adr)):
-        bad = ~np.isfinite(arr[adr])
-        if bad.any():
-            i = int(np.argwhere(bad)[0][0])
-            return Divergence("MuJoCo state became non-finite", t=t, agent=i + 1, quantity=name)
-    return Divergence("MuJoCo state became non-finite", t=t, quantity="state")
-
-
-def task_space(sensordata: np.ndarray, tip_pos_xz: np.ndarray, tip_vel_xz: np.ndarray,
-               base_xz: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Measured task-space x_i = (v1, v2) * (tip - base) in the arm's (x, z) plane, and its
-    velocity, from the tip sensors: ``sensordata`` (..., nsensordata), the (N, 2) sensor
-    addresses of each tip's x and z, the bases' (N, 2) world (x, z)."""
-    position = (sensordata[..., tip_pos_xz] - base_xz) * scale
-    velocity = sensordata[..., tip_vel_xz] * scale
-    return position, velocity
 
 
 @dataclass
@@ -164,47 +105,44 @@ def native_law(scenario: Scenario, controller) -> bool:
 
 class Simulation:
     """One scenario's world. ``law``: a controller with a compiled law to run natively inside
-    MuJoCo (None: ctrl is written from outside, by ``step``).
+    MuJoCo (None: ctrl is written from outside, by ``step``); ``estimate``: the env's own
+    distributed estimator integrated inside the physics too (``ftf_mj.native.estimate``).
 
     ``reset()`` restores the keyframe ``initial`` (plant, leader and controller states at
     t = 0); ``observe()`` and ``step(u)`` serve Python controllers and the envs.
     """
 
-    def __init__(self, scenario: Scenario, graph: CommGraph | None = None, law=None):
+    def __init__(self, scenario: Scenario, graph: CommGraph | None = None, law=None,
+                 estimate: bool = False):
         self.scenario = scenario
         self.graph = graph if graph is not None else build_graph(
             scenario.graph, scenario.n_followers, scenario.sim.seed)
         mode = "external" if law is None else scenario.sim.control
         self.law = law
         self.spec = spec = build_spec(scenario)  # with the native parts, for scene_xml
-        self.model, self.native, self.index = compile_scene(scenario, self.graph, spec, mode, law)
+        self.model, self.native, self.index = compile_scene(scenario, self.graph, spec, mode, law,
+                                                            estimate)
         self.data = mujoco.MjData(self.model)
-        self.n = n = scenario.n_followers
+        self.n = scenario.n_followers
         self.dt = scenario.sim.dt
         self.domain = domain_of(scenario)
-        self.joint_observation = self.domain.joint_observation  # the output is not the joints
         self.reference = make_reference(scenario.reference)
         self._pinning = self.graph.pinning.copy()
         self._pinned_rows = np.flatnonzero(self._pinning > 0)
         self._schedule = self.graph.schedule  # communication faults: a_i0(t) per interval
         m, d = self.model, self.data
-        sensors = getattr(self.domain, "task_sensors", None)  # a team of two kinds
-        if self.joint_observation and sensors is not None:
-            self._tip_pos_xz, self._tip_vel_xz, self._base_xz, self._scale = sensors(m, scenario)
-        elif self.joint_observation:  # sensor addresses of each tip position / velocity, x and z
-            el = self.domain.element
-            self._tip_pos_xz = np.array([m.sensor(el(i, "tip_pos")).adr[0] + np.array([0, 2])
-                                         for i in range(n)])
-            self._tip_vel_xz = np.array([m.sensor(el(i, "tip_vel")).adr[0] + np.array([0, 2])
-                                         for i in range(n)])
-            self._base_xz = self.index.base[:, (0, 2)].copy()
-            self._scale = np.asarray(scenario.plant.scale, dtype=float)
+        # where the followers' outputs are read (the domain says: joints, or tip sensors)
+        self.outputs = self.domain.outputs(m, scenario, self.index)
+        self._position_from = getattr(d, self.outputs.position)
+        self._velocity_from = getattr(d, self.outputs.velocity)
         self._ud = self.native.userdata
         self._inputs = self.native.inputs.ravel()  # ctrl index of u.ravel()
         self._input_ids = np.sort(self._inputs)  # actuator ids 0..2N-1 in ctrl order
-        self._warnings = [d.warning[code] for code in _BAD_WARNINGS]
+        self._warnings = [d.warning[code] for code in BAD_WARNINGS]
         # (N, S) gather index of the law's states in act
         self._act_index = self.native.act_adr[:, None] + np.arange(self.native.state_size)
+        self._fns = S.functions()
+        self._tables = self.step_tables()
         self._set_keyframe()
         self.reset()
 
@@ -297,10 +235,11 @@ class Simulation:
             rows = np.flatnonzero(pinning > 0)
         masked = np.zeros((self.n,) + leader.shape)  # exactly zero where a_i0 = 0
         masked[rows] = leader
-        if not self.joint_observation:
-            return Observation(self.t, q, qdot, masked, pinning)
-        position, velocity = task_space(self.data.sensordata, self._tip_pos_xz,
-                                        self._tip_vel_xz, self._base_xz, self._scale)
+        out = self.outputs  # y = (x - origin) scale, y' = x' scale (``Domain.outputs``)
+        position = (self._position_from[out.position_adr] - out.origin) * out.scale
+        velocity = self._velocity_from[out.velocity_adr] * out.scale
+        if not self.domain.joint_observation:  # the output is the joints: no separate q
+            return Observation(self.t, position, velocity, masked, pinning)
         return Observation(self.t, position, velocity, masked, pinning, q=q, qdot=qdot)
 
     def frame(self) -> StepFrame:
@@ -322,10 +261,18 @@ class Simulation:
 
     def advance(self, nstep: int) -> None:
         """``nstep`` physics steps, then the checks and ``mj_forward`` (kinematics, sensors
-        and the plugin at the new time)."""
-        mujoco.mj_step(self.model, self.data, nstep=nstep)
-        self.check()
-        mujoco.mj_forward(self.model, self.data)
+        and the plugin at the new time): one native call (``ftf_mj.native.envstep.advance``,
+        what the envs run for K simulations); a failed check is named by ``check``."""
+        I, F = self._tables
+        if S.advance(I, F, nstep, self._fns) != S.OK:
+            self.check()
+            raise Divergence("the simulation diverged", t=self.t)  # pragma: no cover
+
+    def step_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """The simulation's rows of the compiled step (``ftf_mj.native.envstep.tables``)."""
+        return S.tables(self.model, self.data, self.native, self.index, self.outputs,
+                        self.graph, self.scenario, self.law is not None,
+                        (MAX_SPEED, MAX_POSITION), self.domain.offsets(self.scenario))
 
     def step(self, u: np.ndarray, nstep: int = 1) -> StepFrame:
         """Hold ctrl = u for ``nstep`` physics steps (external mode); the frame applied at
@@ -569,12 +516,12 @@ def _run_native(sim: Simulation, rec: Recorder, n_steps: int, every: int, callba
 
 def _run_sampled(sim: Simulation, ctrl: Controller, rec: Recorder, n_steps: int, every: int,
                  callback, bar) -> tuple[State, int]:
-    """A Python controller sampled once per control period, its states by explicit Euler."""
+    """A Python controller sampled once per control period (``Sampled``)."""
     per = sim.scenario.sim.steps_per_control
     obs = sim.observe()
-    state: State = {}
+    sampled = Sampled(ctrl)
     try:
-        state = ctrl.initial_state(obs)
+        sampled.start(obs)
     except Divergence as exc:
         raise exc.at(0.0) from None
     k = 0
@@ -583,23 +530,63 @@ def _run_sampled(sim: Simulation, ctrl: Controller, rec: Recorder, n_steps: int,
             raise KeyboardInterrupt
         t = sim.t
         try:
-            u, dstate, signals = ctrl(obs, state)
+            u = sampled(obs)
         except Divergence as exc:
             raise exc.at(t) from None
         sim.set_input(u)
         nstep = min(per, n_steps - k)
         if k % every == 0 or (k // every) != ((k + nstep - 1) // every):
             mujoco.mj_forward(sim.model, sim.data)  # gains and plant terms at t, with this u
-            _record(sim, rec, state, signals, callback, k)
+            _record(sim, rec, sampled.state, sampled.signals, callback, k)
         sim.advance(nstep)
-        for key, dv in dstate.items():
-            state[key] = state[key] + (nstep * sim.dt) * dv
-        _check_finite("controller state", state, sim.t)
+        sampled.advance(nstep * sim.dt)
+        _check_finite("controller state", sampled.state, sim.t)
         k += nstep
         obs = sim.observe()
         if bar is not None:
             bar.update(nstep)
-    return state, k
+    return sampled.state, k
+
+
+def integrate(state: State, dstate: State, h: float) -> State:
+    """One explicit-Euler step of h: ``state[key] + h * dstate[key]`` for every key of
+    ``dstate`` (the others as they are), as a new dict. The one integrator of the states a
+    Python loop advances: a sampled controller's (``Sampled``), the v1 env's estimator."""
+    return {key: (value + h * dstate[key] if key in dstate else value)
+            for key, value in state.items()}
+
+
+class Sampled:
+    """A Python controller sampled at a control period: its input held between samples, its
+    state advanced by explicit Euler (``integrate``). The loop of ``rollout`` and of the envs'
+    ``ControllerPolicy``::
+
+        sampled.start(obs)          # the controller's initial state
+        u = sampled(obs)            # at a sample: u, the state's derivative and signals
+        ...                         # the plant runs for h with u held
+        sampled.advance(h)          # state += h * dstate
+
+    ``state`` is the state at the last sample (advanced once ``advance`` ran), ``signals``
+    the controller's diagnostics there."""
+
+    def __init__(self, controller: Controller):
+        self.controller = controller
+        self.state: State = {}
+        self.signals: State = {}
+        self._dstate: State | None = None
+
+    def start(self, obs: Observation) -> State:
+        self.state, self._dstate = self.controller.initial_state(obs), None
+        return self.state
+
+    def __call__(self, obs: Observation) -> np.ndarray:
+        u, self._dstate, self.signals = self.controller(obs, self.state)
+        return u
+
+    def advance(self, h: float) -> None:
+        """The state over the h the input was held (nothing before the first sample)."""
+        if self._dstate is not None:
+            self.state, self._dstate = integrate(self.state, self._dstate, h), None
 
 
 def _progress_bar(scenario: Scenario, n_steps: int):
@@ -613,6 +600,7 @@ def _progress_bar(scenario: Scenario, n_steps: int):
                 unit="step", unit_scale=True, leave=False, file=sys.stderr)
 
 
-__all__ = ["MAX_CTRL", "RunResult", "Simulation", "StepFrame", "all_finite", "build_model",
-           "build_spec", "input_divergence", "inputs_ok", "native_law", "rollout",
-           "state_divergence", "task_space", "warning_divergence"]
+__all__ = ["MAX_CTRL", "MAX_POSITION", "MAX_SPEED", "RunResult", "Sampled", "Simulation",
+           "StepFrame", "all_finite", "build_model", "build_spec", "input_divergence",
+           "inputs_ok", "integrate", "native_law", "rollout", "state_divergence",
+           "warning_divergence"]
