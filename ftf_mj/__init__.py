@@ -35,8 +35,8 @@ ENV_SPECS = {
     "ftf_mj/ManipulatorsRandomGraph-v1": (_V1 + "ManipulatorsEnv",
                                           {"randomize": ("initial", "graph")}, 300),
     # legacy: the scenario's dt and 30 s, frame_skip 1, the dict observation, the cost reward
-    "ftf_mj/Formation-v0": (_V1 + "FormationEnvV0", {}, None),
-    "ftf_mj/Manipulators-v0": (_V1 + "ManipulatorsEnvV0", {}, None),
+    "ftf_mj/Formation-v0": ("ftf_mj.envs.legacy:FormationEnvV0", {}, None),
+    "ftf_mj/Manipulators-v0": ("ftf_mj.envs.legacy:ManipulatorsEnvV0", {}, None),
 }
 #: The ladder (``ftf_mj.ladder``, ``ftf_mj.envs.ladder_env``): rungs L0..L4 of each domain's
 #: task, 10 s episodes of 1000 steps at the 10 ms control period.

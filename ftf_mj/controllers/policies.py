@@ -15,7 +15,8 @@ A ``Policy`` maps an env observation to an action; ``reset()`` starts a new epis
   with the default flat observation it reads ``env.dict_observation()``, the same
   distributed information in graph shape), builds the communication graph from its static
   ``adjacency``/``pinning`` fields, keeps the controller's state and integrates it with
-  explicit Euler over the control period, exactly as ``ftf_mj.sim.loop.rollout`` does::
+  explicit Euler over the control period, in the loop ``ftf_mj.sim.loop.rollout`` runs
+  (``ftf_mj.sim.loop.Sampled``)::
 
     u, dstate, _ = controller(obs_k, state_k)              # act(obs_k) returns u (as action)
     state_{k+1} = state_k + control_period * dstate       # applied at the next act()
@@ -41,9 +42,10 @@ import numpy as np
 from ftf_mj.config import Scenario
 from ftf_mj.controllers import make_controller
 from ftf_mj.controllers.base import Observation, State
-from ftf_mj.envs.gym_env import graph_from_observation
+from ftf_mj.envs.observation import graph_from_observation
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
+from ftf_mj.sim.loop import Sampled
 
 
 class Policy(Protocol):
@@ -133,26 +135,22 @@ class ControllerPolicy:
     def reset(self) -> None:
         self.controller = None
         self.graph = None
+        self._sampled: Sampled | None = None
         self.state: State | None = None
         self.signals: State = {}
-        self._dstate: State | None = None
 
     def act(self, obs) -> np.ndarray:
         obs = _dict_obs(obs, self.env)
         o = observation_from_env(obs)
-        if self.controller is None:  # first observation of the episode
+        if self._sampled is None:  # first observation of the episode
             self.graph = graph_from_observation(obs)
             self.controller = make_controller(self.scenario, self.graph, self.name)
-            self.state = self.controller.initial_state(o)
-        elif self._dstate is not None:  # explicit Euler, as rollout: after the step
-            dt = self.control_period
-            state = self.state
-            for key, dv in self._dstate.items():
-                state[key] = state[key] + dt * dv
-        u, dstate, signals = self.controller(o, self.state)
-        self._dstate = dstate
-        self.signals = signals
-        u = np.asarray(u, dtype=float)
+            self._sampled = Sampled(self.controller)
+            self._sampled.start(o)
+        else:  # the control period since the last act (rollout's loop: after the step)
+            self._sampled.advance(self.control_period)
+        u = np.asarray(self._sampled(o), dtype=float)
+        self.state, self.signals = self._sampled.state, self._sampled.signals
         return u / self.action_scale if self.action_scale is not None else u
 
 

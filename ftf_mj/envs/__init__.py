@@ -14,28 +14,31 @@
 ``video.write_video(scenario, path)``   a headless video of a run
 ======================================  =====================================================
 
-All of them step ``ftf_mj.sim.loop.Simulation``; ``make_env(name, **kw)`` builds the v1
-Gymnasium env of a scenario of either kind without ``gym.make``'s wrappers. The task ids,
-variants and defaults: ``ftf_mj.envs.gym_env`` and ``help(FtfEnvBase)``.
+All of them step ``ftf_mj.sim.loop.Simulation`` through one compiled step
+(``ftf_mj.envs.core``); ``make_env(name, **kw)`` builds the v1 Gymnasium env of a scenario of
+either kind without ``gym.make``'s wrappers. The task ids, variants and defaults:
+``ftf_mj.envs.gym_env`` and ``help(FtfEnvBase)``. The rooms: ``gym_env`` (the env class),
+``episodes`` (the scenario and the per-episode draws, the start of an episode),
+``arguments`` (their checks), ``observation``, ``reward`` (terms, divergence charge, metrics),
+``core`` (the step the env and the vector env share), ``legacy`` (v0), ``ladder_env`` (v2).
 """
 
 from ftf_mj.envs.dm_env_face import FtfDmEnv, dm_environment
 from ftf_mj.envs.gym_env import (
-                                 ACTION_BOUND,
-                                 OBS_BOUND,
-                                 RANDOMIZE_PARTS,
-                                 TASK_DEFAULTS,
-                                 FormationEnv,
-                                 FormationEnvV0,
-                                 FormationTrackingEnv,
-                                 FtfEnvBase,
-                                 ManipulatorsEnv,
-                                 ManipulatorsEnvV0,
-                                 agent_view,
-                                 feature_names,
-                                 graph_from_observation,
-                                 make_env,
+    ACTION_BOUND,
+    OBS_BOUND,
+    RANDOMIZE_PARTS,
+    TASK_DEFAULTS,
+    FormationEnv,
+    FormationTrackingEnv,
+    FtfEnvBase,
+    ManipulatorsEnv,
+    agent_view,
+    feature_names,
+    graph_from_observation,
+    make_env,
 )
+from ftf_mj.envs.legacy import FormationEnvV0, ManipulatorsEnvV0
 
 # The factory shadows its module's name on purpose (``ftf_mj.envs.parallel_env(...)``):
 # importing it here, after the submodule, binds the name to the function.

@@ -2,37 +2,30 @@
 
 One class per domain (``FormationLadderEnv``, ``ManipulatorsLadderEnv``), the rung an
 argument; the rungs, their draws and the task numbers are ``ftf_mj.ladder``'s. Everything else
-(the simulation, the env-side estimator, the phases of a step the vector env drives, the dict
-observation, rendering, pickling) is ``FtfEnvBase``'s; the class docstring below is the v2
-documentation page.
+(the simulation, the env's estimator, the one compiled step the vector env shares, the dict
+observation, rendering, pickling) is ``FtfEnvBase``'s, with the ladder's observation layout
+and reward (``ftf_mj.native.envtask``: ``LADDER``, ``RATIO``); the class docstring below is
+the v2 documentation page.
 """
 
 from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import numpy as np
-
 from ftf_mj.config import Scenario
 from ftf_mj.domains.agents import AGENTS
 from ftf_mj.domains.manipulators import MANIPULATORS
-from ftf_mj.envs.gym_env import FtfEnvBase, PendingStep, resolve_env_scenario
-from ftf_mj.errors import ConfigError
+from ftf_mj.envs.episodes import faults_off, resolve_env_scenario
+from ftf_mj.envs.gym_env import FtfEnvBase
+from ftf_mj.envs.observation import ladder_feature_names
 from ftf_mj.families import draw_scenario
 from ftf_mj.ladder import DURATION, FAMILIES, RUNGS, rung_index, task_of
+from ftf_mj.native.envtask import LADDER
+from ftf_mj.scenarios import get_scenario
+from ftf_mj.sim.io import config_hash, scenario_config
 
 OBS_CLIP = 10.0  # scaled flat observations are clipped to [-10, 10] (the clipped share is counted)
 EFFORT_WEIGHT = 0.1  # w of the reward's effort factor
-
-
-def ladder_feature_names(joints: bool) -> list[str]:
-    """Names of the F columns of one agent's row of the v2 flat observation."""
-    names = ["est_err_x", "est_err_y", "est_err_vx", "est_err_vy",
-             "nb_err_x", "nb_err_y", "nb_err_vx", "nb_err_vy",
-             "vel_x", "vel_y", "est_vx", "est_vy", "last_u1", "last_u2"]
-    if joints:
-        names += ["sin_q1", "sin_q2", "cos_q1", "cos_q2", "qdot1", "qdot2"]
-    return names + ["phase"]
 
 
 class LadderEnv(FtfEnvBase):
@@ -65,8 +58,9 @@ class LadderEnv(FtfEnvBase):
     m/s) and joint-velocity scale W (2 rad/s, arms), then clipped to +-10 (the clipped share
     of the episode's entries is ``info["metrics"]["obs_clipped"]``). z_i is the formation
     coordinate (position - Delta_i, or the arm's tip), v_i its velocity, (zhat_i, vhat_i)
-    follower i's own estimate of the leader from the paper's distributed estimator run by the
-    env on the broadcasts:
+    follower i's own estimate of the leader from the paper's distributed estimator, run by the
+    env on the broadcasts inside the physics: its states are MuJoCo ``act`` entries integrated
+    with the plant (RK4, the leader of every integrator stage; ``estimator="integrated"``):
 
     ===========  ==  ==========================================================================
     est_err      4   (z_i - zhat_i) / L, (v_i - vhat_i) / V
@@ -113,19 +107,27 @@ class LadderEnv(FtfEnvBase):
     (``agents-ladder`` | ``manipulators-ladder``), ``dt`` the preset's (1e-3 | 5e-4 s),
     ``frame_skip`` = 10 ms / dt, ``duration`` 10 s, ``randomize`` ("rung",) (the rung's draw;
     also "initial", "faults", "graph" of v1), ``reward`` "ratio" (above; "bounded", "cost"
-    are v1's), ``tracking_scale``, ``success_tolerance``, ``action_bound``, ``effort_weight``
-    0.1. ``overrides`` apply to every drawn episode.
+    are v1's), ``estimator`` "integrated" ("sampled": v1's numpy estimator between steps),
+    ``tracking_scale``, ``success_tolerance``, ``action_bound``, ``effort_weight`` 0.1.
+    ``overrides`` apply to every drawn episode.
 
     ## Version History
 
     * v2: the ladder (rungs L0..L4 drawn per episode, cumulative), the task's own dt and
       presets, the scaled 15/21-feature observation without always-zero entries, the ratio
       reward in [0, 1] with termination as the divergence charge, the metrics over the last
-      2 s. The v1 tasks (``FtfEnvBase``) stay registered as legacy.
+      2 s. The v1 tasks (``FtfEnvBase``) stay registered as legacy. The env's estimator is
+      integrated inside the physics with the plant (``ftf_mj.native.estimate``), not by v1's
+      explicit-Euler sub-steps in numpy: it changes the flat observation's estimator entries
+      (``est_*``) only, by the difference between the two integrations; rewards,
+      terminations, metrics, ``info`` and the dictionary observation are the same numbers.
+      Settled before the ids were first released, so still v2.
     """
 
     RANDOMIZE_PARTS: ClassVar[tuple[str, ...]] = ("rung", "initial", "faults", "graph")
     OBS_BOUND: ClassVar[float] = OBS_CLIP
+    REWARDS: ClassVar[tuple[str, ...]] = ("ratio", "bounded", "cost")
+    LAYOUT: ClassVar[int] = LADDER
 
     def __init__(self, scenario: str | Scenario | None = None, *, rung: int | str = 0,
                  **kwargs: Any):
@@ -134,36 +136,23 @@ class LadderEnv(FtfEnvBase):
         self.ladder = task_of(self.DOMAIN)
         scenario = self.ladder.preset if scenario is None else scenario
         user = dict(kwargs)
-        if "reward" in user and user["reward"] not in ("ratio", "bounded", "cost"):
-            raise ConfigError(f"reward must be 'ratio', 'bounded' or 'cost', got "
-                              f"{user['reward']!r}")
-        defaults = {"dt": None, "duration": DURATION, "randomize": ("rung",),
-                    "tracking_scale": self.ladder.tracking_scale,
+        defaults = {"dt": None, "duration": DURATION, "randomize": ("rung",), "reward": "ratio",
+                    "estimator": "integrated", "tracking_scale": self.ladder.tracking_scale,
                     "success_tolerance": self.ladder.tolerance,
                     "action_bound": self.ladder.action_bound, "effort_weight": EFFORT_WEIGHT}
         merged = {**defaults, **user}
-        self._ratio = merged.get("reward", "ratio") == "ratio"
-        if self._ratio:
-            merged["reward"] = "bounded"  # validated by the base; the ratio terms are ours
         if "frame_skip" not in merged:
             sc = resolve_env_scenario(scenario, merged.get("overrides"), None, merged["dt"])
             merged["frame_skip"] = max(1, round(self.ladder.control_period / sc.sim.dt))
         self._draw_args = (merged.get("overrides"), merged["duration"], merged["dt"])
         super().__init__(scenario, **merged)
         self._init_args = (scenario, {"rung": self.rung, **user})
-        self.reward_mode = "ratio" if self._ratio else self.reward_mode
-        self.worst_reward = 0.0 if self._ratio else self.worst_reward
-        self._last_input = np.zeros((self.n_agents, 2))
-        self._clipped = [0, 0]  # clipped entries, all entries of the episode's observations
 
     @classmethod
     def fingerprint(cls, rung: int | str = 0) -> str:
         """What an episode of this task depends on beyond its seed: the rung's distributions,
         the task numbers and the preset's resolved configuration (a leaderboard row made
         under another one is played again)."""
-        from ftf_mj.scenarios import get_scenario
-        from ftf_mj.sim.io import config_hash, scenario_config
-
         task = task_of(cls.DOMAIN)
         family = FAMILIES[RUNGS[rung_index(rung)]]
         preset = config_hash(scenario_config(get_scenario(task.preset)))
@@ -177,8 +166,6 @@ class LadderEnv(FtfEnvBase):
             overrides, duration, dt = self._draw_args
             drawn = resolve_env_scenario(drawn, overrides, duration, dt)
             if self.faults == "off":
-                from ftf_mj.envs.gym_env import faults_off
-
                 drawn = faults_off(drawn)
             self.base_scenario = drawn
         try:
@@ -186,74 +173,22 @@ class LadderEnv(FtfEnvBase):
         finally:
             self.base_scenario = base
 
-    # -- observation ------------------------------------------------------------------------
+    # -- observation and metrics ------------------------------------------------------------
     def _feature_names(self) -> list[str]:
         return ladder_feature_names(self.domain.joint_observation)
 
-    def _flat_rows(self, o) -> np.ndarray:
+    def _scales(self) -> tuple[float, float, float]:
         task = self.ladder
-        z = np.asarray(o.position) - self._offset_arr
-        v = np.asarray(o.velocity)
-        xhat = self._est_state["xhat"]
-        lead = np.asarray(o.leader)
-        lp, lv = task.position_scale, task.velocity_scale
-        # sum_j a_ij (z_i - z_j) + a_i0 (z_i - y_0), over the in-weight (0 if i hears nobody)
-        weight = self._adjacency.sum(axis=1) + self._pinning
-        scale = np.where(weight > 0, 1.0 / np.maximum(weight, 1e-300), 0.0)[:, None]
-        zv = np.concatenate([z, v], axis=1)
-        nb = (self._adjacency.sum(axis=1)[:, None] * zv - self._adjacency @ zv
-              + self._pinning[:, None] * (zv - lead.reshape(self.n_agents, 4)))
-        nb = nb * scale
-        parts = [(z - xhat[:, 0]) / lp, (v - xhat[:, 1]) / lv, nb[:, :2] / lp, nb[:, 2:] / lv,
-                 v / lv, xhat[:, 1] / lv, self._last_input / self.action_bound]
-        if self.domain.joint_observation:
-            q, qdot = np.asarray(o.q), np.asarray(o.qdot)
-            parts += [np.sin(q), np.cos(q), qdot / task.joint_velocity_scale]
-        parts.append(np.full((self.n_agents, 1), o.t / (self.episode_steps
-                                                        * self.control_period)))
-        return np.concatenate(parts, axis=1)
-
-    def _observe(self, o):
-        obs = super()._observe(o)
-        if self.observation_mode == "flat":
-            self._clipped[0] += int(np.count_nonzero(np.abs(obs) >= self.OBS_BOUND))
-            self._clipped[1] += obs.size
-        return obs
-
-    # -- reward and metrics -----------------------------------------------------------------
-    def _reward_terms(self, e, ev, u, effort) -> dict[str, float]:
-        if not self._ratio:
-            return super()._reward_terms(e, ev, u, effort)
-        s = self.tracking_scale
-        tracking = s / (s + np.asarray(e))
-        reward = float(np.mean(tracking * (1.0 - self.effort_weight * effort)))
-        tracking_mean = float(np.mean(tracking))
-        return {"reward_tracking": tracking_mean, "reward_effort": reward - tracking_mean}
-
-    def _divergence_reward(self) -> tuple[float, dict[str, float]]:
-        if not self._ratio:
-            return super()._divergence_reward()
-        return 0.0, {"reward_tracking": 0.0, "reward_effort": 0.0, "reward_divergence": 0.0}
+        return task.position_scale, task.velocity_scale, task.joint_velocity_scale
 
     def _metric_window(self, t_end: float) -> float:
         return min(self.ladder.success_window, t_end)
 
     def _episode_metrics(self, divergence: dict | None) -> dict:
         metrics = super()._episode_metrics(divergence)
-        clipped, total = self._clipped
-        metrics["obs_clipped"] = clipped / total if total else 0.0
+        clipped, total = self._core.clipped[self._k]  # clipped entries, all entries
+        metrics["obs_clipped"] = float(clipped / total) if total else 0.0
         return metrics
-
-    # -- the step ---------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._last_input = np.zeros((self.n_agents, 2))
-        self._clipped = [0, 0]
-        return super().reset(seed=seed, options=options)
-
-    def finish_step(self, step: PendingStep):
-        if step.u is not None:
-            self._last_input = np.asarray(step.u, dtype=float)
-        return super().finish_step(step)
 
 
 class FormationLadderEnv(LadderEnv):

@@ -42,13 +42,9 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from ftf_mj.domains.agents import AGENTS
-from ftf_mj.envs.gym_env import (
-    RESET_OPTIONS,
-    FtfEnvBase,
-    agent_view,
-    make_env,
-    real_array,
-)
+from ftf_mj.envs.episodes import RESET_OPTIONS, real_array
+from ftf_mj.envs.gym_env import FtfEnvBase, make_env
+from ftf_mj.envs.observation import agent_view
 from ftf_mj.errors import ConfigError
 
 _TEAM_INFO = ("reward_tracking", "reward_effort", "reward_velocity", "reward_control",
