@@ -12,20 +12,23 @@ dm_control's ``rl/control.py`` ``Environment.step`` is its model)::
              ``Simulation.check``, mj_forward, then observation, errors, reward terms, log
     after:   the v1 reward's tanh (numpy's), the returns, the sampled estimators committed
 
-Members that were reset in Python before (``pending``, the autoreset of the vector env) get
-their first observation in the same call. With ``nthread`` > 1 the members are spread over
-numba's threads (no GIL: the physics of several members runs at once). A member that
-diverged is left as the checks found it; the env names the divergence (``Simulation.check``).
+Members that were reset in Python before (``observe(k, now=False)``, the autoreset of the
+vector env) get their first observation in the same call. With ``nthread`` > 1 the members
+with work are cut into ``nthread`` ranges, each stepped by the same compiled call in its own
+thread (it holds no GIL, so the physics of several members runs at once; a numba
+``prange`` over OpenMP was slower on a shared machine: its workers spin while they wait). A
+member that diverged is left as the checks found it; the env names the divergence
+(``Simulation.check``).
 """
 
 from __future__ import annotations
 
 import copy
+from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
 from typing import Any
 
 import mujoco
-import numba
 import numpy as np
 
 from ftf_mj.controllers.estimator import LeaderEstimator
@@ -51,6 +54,7 @@ class EnvCore:
         first = self.envs[0]
         self.K, self.n = len(self.envs), first.n_agents
         self.nthread = int(nthread)
+        self._pool = ThreadPoolExecutor(self.nthread - 1) if self.nthread > 1 else None
         self.layout = envtask.x_layout(self.n, first.episode_steps)
         self.dict_layout = dict_layout(first.observation_shapes())
         self.T = task_vector(first, self.layout, self.dict_layout)
@@ -108,15 +112,24 @@ class EnvCore:
         self._observe_next = []
         args = (self.ops, nstep, self.I, self.F, self.T, self.fns, self.status, self.X,
                 self.flat, self.dictbuf)
-        if self.nthread > 1 and self.K > 1:
-            previous = numba.get_num_threads()
-            numba.set_num_threads(min(self.nthread, numba.config.NUMBA_NUM_THREADS))
-            try:
-                envstep.step_threads(*args)
-            finally:
-                numba.set_num_threads(previous)
-        else:
-            envstep.step(*args)
+        if self._pool is None:
+            envstep.step(*args, 0, self.K)
+            return
+        busy = np.flatnonzero(self.ops)  # the members with work, split evenly
+        if busy.size < 2:
+            envstep.step(*args, 0, self.K)
+            return
+        cuts = np.array_split(busy, min(self.nthread, busy.size))
+        futures = [self._pool.submit(envstep.step, *args, int(c[0]), int(c[-1]) + 1)
+                   for c in cuts[1:]]
+        envstep.step(*args, int(cuts[0][0]), int(cuts[0][-1]) + 1)  # this thread's share
+        for future in futures:
+            future.result()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def observe(self, k: int, now: bool = True) -> None:
         """Member k's observation at its current state (after a reset): now, or in the next

@@ -262,6 +262,7 @@ class FtfVectorEnv(gym.vector.VectorEnv):
     def close_extras(self, **kwargs):
         for env in self.envs:
             env.close()
+        self.core.close()
 
 
 def formation_vector_env(num_envs: int = 1, **kwargs) -> FtfVectorEnv:

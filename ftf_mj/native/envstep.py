@@ -1,7 +1,7 @@
 """One env step of K members compiled: input, physics, checks, then the task's readouts.
 
-``step`` (one thread) and ``step_threads`` (numba's thread pool, ``prange`` over the members)
-run, for every member k with ``ops[k]``:
+``step`` runs, for every member k of a range with ``ops[k]`` (several threads call it on
+disjoint ranges: it holds no GIL, ``ftf_mj.envs.core``):
 
 * ``STEP``: the designed input u (the action clipped and scaled, or the compiled law's ctrl)
   checked and written to ``ctrl``; the fault gain g phi and bias g psi the plugin evaluated at
@@ -36,7 +36,7 @@ import mujoco
 import numba
 import numpy as np
 from llvmlite import ir
-from numba import prange, types
+from numba import types
 from numba.extending import intrinsic
 
 from ftf_mj.native import envtask
@@ -286,17 +286,10 @@ def step_member(k, op, nstep, I, F, T, fns, status, X, flat, dictbuf):
 
 
 @jit
-def step(ops, nstep, I, F, T, fns, status, X, flat, dictbuf):
-    """Every member's op, in this thread."""
-    for k in range(ops.size):
-        step_member(k, ops[k], nstep, I, F, T, fns, status, X, flat, dictbuf)
-
-
-@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def step_threads(ops, nstep, I, F, T, fns, status, X, flat, dictbuf):
-    """Every member's op, the members spread over numba's threads
-    (``numba.set_num_threads``)."""
-    for k in prange(ops.size):
+def step(ops, nstep, I, F, T, fns, status, X, flat, dictbuf, lo, hi):
+    """The ops of members lo .. hi - 1, in this thread (no GIL: the members' physics run in
+    parallel when several threads call this on disjoint ranges)."""
+    for k in range(lo, hi):
         step_member(k, ops[k], nstep, I, F, T, fns, status, X, flat, dictbuf)
 
 
@@ -357,5 +350,5 @@ def warning_codes() -> tuple[int, int, int, int]:
 
 
 __all__ = ["DIVERGED", "INPUT", "OBSERVE", "OK", "SKIP", "SOURCES", "STEP", "advance",
-           "float_row_width", "functions", "int_row_width", "step", "step_threads", "tables",
+           "float_row_width", "functions", "int_row_width", "step", "tables",
            "warning_codes"]
