@@ -5,7 +5,8 @@ does (the policy's env kwargs, the random policy seeded with the episode seed) a
 step, what a leaderboard or a calibration reads: the reward, ``terminated`` / ``truncated``,
 every ``info`` field (reward terms, errors, the input, the true fault state, the leader, the
 time, the divergence, the metrics but ``obs_clipped``, the clipped share of the flat
-observation, which counts its estimator entries too) and the dictionary observation (``dict_observation()``, what
+observation, which counts its estimator entries too) and the dictionary observation
+(``dict_observation()``, what
 the PD and consensus policies read); the flat observation is hashed twice, its estimator
 columns (``est_*``) apart from the others. A fingerprint is a digest after ``CHECKPOINT`` steps
 and one at the episode's end, so a test may play a prefix only.
