@@ -1,26 +1,28 @@
-"""Gymnasium env steps per second: ``ftf_mj/Formation-v0`` and ``ftf_mj/Manipulators-v0``
-against ``Reacher-v5`` in the same process.
+"""Env steps per second against ``Reacher-v5`` and against the env's own physics, in one run.
 
-Each env is made with ``gymnasium.make``, reset with a fixed seed and stepped with zero actions
-(the cost of the env, not of a policy; episodes that end are reset and the reset is counted).
-Printed per env: env steps/s, physics steps per env step, simulated agents (6 followers for
-ours, 1 arm for Reacher) and agent-steps/s = env steps/s x agents, the figure the target is
-about. The v1 tasks are timed at their defaults (dt = 1e-3, frame_skip = 10: a 10 ms control
-period, flat observation with the env-side estimator), also with the paper's law running
-natively (``controller="paper"``); the legacy v0 ids at theirs (the scenario's dt, frame_skip
-1) and at ``dt=1e-3, frame_skip=10``. An env id that is not registered (yet) is skipped with a
-note. Never asserts on time.
+Three tables, every ratio taken within this run (the machine this runs on is shared: absolute
+rates move with its load, printed before and after):
 
-With ``--vector`` (the default also runs it): the native vector env
-(``gym.make_vec(id, num_envs=K, vectorization_mode="vector_entry_point")``, zero actions,
-autoresets included) for K = 1, 8, 32 against ``Reacher-v5`` in Gymnasium's sync vector env
-with the same K, in the same process: env steps/s (member steps: K per ``step``), agent-steps/s
-and agent-physics-steps/s, each against Reacher's, and the share of the wall time spent in
-the physics call (the rest is Python: inputs, checks, estimator, observations, infos).
+1. **Single envs** (``gymnasium.make`` defaults, zero actions, resets counted): env steps/s,
+   against ``Reacher-v5`` made the same way, and the env's cost per step against the
+   *physics-only* cost of the same ``frame_skip`` ``mj_step`` s on the same model (the env's own
+   ``MjModel`` and ``MjData``, ``mujoco.mj_step(model, data, nstep=frame_skip)``, no Python in
+   between): the v1 ids (their default ``estimator="sampled"``, numpy; ``"integrated"``, inside
+   the physics; the paper's law native), the ladder's v2 ids.
+2. **Vector envs** (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, K members,
+   zero actions, autoresets counted) against ``Reacher-v5`` in Gymnasium's ``SyncVectorEnv``
+   with the same K: member steps/s, the ratio, and the cost per member step against the
+   physics-only cost, with 1 and 2 threads.
+3. **Threads**: the vector env K = 32 with 2 threads against 1, and the bare physics of the
+   same K models in 2 Python threads against 1 (``mj_step`` releases the GIL), the machine's
+   own ceiling.
+
+Every case is timed ``--rounds`` times, interleaved with the others, and its best round is
+kept (the least disturbed by the other jobs). Never asserts on time.
 
     python benchmarks/bench_env.py
-    python benchmarks/bench_env.py --steps 5000 --json bench_env.json
-    python benchmarks/bench_env.py --only-vector --nthread 1 --json bench_env.json
+    python benchmarks/bench_env.py --rounds 5 --json benchmarks/results/bench_env.json
+    python benchmarks/bench_env.py --quick        # fewer steps, one round
 """
 
 from __future__ import annotations
@@ -29,151 +31,42 @@ import argparse
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-CASES = [
-    # (label, env id, make kwargs, simulated agents)
+import gymnasium as gym  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+import ftf_mj  # noqa: E402, F401  (registers the ids)
+import ftf_mj.envs  # noqa: E402, F401  (the vector entry points)
+
+#: (label, env id, make kwargs, simulated agents)
+SINGLE = [
     ("Reacher-v5", "Reacher-v5", {}, 1),
     ("Formation-v1", "ftf_mj/Formation-v1", {}, 6),
+    ("Formation-v1 integrated", "ftf_mj/Formation-v1", {"estimator": "integrated"}, 6),
     ("Formation-v1 paper (native)", "ftf_mj/Formation-v1", {"controller": "paper"}, 6),
     ("Manipulators-v1", "ftf_mj/Manipulators-v1", {}, 6),
+    ("Manipulators-v1 integrated", "ftf_mj/Manipulators-v1", {"estimator": "integrated"}, 6),
     ("Manipulators-v1 paper (native)", "ftf_mj/Manipulators-v1", {"controller": "paper"}, 6),
-    ("Formation-v0", "ftf_mj/Formation-v0", {}, 6),
-    ("Formation-v0 dt=1e-3 x10", "ftf_mj/Formation-v0", {"dt": 1e-3, "frame_skip": 10}, 6),
-    ("Manipulators-v0", "ftf_mj/Manipulators-v0", {}, 6),
-    ("Manipulators-v0 dt=1e-3 x10", "ftf_mj/Manipulators-v0", {"dt": 1e-3, "frame_skip": 10}, 6),
+    ("Formation-L0-v2", "ftf_mj/Formation-L0-v2", {}, 6),
+    ("Formation-L4-v2", "ftf_mj/Formation-L4-v2", {}, 6),
+    ("Manipulators-L0-v2", "ftf_mj/Manipulators-L0-v2", {}, 6),
 ]
-
-
-def physics_per_step(env) -> int | None:
-    base = env.unwrapped
-    skip = getattr(base, "frame_skip", None)
-    return int(skip) if skip is not None else None
-
-
-def bench(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> dict:
-    import gymnasium as gym
-    import numpy as np
-
-    import ftf_mj  # noqa: F401  (registers the ftf_mj ids)
-
-    try:
-        env = gym.make(env_id, **kwargs)
-    except gym.error.Error as exc:  # NameNotFound (not registered yet), ...
-        return {"skipped": f"{type(exc).__name__}: {exc}"}
-    except ImportError as exc:  # Reacher-v5 needs gymnasium's mujoco extra (imageio)
-        return {"skipped": f"{exc} (pip install 'gymnasium[mujoco]')"}
-    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    env.reset(seed=seed)
-    for _ in range(min(100, steps)):  # warm-up
-        _, _, term, trunc, _ = env.step(action)
-        if term or trunc:
-            env.reset()
-    resets = 0
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(action)
-        if term or trunc:
-            env.reset()
-            resets += 1
-    wall = time.perf_counter() - start
-    out = {"steps_per_s": steps / wall, "physics_per_step": physics_per_step(env),
-           "resets": resets}
-    env.close()
-    return out
-
-
-VECTOR_CASES = [
-    # (label, env id, make_vec kwargs, simulated agents)
-    ("Reacher-v5 (sync)", "Reacher-v5", {"vectorization_mode": "sync"}, 1),
-    ("Formation-v1 (native vector)", "ftf_mj/Formation-v1",
-     {"vectorization_mode": "vector_entry_point"}, 6),
-    ("Manipulators-v1 (native vector)", "ftf_mj/Manipulators-v1",
-     {"vectorization_mode": "vector_entry_point"}, 6),
+#: (label, env id, make kwargs): the vector cases (Reacher-v5 in SyncVectorEnv first)
+VECTOR = [
+    ("Reacher-v5 (sync)", "Reacher-v5", {}),
+    ("Formation-v1", "ftf_mj/Formation-v1", {}),
+    ("Formation-v1 integrated", "ftf_mj/Formation-v1", {"estimator": "integrated"}),
+    ("Manipulators-v1", "ftf_mj/Manipulators-v1", {}),
+    ("Manipulators-v1 integrated", "ftf_mj/Manipulators-v1", {"estimator": "integrated"}),
+    ("Formation-L0-v2", "ftf_mj/Formation-L0-v2", {}),
+    ("Manipulators-L0-v2", "ftf_mj/Manipulators-L0-v2", {}),
 ]
-VECTOR_K = (1, 8, 32)
-
-
-def bench_vector(env_id: str, kwargs: dict, k: int, member_steps: int, nthread: int,
-                 seed: int = 0) -> dict:
-    """Member steps per second of a vector env of K members (zero actions, autoreset)."""
-    import gymnasium as gym
-    import numpy as np
-
-    import ftf_mj.envs  # noqa: F401  (the vector entry points)
-
-    kwargs = dict(kwargs)
-    native = kwargs["vectorization_mode"] == "vector_entry_point"
-    if native:
-        kwargs["nthread"] = nthread
-    try:
-        env = gym.make_vec(env_id, num_envs=k, **kwargs)
-    except ImportError as exc:
-        return {"skipped": f"{exc} (pip install 'gymnasium[mujoco]')"}
-    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    env.reset(seed=seed)
-    physics = [0.0]
-    if native:  # time the one physics call of each step
-        base = env.unwrapped
-        inner = base._physics
-
-        def timed(members):
-            t0 = time.perf_counter()
-            inner(members)
-            physics[0] += time.perf_counter() - t0
-
-        base._physics = timed
-    calls = max(10, member_steps // k)
-    for _ in range(max(2, calls // 10)):  # warm-up
-        env.step(action)
-    physics[0] = 0.0
-    start = time.perf_counter()
-    for _ in range(calls):
-        env.step(action)
-    wall = time.perf_counter() - start
-    skip = env.unwrapped.frame_skip if native else 2  # Reacher-v5: frame_skip 2
-    env.close()
-    return {"steps_per_s": calls * k / wall, "physics_per_step": skip,
-            "physics_share": physics[0] / wall if native else None, "calls": calls}
-
-
-def run_vector(member_steps: int, nthread: int) -> list[dict]:
-    rows = []
-    for k in VECTOR_K:
-        for label, env_id, kwargs, agents in VECTOR_CASES:
-            r = bench_vector(env_id, kwargs, k, member_steps, nthread)
-            r.update({"case": label, "env_id": env_id, "K": k, "agents": agents,
-                      "nthread": nthread if "native" in label else 1})
-            if "steps_per_s" in r:
-                r["agent_steps_per_s"] = r["steps_per_s"] * agents
-                r["agent_physics_steps_per_s"] = r["agent_steps_per_s"] * r["physics_per_step"]
-            rows.append(r)
-        reacher = next((r for r in rows if r["K"] == k and r["env_id"] == "Reacher-v5"
-                        and "steps_per_s" in r), None)
-        for r in rows:
-            if r["K"] == k and reacher and "steps_per_s" in r:
-                r["env_steps_vs_reacher"] = r["steps_per_s"] / reacher["steps_per_s"]
-                r["agent_physics_steps_vs_reacher"] = (r["agent_physics_steps_per_s"]
-                                                       / reacher["agent_physics_steps_per_s"])
-    head = (f"{'vector env':>32} {'K':>3} {'env steps/s':>11} {'agent-phys-steps/s':>18} "
-            f"{'vs Reacher (env step)':>21} {'vs Reacher (agent-phys)':>23} {'physics':>8}")
-    print(head)
-    print("-" * len(head))
-    for r in rows:
-        if "skipped" in r:
-            print(f"{r['case']:>32} {r['K']:>3}  skipped: {r['skipped']}")
-            continue
-        share = "-" if r["physics_share"] is None else f"{r['physics_share']:.0%}"
-        print(f"{r['case']:>32} {r['K']:>3} {r['steps_per_s']:>11.0f} "
-              f"{r['agent_physics_steps_per_s']:>18.0f} "
-              f"{r.get('env_steps_vs_reacher', float('nan')):>20.2f}x "
-              f"{r.get('agent_physics_steps_vs_reacher', float('nan')):>22.2f}x {share:>8}")
-    print("(goal: 10x Reacher per agent-physics-step; physics = share of the wall time in the "
-          "one physics call)")
-    return rows
 
 
 def machine() -> dict:
@@ -189,50 +82,194 @@ def machine() -> dict:
     return info
 
 
+def _zero(space) -> np.ndarray:
+    return np.zeros(space.shape, dtype=space.dtype)
+
+
+def time_single(env, steps: int) -> float:
+    """Seconds per env step (zero actions, resets counted)."""
+    action = _zero(env.action_space)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            env.reset()
+    return (time.perf_counter() - start) / steps
+
+
+def time_physics(models: list, nstep: int, calls: int, nthread: int = 1) -> float:
+    """Seconds per (model, ``nstep`` mj_step s) over ``models`` in ``nthread`` threads."""
+    chunks = [models[i::nthread] for i in range(nthread)]
+
+    def run(chunk):
+        for _ in range(calls):
+            for m, d in chunk:
+                mujoco.mj_step(m, d, nstep=nstep)
+
+    threads = [threading.Thread(target=run, args=(c,)) for c in chunks]
+    start = time.perf_counter()
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    return (time.perf_counter() - start) / (calls * len(models))
+
+
+def time_vector(env, calls: int) -> float:
+    """Seconds per member step of a vector env (zero actions, autoresets counted)."""
+    action = _zero(env.action_space)
+    start = time.perf_counter()
+    for _ in range(calls):
+        env.step(action)
+    return (time.perf_counter() - start) / (calls * env.num_envs)
+
+
+def physics_of(env) -> tuple[object, object, int]:
+    """(model, data, frame_skip) of an env's (first member's) simulation; Reacher's own."""
+    base = env.unwrapped
+    if hasattr(base, "envs") and hasattr(base, "core"):  # FtfVectorEnv
+        base = base.envs[0]
+    if hasattr(base, "simulation"):
+        return base.simulation.model, base.simulation.data, base.frame_skip
+    return base.model, base.data, base.frame_skip
+
+
+def run_single(steps: int, rounds: int) -> list[dict]:
+    envs = {}
+    for label, env_id, kwargs, agents in SINGLE:
+        env = gym.make(env_id, **kwargs)
+        env.reset(seed=0)
+        n = steps if "L0-v2" not in label or "Manipulators" not in label else max(50, steps // 5)
+        time_single(env, min(50, n))  # warm-up
+        envs[label] = (env, n, agents, env_id, kwargs)
+    best = {label: [np.inf, np.inf] for label in envs}
+    for _ in range(rounds):
+        for label, (env, n, *_rest) in envs.items():
+            best[label][0] = min(best[label][0], time_single(env, n))
+            m, d, skip = physics_of(env)
+            copy = mujoco.MjData(m)  # the env's model, its state: a copy, so the env goes on
+            mujoco.mj_copyData(copy, m, d)
+            best[label][1] = min(best[label][1], time_physics([(m, copy)], skip,
+                                                              max(20, n // 5)))
+    reacher = best["Reacher-v5"][0]
+    rows = []
+    for label, (env, n, agents, env_id, kwargs) in envs.items():
+        step, physics = best[label]
+        rows.append({"case": label, "env_id": env_id, "kwargs": kwargs, "agents": agents,
+                     "frame_skip": physics_of(env)[2], "steps_per_s": 1.0 / step,
+                     "vs_reacher": reacher / step, "step_us": step * 1e6,
+                     "physics_us": physics * 1e6, "vs_physics": step / physics})
+        env.close()
+    print(f"{'single env':>31} {'steps/s':>8} {'vs Reacher':>10} {'phys/step':>9} "
+          f"{'env us':>8} {'physics us':>10} {'env / physics':>13}")
+    for r in rows:
+        print(f"{r['case']:>31} {r['steps_per_s']:>8.0f} {r['vs_reacher']:>9.2f}x "
+              f"{r['frame_skip']:>9} {r['step_us']:>8.1f} {r['physics_us']:>10.1f} "
+              f"{r['vs_physics']:>12.2f}x")
+    return rows
+
+
+def run_vector(k: int, member_steps: int, rounds: int) -> list[dict]:
+    cases = {}
+    for label, env_id, kwargs in VECTOR:
+        threads = (1,) if env_id == "Reacher-v5" else (1, 2)
+        for nthread in threads:
+            if env_id == "Reacher-v5":
+                env = gym.make_vec(env_id, num_envs=k, vectorization_mode="sync", **kwargs)
+            else:
+                env = gym.make_vec(env_id, num_envs=k, vectorization_mode="vector_entry_point",
+                                   nthread=nthread, **kwargs)
+            env.reset(seed=0)
+            calls = max(5, member_steps // k)
+            if "Manipulators-L0" in label:
+                calls = max(3, calls // 5)
+            time_vector(env, max(2, calls // 10))  # warm-up
+            cases[(label, nthread)] = (env, calls, env_id)
+    best = {key: [np.inf, np.inf] for key in cases}
+    for _ in range(rounds):
+        for key, (env, calls, env_id) in cases.items():
+            best[key][0] = min(best[key][0], time_vector(env, calls))
+            if key[1] == 1:  # the physics of the K members' models, one thread
+                base = env.unwrapped
+                members = base.envs if hasattr(base, "core") else base.envs
+                models = []
+                for member in members:
+                    m, d, skip = physics_of(member)
+                    copy = mujoco.MjData(m)
+                    mujoco.mj_copyData(copy, m, d)
+                    models.append((m, copy))
+                best[key][1] = min(best[key][1], time_physics(models, skip, max(2, calls // 4)))
+    reacher = best[("Reacher-v5 (sync)", 1)][0]
+    rows = []
+    for (label, nthread), (env, calls, env_id) in cases.items():
+        step = best[(label, nthread)][0]
+        physics = best[(label, 1)][1]
+        rows.append({"case": label, "env_id": env_id, "K": k, "nthread": nthread,
+                     "member_steps_per_s": 1.0 / step, "vs_reacher": reacher / step,
+                     "member_step_us": step * 1e6, "physics_us": physics * 1e6,
+                     "vs_physics": step / physics})
+        env.close()
+    print(f"{'vector env, K = ' + str(k):>31} {'thr':>3} {'member steps/s':>14} "
+          f"{'vs Reacher':>10} {'member us':>9} {'physics us':>10} {'vs physics':>10}")
+    for r in rows:
+        print(f"{r['case']:>31} {r['nthread']:>3} {r['member_steps_per_s']:>14.0f} "
+              f"{r['vs_reacher']:>9.2f}x {r['member_step_us']:>9.1f} {r['physics_us']:>10.1f} "
+              f"{r['vs_physics']:>9.2f}x")
+    return rows
+
+
+def run_threads(vector: list[dict], k: int, rounds: int) -> dict:
+    """2 threads against 1: the vector env's member steps (from ``vector``) and the bare
+    physics of K models in Python threads."""
+    out = {}
+    for r in vector:
+        if r["nthread"] == 2:
+            one = next(x for x in vector if x["case"] == r["case"] and x["nthread"] == 1)
+            out[r["case"]] = one["member_step_us"] / r["member_step_us"]
+    env = gym.make_vec("ftf_mj/Formation-L0-v2", num_envs=k,
+                       vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    models = []
+    for member in env.unwrapped.envs:
+        m, d, skip = physics_of(member)
+        models.append((m, d))
+    t = {1: np.inf, 2: np.inf}
+    for _ in range(rounds):
+        for nthread in (1, 2):
+            t[nthread] = min(t[nthread], time_physics(models, skip, 10, nthread))
+    env.close()
+    out["physics only (Formation-L0-v2 models, Python threads)"] = t[1] / t[2]
+    print(f"{'2 threads / 1 thread':>56}")
+    for label, ratio in out.items():
+        print(f"{label:>56} {ratio:>6.2f}x")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--steps", type=int, default=3000, help="env steps per case (default 3000)")
+    p.add_argument("--steps", type=int, default=1000, help="env steps per single case")
+    p.add_argument("--vector-steps", type=int, default=3200,
+                   help="member steps per vector case")
+    p.add_argument("--k", type=int, default=32, help="members of the vector envs (default 32)")
+    p.add_argument("--rounds", type=int, default=3, help="rounds per case; the best is kept")
+    p.add_argument("--quick", action="store_true", help="200 steps, 640 member steps, 1 round")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the figures as JSON")
-    p.add_argument("--vector-steps", type=int, default=4000,
-                   help="member steps per vector case (default 4000)")
-    p.add_argument("--nthread", type=int, default=1,
-                   help="physics threads of the native vector env (default 1)")
-    p.add_argument("--only-vector", action="store_true", help="only the vector env cases")
     args = p.parse_args(argv)
+    if args.quick:
+        args.steps, args.vector_steps, args.rounds = 200, 640, 1
     info = machine()
-    rows = []
-    for label, env_id, kwargs, agents in ([] if args.only_vector else CASES):
-        r = bench(env_id, kwargs, args.steps)
-        r.update({"case": label, "env_id": env_id, "kwargs": kwargs, "agents": agents})
-        if "steps_per_s" in r:
-            r["agent_steps_per_s"] = r["steps_per_s"] * agents
-        rows.append(r)
-    reacher = next((r for r in rows if r["case"] == "Reacher-v5" and "steps_per_s" in r), None)
     print(f"machine: {info.get('Model name', '?')}, {info['nproc']} CPUs, load average "
           f"{', '.join(f'{v:.2f}' for v in info['load_average'])}")
-    head = (f"{'env':>31} {'steps/s':>9} {'phys/step':>9} {'agents':>6} {'agent-steps/s':>13} "
-            f"{'vs Reacher':>10} {'agent-physics-steps/s':>21}")
-    print(head)
-    print("-" * len(head))
-    for r in rows:
-        if "skipped" in r:
-            print(f"{r['case']:>31}  skipped: {r['skipped']}")
-            continue
-        ratio = (r["agent_steps_per_s"] / reacher["agent_steps_per_s"]) if reacher else None
-        r["agent_steps_vs_reacher"] = ratio
-        phys = r["physics_per_step"]
-        r["agent_physics_steps_per_s"] = r["agent_steps_per_s"] * phys if phys else None
-        print(f"{r['case']:>31} {r['steps_per_s']:>9.0f} {phys!s:>9} "
-              f"{r['agents']:>6} {r['agent_steps_per_s']:>13.0f} "
-              f"{'-' if ratio is None else f'{ratio:.2f}x':>10} "
-              f"{'-' if not phys else format(r['agent_physics_steps_per_s'], '.0f'):>21}")
-    print("(target: agent-steps/s above Reacher-v5's; resets are included in the timing)")
-    vector = run_vector(args.vector_steps, args.nthread)
+    single = run_single(args.steps, args.rounds)
+    vector = run_vector(args.k, args.vector_steps, args.rounds)
+    threads = run_threads(vector, args.k, args.rounds)
     info["load_average_after"] = list(os.getloadavg())
+    print(f"load average after: {', '.join(f'{v:.2f}' for v in info['load_average_after'])}")
     if args.json:
-        args.json.write_text(json.dumps({"machine": info, "steps": args.steps, "rows": rows,
-                                         "vector_steps": args.vector_steps, "vector": vector},
-                                        indent=2, default=str) + "\n")
+        args.json.write_text(json.dumps({"machine": info, "steps": args.steps,
+                                         "rounds": args.rounds, "single": single,
+                                         "vector_steps": args.vector_steps, "vector": vector,
+                                         "threads": threads}, indent=2, default=str) + "\n")
         print(f"wrote {args.json}")
     return 0
 

@@ -116,12 +116,20 @@ class LadderEnv(FtfEnvBase):
     * v2: the ladder (rungs L0..L4 drawn per episode, cumulative), the task's own dt and
       presets, the scaled 15/21-feature observation without always-zero entries, the ratio
       reward in [0, 1] with termination as the divergence charge, the metrics over the last
-      2 s. The v1 tasks (``FtfEnvBase``) stay registered as legacy. The env's estimator is
-      integrated inside the physics with the plant (``ftf_mj.native.estimate``), not by v1's
-      explicit-Euler sub-steps in numpy: it changes the flat observation's estimator entries
-      (``est_*``) only, by the difference between the two integrations; rewards,
-      terminations, metrics, ``info`` and the dictionary observation are the same numbers.
-      Settled before the ids were first released, so still v2.
+      2 s. The v1 tasks (``FtfEnvBase``) stay registered as legacy.
+    * v2, with the compiled env step (the same ids): the env's estimator is integrated inside
+      the physics with the plant by MuJoCo's RK4 (``ftf_mj.native.estimate``,
+      ``estimator="integrated"``; equal to a numpy RK4 of ``LeaderEstimator`` to 1e-12),
+      where the first v2 advanced it between env steps by v1's explicit-Euler sub-steps in
+      numpy (``estimator="sampled"`` still does, bit for bit). Only the flat observation's
+      estimator columns ``est_*`` change, by the two integrations' difference: at most 0.02
+      (L0) to 0.05 (L4) in their scaled units over the episodes measured, whose entries
+      reach the clip at 10. Rewards, terminations, ``info``, the metrics and the dictionary
+      observation are the first v2's bit for bit (``tests/test_env_step.py`` plays episodes
+      recorded from it), so every built-in policy's leaderboard numbers are unchanged; a policy
+      learned on the first v2's flat observation sees its ``est_*`` inputs move by that much.
+      The version is not bumped: the ids are what the leaderboard's stores and the ladder's
+      calibration name, and no learned v2 policy is stored yet.
     """
 
     RANDOMIZE_PARTS: ClassVar[tuple[str, ...]] = ("rung", "initial", "faults", "graph")
