@@ -79,8 +79,9 @@ def _jsonable(value):
     return value
 
 
-def play(task: str, policy: str, seed: int, steps: int | None = None) -> dict:
-    """One episode's fingerprints (``steps``: stop after that many env steps)."""
+def play(task: str, policy: str, seed: int, steps: int | None = None, **kwargs) -> dict:
+    """One episode's fingerprints (``steps``: stop after that many env steps; ``kwargs``: more
+    arguments of the env)."""
     import gymnasium as gym
 
     import ftf_mj  # noqa: F401  (registers the ids)
@@ -88,7 +89,7 @@ def play(task: str, policy: str, seed: int, steps: int | None = None) -> dict:
     from ftf_mj.leaderboard.registry import registered_policies
 
     entry = registered_policies()[policy]
-    env = gym.make(task, **entry.env_kwargs)
+    env = gym.make(task, **{**entry.env_kwargs, **kwargs})
     base = env.unwrapped
     est = np.array([name.startswith("est_") for name in base.feature_names])
     hashes = {key: hashlib.sha256() for key in ("core", "dict", "flat", "est")}

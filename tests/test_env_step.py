@@ -94,6 +94,16 @@ def test_whole_episodes_equal_the_recorded_numpy_env(case):
     assert got.get("policy_raised") == want.get("policy_raised")
 
 
+@pytest.mark.parametrize("case", [("ftf_mj/Formation-L4-v2", "random", 1),
+                                  ("ftf_mj/Manipulators-L2-v2", "pd", 0)],
+                         ids=lambda c: f"{c[0][7:]}-{c[1]}-{c[2]}")
+def test_v2_with_the_sampled_estimator_is_the_first_v2_bit_for_bit(case):
+    """``estimator="sampled"`` on a ladder task: the recorded episode, estimator columns
+    included."""
+    got = golden_episodes.play(*case, steps=golden_episodes.CHECKPOINT, estimator="sampled")
+    assert got["prefix"] == GOLDEN[case]["prefix"]
+
+
 def test_the_golden_check_can_fail():
     """A recorded digest that today's episode does not give is caught."""
     case = ("ftf_mj/Formation-v1", "random", 0)
