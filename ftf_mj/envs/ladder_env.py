@@ -123,7 +123,7 @@ class LadderEnv(FtfEnvBase):
       where the first v2 advanced it between env steps by v1's explicit-Euler sub-steps in
       numpy (``estimator="sampled"`` still does, bit for bit). Only the flat observation's
       estimator columns ``est_*`` change, by the two integrations' difference: at most 0.02
-      (L0) to 0.05 (L4) in their scaled units over the episodes measured, whose entries
+      (L0) to 0.08 (L4) in their scaled units over the episodes measured, whose entries
       reach the clip at 10. Rewards, terminations, ``info``, the metrics and the dictionary
       observation are the first v2's bit for bit (``tests/test_env_step.py`` plays episodes
       recorded from it), so every built-in policy's leaderboard numbers are unchanged; a policy
