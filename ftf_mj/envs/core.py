@@ -171,6 +171,28 @@ class EnvCore:
             self._pending = {}
         return ok
 
+    def step_one(self, k: int, nstep: int) -> bool:
+        """``step`` of member k alone (the single env's): the same numbers, scalar indexing;
+        whether it did not diverge."""
+        if self.sampled:
+            return self.step(np.array([k]), nstep).size > 0
+        self.log_index[k, 0] = self.steps[k] + 1
+        ops = self.ops
+        ops[:] = envstep.SKIP
+        ops[k] = envstep.STEP
+        self._run(nstep)
+        self.steps[k] += 1
+        if self.status[k] != envstep.OK:
+            return False
+        terms = self.terms[k]
+        if self.bounded:  # the tracking term with numpy's tanh (envtask)
+            s = self.envs[0].tracking_scale
+            tracking = -np.mean(np.tanh((self.e[k:k + 1] / s) ** 2), axis=-1)[0]
+            terms[0] = tracking
+            terms[3] = tracking + terms[1]
+        self.ret[k] += terms[3]
+        return True
+
     # -- the sampled estimator (estimator="sampled", the v1 tasks) -------------------------------
     def _advance_sampled(self, rows: np.ndarray) -> None:
         """Each member's numpy estimator over the coming control period (``FtfEnvBase.

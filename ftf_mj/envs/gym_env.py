@@ -496,8 +496,7 @@ class FtfEnvBase(gym.Env):
         core, k = self._core, self._k
         if self.simulation.law is None:  # a compiled law ignores the action
             core.action3[k] = real_array(action, (self.n_agents, 2), "action")
-        stepped = core.step(np.array([k]), self.frame_skip).size > 0
-        return member_result(self, stepped)
+        return member_result(self, core.step_one(k, self.frame_skip))
 
     @property
     def _steps(self) -> int:
