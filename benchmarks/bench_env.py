@@ -17,8 +17,10 @@ rates move with its load, printed before and after):
    same K models in 2 Python threads against 1 (``mj_step`` releases the GIL), the machine's
    own ceiling.
 
-Every case is timed ``--rounds`` times, interleaved with the others, and its best round is
-kept (the least disturbed by the other jobs). Never asserts on time.
+Every case is timed ``--rounds`` times, interleaved with the others; within a round the env
+and its physics-only twin alternate in ``CHUNKS`` short chunks, and each keeps its fastest
+chunk (the least disturbed by the other jobs, and the two measured under the same load).
+Never asserts on time.
 
     python benchmarks/bench_env.py
     python benchmarks/bench_env.py --rounds 5 --json benchmarks/results/bench_env.json
@@ -44,6 +46,9 @@ import numpy as np  # noqa: E402
 import ftf_mj  # noqa: E402, F401  (registers the ids)
 import ftf_mj.envs  # noqa: E402, F401  (the vector entry points)
 
+#: short timed chunks per case and round: env and physics alternate, each keeps its fastest
+#: chunk (on a shared machine the fastest is the least disturbed)
+CHUNKS = 10
 #: (label, env id, make kwargs, simulated agents)
 SINGLE = [
     ("Reacher-v5", "Reacher-v5", {}, 1),
@@ -141,19 +146,20 @@ def run_single(steps: int, rounds: int) -> list[dict]:
         env.reset(seed=0)
         n = steps if "L0-v2" not in label or "Manipulators" not in label else max(50, steps // 5)
         time_single(env, min(50, n))  # warm-up
-        envs[label] = (env, n, agents, env_id, kwargs)
+        m, d, skip = physics_of(env)
+        copy = mujoco.MjData(m)  # the env's model, its state: a copy, so the env goes on
+        mujoco.mj_copyData(copy, m, d)
+        envs[label] = (env, n, agents, env_id, kwargs, (m, copy, skip))
     best = {label: [np.inf, np.inf] for label in envs}
     for _ in range(rounds):
-        for label, (env, n, *_rest) in envs.items():
-            best[label][0] = min(best[label][0], time_single(env, n))
-            m, d, skip = physics_of(env)
-            copy = mujoco.MjData(m)  # the env's model, its state: a copy, so the env goes on
-            mujoco.mj_copyData(copy, m, d)
-            best[label][1] = min(best[label][1], time_physics([(m, copy)], skip,
-                                                              max(20, n // 5)))
+        for label, (env, n, _a, _i, _k, (m, copy, skip)) in envs.items():
+            chunk = max(5, n // CHUNKS)  # env and physics alternate in short chunks
+            for _ in range(CHUNKS):
+                best[label][0] = min(best[label][0], time_single(env, chunk))
+                best[label][1] = min(best[label][1], time_physics([(m, copy)], skip, chunk))
     reacher = best["Reacher-v5"][0]
     rows = []
-    for label, (env, n, agents, env_id, kwargs) in envs.items():
+    for label, (env, n, agents, env_id, kwargs, _) in envs.items():
         step, physics = best[label]
         rows.append({"case": label, "env_id": env_id, "kwargs": kwargs, "agents": agents,
                      "frame_skip": physics_of(env)[2], "steps_per_s": 1.0 / step,
@@ -185,25 +191,29 @@ def run_vector(k: int, member_steps: int, rounds: int) -> list[dict]:
                 calls = max(3, calls // 5)
             time_vector(env, max(2, calls // 10))  # warm-up
             cases[(label, nthread)] = (env, calls, env_id)
+    twins = {}  # label -> the physics-only twin: the K members' models, frame_skip
+    for (label, nthread), (env, calls, env_id) in cases.items():
+        if nthread == 1:  # the physics of the K members' models (copies of their data)
+            models = []
+            for member in env.unwrapped.envs:
+                m, d, skip = physics_of(member)
+                copy = mujoco.MjData(m)
+                mujoco.mj_copyData(copy, m, d)
+                models.append((m, copy))
+            twins[label] = (models, skip)
     best = {key: [np.inf, np.inf] for key in cases}
     for _ in range(rounds):
         for key, (env, calls, env_id) in cases.items():
-            best[key][0] = min(best[key][0], time_vector(env, calls))
-            if key[1] == 1:  # the physics of the K members' models, one thread
-                base = env.unwrapped
-                members = base.envs if hasattr(base, "core") else base.envs
-                models = []
-                for member in members:
-                    m, d, skip = physics_of(member)
-                    copy = mujoco.MjData(m)
-                    mujoco.mj_copyData(copy, m, d)
-                    models.append((m, copy))
-                best[key][1] = min(best[key][1], time_physics(models, skip, max(2, calls // 4)))
+            chunk = max(1, calls // CHUNKS)  # env and physics alternate in short chunks
+            models, skip = twins[key[0]]
+            for _ in range(max(1, calls // chunk)):
+                best[key][0] = min(best[key][0], time_vector(env, chunk))
+                best[key][1] = min(best[key][1], time_physics(models, skip, chunk))
     reacher = best[("Reacher-v5 (sync)", 1)][0]
     rows = []
     for (label, nthread), (env, calls, env_id) in cases.items():
         step = best[(label, nthread)][0]
-        physics = best[(label, 1)][1]
+        physics = min(best[(label, 1)][1], best[(label, nthread)][1])
         rows.append({"case": label, "env_id": env_id, "K": k, "nthread": nthread,
                      "member_steps_per_s": 1.0 / step, "vs_reacher": reacher / step,
                      "member_step_us": step * 1e6, "physics_us": physics * 1e6,
