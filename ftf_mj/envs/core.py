@@ -4,8 +4,9 @@
 write per step in preallocated arrays, one row per member: the action handed in, the
 estimate, the readouts, the input and the frame at the step's start, errors, reward terms,
 the episode's log (``ftf_mj.native.envtask.x_layout``), the flat and the dictionary
-observation. ``step(rows, nstep)`` is the loop both faces share (the single env is K = 1;
-dm_control's ``rl/control.py`` ``Environment.step`` is its model)::
+observation. ``step(rows, nstep)`` is the loop both faces share (the single env is K = 1 and
+calls ``step_one``, the same step with scalar indexing; dm_control's ``rl/control.py``
+``Environment.step`` is its model)::
 
     before:  the members' step counters, and (estimator="sampled") their estimators advanced
     one native call (ftf_mj.native.envstep): per member input, nstep mj_step, the checks of
