@@ -11,7 +11,7 @@ containing its time, the estimator's derivatives into ``act_dot``. MuJoCo's inte
 integrates the estimate with the plant, as it does a compiled law's states. It feeds the
 observation only; a compiled law running in the same scene keeps its own estimator.
 
-The arithmetic is the law's estimator kernel (``ftf_mj.controllers.estimator.estimator_kernel``,
+The arithmetic is the law's estimator kernel (``ftf_mj.native.estimator.estimator_kernel``,
 whose numpy reference is ``LeaderEstimator``), run on a sub-block of the parameter block: the
 section ``H_ESTIMATE`` is laid out as a block of its own (header, one row per follower with its
 estimate's act address and a_i0, the graph, the gains, the communication schedule), so that
@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftf_mj.controllers.estimator import estimator_kernel
 from ftf_mj.native import layout as L
 from ftf_mj.native.common import jit
-from ftf_mj.native.kernels import leader
+from ftf_mj.native.estimator import estimator_kernel
+from ftf_mj.native.kernels import stage_leader
 
 #: act entries of one follower's estimate (``ESTIMATOR_STATE``: xhat 4, eta 2, xi 2, rho 2)
 ESTIMATE_SIZE = L.Fields(*L.ESTIMATOR_STATE).size
@@ -79,7 +79,7 @@ def estimate(P, t, act, act_dot, ud):
     n, size = int(Q[L.H_N]), ESTIMATE_SIZE
     lead0, dst = int(Q[L.H_UD_LEADER]), int(Q[L.H_UD_DSTATE])
     lead = ud[lead0:lead0 + LEAD_SIZE].reshape((3, 2))
-    leader(P, t, act, lead)  # the leader of this stage (Example A's in act, or the circle)
+    lead[:, :] = stage_leader(P, ud)  # the leader of this stage, as the stage computed it
     dstate = ud[dst:dst + n * size].reshape((n, size))
     estimator_kernel(Q, t, act, lead, dstate, ud)
     agent0, width = int(Q[L.H_AGENT]), int(Q[L.H_AGENT_WIDTH])

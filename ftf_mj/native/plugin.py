@@ -4,12 +4,14 @@
 ``ftf_mj.controllers.compiled.NativeLaw``, or None: ctrl from outside) on ``domain``'s
 scenes, ``ftf_mj.<domain>.<law>`` (``ftf_mj.<domain>`` without a law). On first use in a
 process it composes the plugin's callbacks (``ftf_mj.native.engine``) from the kernels each
-side declares: the domain's world (``Domain.native_kernels``: ``control``, ``plant_force``) and
-the law's kernel(s), as numba ``cfunc``s with this process's struct offsets
-(``ftf_mj.native.mjstruct``) as literals, and registers them with MuJoCo
-(``ftf_mj.native.plugin_abi``). Nothing is dispatched at run time and nothing is global to the
-process but the plugin *type*: instances are per model, so other models, other plugins and a
-user's own ``mjcb_*`` callbacks are untouched.
+side declares: the domain's world (``Domain.native_kernels``: ``plant_force``, ``leader``,
+``markers``, ``measure``, and for a team of parts ``faults`` and ``laws``),
+the law's kernel(s) and the kernel of any registered fault kind its scene uses
+(``ftf_mj.faults.register_fault_kind``; the plugin's name then ends in ``+<kind>``), as numba
+``cfunc``s with this process's struct offsets (``ftf_mj.native.mjstruct``) as literals, and
+registers them with MuJoCo (``ftf_mj.native.plugin_abi``). Nothing is dispatched at run time
+and nothing is global to the process but the plugin *type*: instances are per model, so other
+models, other plugins and a user's own ``mjcb_*`` callbacks are untouched.
 
 The cfuncs live in a generated module, one per pair and MuJoCo build, under
 ``$FTF_MJ_CACHE_DIR`` (default ``~/.cache/ftf_mj``), so numba caches them on disk; its name
@@ -17,8 +19,8 @@ carries a hash of the offsets and of every source compiled into it (the package'
 sources and the law's kernel files), so an edited kernel is never run stale. Numba itself
 invalidates a cached function only when its own file changes, not when a kernel it calls (in
 another file) does, so the package's caches are keyed on a hash of every compiled source
-(``kernel_sources_key``): when it changes, the stale caches of ``ftf_mj/native`` and
-``ftf_mj/controllers`` are removed at import, before anything compiles.
+(``kernel_sources_key``): when it changes, the stale caches of ``ftf_mj/native``,
+``ftf_mj/controllers`` and ``ftf_mj/domains`` are removed at import, before anything compiles.
 """
 
 from __future__ import annotations
@@ -26,11 +28,13 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import inspect
 import json
 import os
 import re
 import sys
 import threading
+import types
 from pathlib import Path
 
 import mujoco
@@ -38,18 +42,20 @@ import mujoco
 from ftf_mj.controllers.compiled import NATIVE_LAWS
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
+from ftf_mj.faults import FAULT_KINDS
 from ftf_mj.native import mjstruct
 from ftf_mj.native.kernels import no_law
 from ftf_mj.native.plugin_abi import ACTUATOR, PASSIVE, compiling, register_plugin, registered
 
 _PACKAGE = Path(__file__).resolve().parent.parent  # ftf_mj/
-_COMPILED_DIRS = ("native", "controllers")  # where the package's numba kernels live
+_COMPILED_DIRS = ("native", "controllers", "domains")  # where the package's kernels live
 #: the callbacks the plugin provides (``mjpPlugin`` fields) and their cfuncs' names below
 _FIELDS = ("nstate", "init", "reset", "compute", "actuator_act_dot")
 
 
 def kernel_sources_key() -> str:
-    """A hash of every source file in ftf_mj/native and ftf_mj/controllers that uses numba."""
+    """A hash of every source file in ftf_mj/native, ftf_mj/controllers and ftf_mj/domains
+    that uses numba."""
     digest = hashlib.sha256()
     for folder in _COMPILED_DIRS:
         for path in sorted((_PACKAGE / folder).glob("*.py")):
@@ -127,15 +133,17 @@ def offsets() -> tuple[int, ...]:
 _GENERATED = '''"""ftf_mj's engine plugin {name!r} for one MuJoCo build (generated; safe to delete).
 
 Its callbacks with this process's struct offsets as literals, the domain's world kernels
-(WORLD) and the law's (LAW0, LAW1) compiled in. The kernels are named as module attributes:
-numba then calls them directly (a dispatcher bound to a global name would be passed as a
-pointer to the Python object, which numba cannot cache)."""
+(WORLD), the law's (LAW0, LAW1) and the registered fault kinds' (``kinds``) compiled in. The
+kernels are named as module attributes: numba then calls them directly (a dispatcher bound to
+a global name would be passed as a pointer to the Python object, which numba cannot cache)."""
 import numba
 
 import {world} as WORLD
 import {law0_module} as LAW0
 import {law1_module} as LAW1
+import {kinds_module} as KINDS
 from ftf_mj.native import engine
+from ftf_mj.native import kernels as STAGE
 
 OFF = {offsets!r}
 
@@ -162,37 +170,112 @@ def compute(m, d, i, bit):
 
 @numba.cfunc(engine.SIG_ACT_DOT, cache={cache})
 def actuator_act_dot(m, d, i):
-    engine.act_dot(m, d, i, OFF, WORLD.control, LAW0.{law0}, LAW1.{law1})
+    engine.act_dot(m, d, i, OFF, {faults}, WORLD.leader, WORLD.markers, WORLD.measure, {laws},
+                   LAW0.{law0}, LAW1.{law1}, KINDS.{kinds})
 '''
 
 
-def plugin_name(domain, law=None) -> str:
-    """``ftf_mj.<domain>`` or ``ftf_mj.<domain>.<law>``: the plugin a scene declares."""
-    return f"ftf_mj.{domain.name}" + ("" if law is None else f".{law.name}")
+def plugin_name(domain, law=None, kinds: tuple = ()) -> str:
+    """``ftf_mj.<domain>`` or ``ftf_mj.<domain>.<law>``, then ``+<kind>`` for each registered
+    fault kind compiled in: the plugin a scene declares."""
+    return (f"ftf_mj.{domain.name}" + ("" if law is None else f".{law.name}")
+            + "".join(f"+{k.name}" for k in kinds))
 
 
-def _kernels(domain, law) -> dict[str, object]:
-    """The generated module's parameters: the domain's world module and the law's kernels
-    (``no_law`` in the slots a law does not fill), each as (module, attribute)."""
+def _module_function(fn, what: str) -> tuple[str, str]:
+    """(module, attribute) of a module-level numba function (the generated module imports it)."""
+    py = getattr(fn, "py_func", fn)
+    module = sys.modules.get(py.__module__)
+    if module is None or getattr(module, py.__name__, None) is not fn:
+        raise ConfigError(f"{what}: its kernel must be a module-level function "
+                          f"({py.__module__}.{py.__name__} is not)")
+    return py.__module__, py.__name__
+
+
+_KINDS = '''"""ftf_mj's fault kinds {names} for the engine plugins (generated; safe to delete).
+
+One branch per kind's code, each calling the kind's kernel (a module attribute, so that numba
+calls it directly and caches this dispatcher)."""
+import numba
+
+{imports}
+
+@numba.njit(cache={cache}, error_model="numpy")
+def kinds(P, r, kind, t, phi, psi):
+{branches}    return phi, psi
+'''
+
+
+def _load_kinds(kernels: dict, cache: bool) -> tuple[str, str]:
+    """(module, attribute) of the dispatcher of the registered fault kinds ``kernels``
+    declares (``ftf_mj.native.kernels.no_fault_kind`` for none): a generated module, written
+    beside the plugins' (or, without a writable cache, executed in memory)."""
+    if not kernels["kind_branches"]:
+        return "ftf_mj.native.kernels", "no_fault_kind"
+    source = _KINDS.format(names=kernels["kind_names"], imports=kernels["kind_imports"],
+                           branches=kernels["kind_branches"], cache=cache)
+    name = f"ftf_mj_kinds_{hashlib.sha256(source.encode()).hexdigest()[:16]}"
+    if name in sys.modules:
+        return name, "kinds"
+    if cache:
+        path = _cache_root() / f"{name}.py"
+        try:
+            if not path.exists() or path.read_text() != source:
+                _atomic_write(path, source)
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module  # numba's cache finds the module by name
+            spec.loader.exec_module(module)
+            return name, "kinds"
+        except OSError:  # an unwritable cache: in memory instead
+            sys.modules.pop(name, None)
+    module = types.ModuleType(name)
+    exec(compile(source, f"<{name}>", "exec"), module.__dict__)  # noqa: S102
+    sys.modules[name] = module
+    return name, "kinds"
+
+
+def _cache_root() -> Path:
+    return Path(os.environ.get("FTF_MJ_CACHE_DIR", Path.home() / ".cache" / "ftf_mj"))
+
+
+def _kernels(domain, law, kinds: tuple = ()) -> dict[str, object]:
+    """The generated module's parameters: the domain's world module, the law's kernels
+    (``no_law`` in the slots a law does not fill), each as (module, attribute), and the
+    registered fault kinds' kernels (a branch per code)."""
     laws = () if law is None else law.kernels
     if len(laws) > 2:
-        raise ConfigError(f"compiled law {law.name!r}: at most two kernels (one per kind)")
+        raise ConfigError(f"compiled law {law.name!r}: at most two kernels (one per part)")
     out = {"world": domain.native_kernels}
+    world = importlib.import_module(domain.native_kernels)
+    missing = [k for k in ("plant_force", "leader", "markers", "measure")
+               if not hasattr(world, k)]
+    if missing:
+        raise ConfigError(f"domain {domain.name!r}: its kernels' module {domain.native_kernels} "
+                          f"has no {', '.join(missing)} (ftf_mj.native.kernels)")
+    # a team of parts brings its own faults and laws; one kind uses the stage's
+    out["faults"] = "WORLD.faults" if hasattr(world, "faults") else "STAGE.fault_gains"
+    out["laws"] = "WORLD.laws" if hasattr(world, "laws") else "STAGE.one_law"
     for k, kernel in enumerate(laws + (no_law,) * (2 - len(laws))):
-        fn = getattr(kernel, "py_func", kernel)
-        module = sys.modules.get(fn.__module__)
-        if module is None or getattr(module, fn.__name__, None) is not kernel:
-            raise ConfigError(f"compiled law {law.name!r}: its kernel must be a module-level "
-                              f"function ({fn.__module__}.{fn.__name__} is not)")
-        out[f"law{k}_module"], out[f"law{k}"] = fn.__module__, fn.__name__
+        what = "compiled law" if law is None else f"compiled law {law.name!r}"
+        out[f"law{k}_module"], out[f"law{k}"] = _module_function(kernel, what)
+    imports, branches = [], []
+    for j, kind in enumerate(kinds):
+        module, attr = _module_function(kind.kernel, f"fault kind {kind.name!r}")
+        imports.append(f"import {module} as KIND{j}\n")
+        branches.append(f"    if kind == {kind.code}:\n"
+                        f"        return KIND{j}.{attr}(P, r, t, phi, psi)\n")
+    out["kind_imports"], out["kind_branches"] = "".join(imports), "".join(branches)
+    out["kind_names"] = ", ".join(k.name for k in kinds)
     return out
 
 
-def _sources_hash(domain, law, kernels: dict, off: tuple[int, ...]) -> str:
-    digest = hashlib.sha256((repr(off) + _SOURCES_KEY + plugin_name(domain, law)
+def _sources_hash(domain, law, kinds: tuple, kernels: dict, off: tuple[int, ...]) -> str:
+    digest = hashlib.sha256((repr(off) + _SOURCES_KEY + plugin_name(domain, law, kinds)
                              + repr(sorted(kernels.items()))).encode())
     files = [importlib.import_module(domain.native_kernels).__file__]
     files += list(law.sources) if law is not None else []
+    files += [inspect.getsourcefile(k.kernel.py_func) for k in kinds]
     for name in files:
         try:
             digest.update(Path(name).read_bytes())
@@ -205,10 +288,11 @@ def _compile(name: str, kernels: dict, off: tuple[int, ...], key: str) -> dict:
     """Execute the generated module (from the disk cache's file when ``key``, else in
     memory) and return its cfuncs."""
     if key:
-        root = Path(os.environ.get("FTF_MJ_CACHE_DIR", Path.home() / ".cache" / "ftf_mj"))
         slug = re.sub(r"[^A-Za-z0-9_]", "_", name)
-        path = root / f"plugin_{slug}_{key}.py"
-        source = _GENERATED.format(name=name, offsets=off, cache=True, **kernels)
+        path = _cache_root() / f"plugin_{slug}_{key}.py"
+        module_kinds, kinds = _load_kinds(kernels, cache=True)
+        source = _GENERATED.format(name=name, offsets=off, cache=True, kinds_module=module_kinds,
+                                   kinds=kinds, **kernels)
         try:
             if not path.exists() or path.read_text() != source:
                 _atomic_write(path, source)
@@ -222,16 +306,20 @@ def _compile(name: str, kernels: dict, off: tuple[int, ...], key: str) -> dict:
             sys.modules[module_name] = module  # numba's cache finds the module by name
             spec.loader.exec_module(module)
             return {f: getattr(module, f) for f in _FIELDS}
+    module_kinds, kinds = _load_kinds(kernels, cache=False)
     namespace = {"__name__": f"ftf_mj_plugin_{name}"}
-    exec(compile(_GENERATED.format(name=name, offsets=off, cache=False, **kernels),  # noqa: S102
+    exec(compile(_GENERATED.format(name=name, offsets=off, cache=False,  # noqa: S102
+                                   kinds_module=module_kinds, kinds=kinds, **kernels),
                  f"<ftf_mj plugin {name}>", "exec"), namespace)
     return {f: namespace[f] for f in _FIELDS}
 
 
 def register_named(name: str) -> str:
-    """Register the plugin ``ftf_mj.<domain>[.<law>]`` by its name (e.g. one an exported MJCF
-    declares): the law must be registered in this process (its module imported)."""
-    parts = name.split(".", 2)
+    """Register the plugin ``ftf_mj.<domain>[.<law>][+<kind>...]`` by its name (e.g. one an
+    exported MJCF declares): the law and the fault kinds must be registered in this process
+    (their modules imported)."""
+    head, *kind_names = name.split("+")
+    parts = head.split(".", 2)
     if len(parts) < 2 or parts[0] != "ftf_mj":
         raise ConfigError(f"{name!r} is not an ftf_mj plugin (ftf_mj.<domain>[.<law>])")
     domain = domain_of(parts[1])
@@ -242,15 +330,22 @@ def register_named(name: str) -> str:
             raise ConfigError(f"plugin {name!r}: no compiled law {parts[2]!r} for "
                               f"{domain.name} in this process (import the module that "
                               f"registers it)")
-    return plugin_for(domain, law)
+    missing = [k for k in kind_names if k not in FAULT_KINDS or FAULT_KINDS[k].kernel is None]
+    if missing:
+        raise ConfigError(f"plugin {name!r}: no registered fault kind {missing[0]!r} in this "
+                          f"process (import the module that registers it)")
+    return plugin_for(domain, law, tuple(FAULT_KINDS[k] for k in kind_names))
 
 
-def plugin_for(domain, law=None) -> str:
-    """The engine plugin running ``law`` (a NativeLaw or None) on ``domain``: compiled and
-    registered with MuJoCo at the first call in a process; returns its name."""
-    name = plugin_name(domain, law)
-    kernels = _kernels(domain, law)
-    identity = (tuple(kernels.values()), () if law is None else law.kernels)
+def plugin_for(domain, law=None, kinds: tuple = ()) -> str:
+    """The engine plugin running ``law`` (a NativeLaw or None) on ``domain`` with the
+    registered fault ``kinds`` (``ftf_mj.faults.FaultKind``; the package's own kinds are
+    always in): compiled and registered with MuJoCo at the first call in a process; returns
+    its name."""
+    name = plugin_name(domain, law, kinds)
+    kernels = _kernels(domain, law, kinds)
+    identity = (tuple(kernels.values()), () if law is None else law.kernels,
+                tuple(k.kernel for k in kinds))
     with _lock:
         if name in _PLUGINS:
             if _PLUGINS[name][0] != identity:
@@ -262,7 +357,7 @@ def plugin_for(domain, law=None) -> str:
             raise ConfigError(f"a MuJoCo plugin named {name!r} is already registered by "
                               f"someone else in this process")
         off = offsets()
-        funcs = _compile(name, kernels, off, _sources_hash(domain, law, kernels, off))
+        funcs = _compile(name, kernels, off, _sources_hash(domain, law, kinds, kernels, off))
         register_plugin(name, {f: funcs[f].address for f in _FIELDS},
                         capabilities=ACTUATOR | PASSIVE)
         _PLUGINS[name] = (identity, funcs)
