@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from ftf_mj.config import override, require_positive
-from ftf_mj.domains.base import Domain, Outputs, register_domain
+from ftf_mj.domains.base import Domain, register_domain
 from ftf_mj.errors import ConfigError
 from ftf_mj.native.common import template
 from ftf_mj.native.layout import (
@@ -122,13 +122,6 @@ def locate(model: mujoco.MjModel, n: int):
     """No tips, bases at the origin, one marker: the leader."""
     return (np.zeros(0, dtype=int), np.zeros((n, 3)),
             np.array([model.body("leader").mocapid[0]]))
-
-
-def outputs(model: mujoco.MjModel, scenario, index) -> Outputs:
-    """A point mass's output is its joints: y_i = qpos, y_i' = qvel (origin 0, scale 1)."""
-    n = scenario.n_followers
-    return Outputs("qpos", index.qpos_adr, "qvel", index.dof_adr, np.zeros((n, 2)),
-                   np.ones((n, 2)))
 
 
 def offsets(scenario) -> np.ndarray:
@@ -261,7 +254,7 @@ AGENTS = register_domain(Domain(
     metric_window=5.0, tracking_tol=0.05, joint_observation=False,
     scene_fields=(), config_types=(("plant", AgentsPlant), ("reference", LeaderConfig),
                                    ("gains", FormationGains), ("initial", AgentsInitial)),
-    build_spec=build_spec, locate=locate, outputs=outputs, offsets=offsets,
+    build_spec=build_spec, locate=locate, offsets=offsets,
     initial_state=initial_state,
     initial_shift=(("easy", 0.25), ("medium", 0.5), ("hard", 1.0)), shift_initial=shift_initial,
     figure_set="formation", task_plane=(0, 1), task_scale=task_scale, frames=frames, links=None,

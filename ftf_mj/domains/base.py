@@ -30,7 +30,7 @@ Point3 = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class Outputs:
-    """Where a compiled scene keeps its followers' outputs (``Domain.outputs``). Follower i's
+    """Where a compiled scene keeps its followers' outputs (``Domain.output_map``). Follower i's
     output y_i (a position, or an arm's task-space tip) and its velocity are::
 
         y_i  = (data.<position>[position_adr[i]] - origin[i]) * scale[i]
@@ -87,8 +87,6 @@ class Domain:
     # -- scene and initial state
     build_spec: Callable  # (scenario) -> mujoco.MjSpec
     locate: Callable  # (model, n) -> (tip_site (N,), base (N, 3), mocap (K,))
-    outputs: Callable  # (model, scenario, index: ftf_mj.sim.scene.SceneIndex) -> Outputs: where
-    #                    the followers' outputs y_i, y_i' are read in mjData
     offsets: Callable  # (scenario) -> (N, 2) formation offsets Delta_i (zeros: none)
     initial_state: Callable  # (scenario) -> (N, 2) joint positions, (N, 2) velocities at t = 0
     # -- the benchmark suite: a seeded shift of the initial condition
@@ -114,10 +112,27 @@ class Domain:
     part_scenarios: Callable | None = None  # (scenario) -> one scenario per part: the part's
     #                                         plant, gains, initial state, faults, coefficient
     part_mocap: Callable | None = None  # (model, k) -> mocap ids of part k's markers
+    # -- where the outputs are read (``output_map``)
+    outputs: Callable | None = None  # (model, scenario, index: ftf_mj.sim.scene.SceneIndex)
+    #                                  -> Outputs: where the followers' y_i, y_i' are read in
+    #                                  mjData; None: the joints (a domain whose output is
+    #                                  its joints, joint_observation False)
 
     def element(self, i: int, name: str) -> str:
         """Name of element ``name`` of follower i (0-based), e.g. "arm3/tau1"."""
         return f"{self.prefix}{i + 1}/{name}"
+
+    def output_map(self, model, scenario, index) -> Outputs:
+        """Where the followers' outputs are read in ``model``'s mjData (``outputs``; by
+        default the joints: y_i = qpos, y_i' = qvel at the followers' joint addresses)."""
+        if self.outputs is not None:
+            return self.outputs(model, scenario, index)
+        if self.joint_observation:
+            raise ConfigError(f"domain {self.name!r} observes more than its joints "
+                              f"(joint_observation) and declares no outputs")
+        n = scenario.n_followers
+        return Outputs("qpos", index.qpos_adr, "qvel", index.dof_adr, np.zeros((n, 2)),
+                       np.ones((n, 2)))
 
     def follower(self, i: int) -> str:
         """The selector of follower i (0-based) in fault specs, e.g. "arm3"."""

@@ -93,7 +93,7 @@ def userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0, estimate: 
     sections = (("status", L.STATUS_WIDTH), ("gain", nu), ("bias", nu), ("coef", nu),
                 ("dstate", n * size), ("signal", n * nsig), ("plant", 2 * n),
                 ("zoh", L.ZOH_WIDTH), ("leader", L.LEADER_SIZE),
-                ("scratch", 10 * n + 6))  # the kernels' working arrays (no allocation)
+                ("scratch", L.LAW_SCRATCH * n + 6))  # the kernels' working arrays (no allocation)
     if n_stale:  # held broadcasts of stale followers (only then: no change to other scenes)
         sections += (("comm", L.W_SOURCE + n + n_stale * L.HELD_WIDTH),)
     if estimate:  # the env's estimator (only then: no change to other scenes)

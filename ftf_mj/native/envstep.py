@@ -21,8 +21,9 @@ Python (the same state, so the same verdict), as ``input_divergence`` does an in
 What a member is, is three rows (``Simulation.step_tables`` fills the simulation's parts,
 the env the task's): ``I`` (int64: the data's array addresses and sizes, the userdata
 sections, the followers' ctrl, joint and output addresses, the env estimator's act
-addresses), ``F`` (float64: the outputs' origin and scale, the formation offsets, the circle,
-the physical ranges, the graph's intervals), and the shared task vector ``T``
+addresses, where the plugin's stage leaves the leader), ``F`` (float64: the outputs' origin
+and scale, the formation offsets, the physical ranges, the graph's intervals), and the shared
+task vector ``T``
 (``ftf_mj.native.envtask``). ``Simulation.advance`` runs the same physics and checks
 (``advance``) for one simulation.
 """
@@ -41,7 +42,6 @@ from numba.extending import intrinsic
 
 from ftf_mj.native import envtask
 from ftf_mj.native.envtask import (
-    F_CIRCLE,
     F_MAX_POSITION,
     F_MAX_SPEED,
     F_ROWS,
@@ -50,7 +50,7 @@ from ftf_mj.native.envtask import (
     G_SCALE,
     GROW,
 )
-from ftf_mj.native.layout import MAX_CTRL, O_TIME, U_CODE
+from ftf_mj.native.layout import LAW_SCRATCH, MAX_CTRL, O_TIME, U_CODE
 from ftf_mj.native.plugin import offsets as plugin_offsets
 from ftf_mj.native.plugin_abi import library
 from ftf_mj.native.pointers import f64, i32, load_f64
@@ -68,7 +68,8 @@ S_NQ, S_NV, S_NA, S_NU, S_NSENSORDATA, S_NUSERDATA = range(10, 16)
 S_N = 16  # followers
 S_UD_STATUS, S_UD_GAIN, S_UD_BIAS = 17, 18, 19  # userdata sections (``NativeLayout``)
 S_LAW = 20  # 1: a compiled law writes ctrl (the action is ignored)
-S_LEADER = 21  # act address of the leader's state, -1: the circle (F_CIRCLE)
+S_LEADER = 21  # userdata index of the leader (3, 2) the plugin's stage last evaluated
+#               (``ftf_mj.native.kernels.stage_leader``: the domain's leader kernel, any one)
 S_POSITION, S_VELOCITY = 22, 23  # the mjData arrays the outputs are read from: SOURCES
 S_ESTIMATE = 24  # 1: the env's estimate is in act (R_ESTIMATE), 0: handed in (X_XHAT)
 S_WARN = 25  # 4 codes: MuJoCo's bad-qacc, -qvel, -qpos, -ctrl warnings
@@ -224,16 +225,12 @@ def outputs(I, F, k, n, position, velocity, q, qd, leader):
                 * F[k, g + G_SCALE + d]
             velocity[i, d] = src_v[I[k, row + R_VELOCITY + d]] * F[k, g + G_SCALE + d]
     t = load_f64(I[k, S_TIME])
-    a = I[k, S_LEADER]
-    if a >= 0:  # Example A's leader, integrated in act
-        act = f64(I[k, S_ACT], I[k, S_NA])
-        leader[0, 0], leader[0, 1] = act[a], act[a + 1]
-        leader[1, 0], leader[1, 1] = act[a + 2], act[a + 3]
-    else:  # Example B's circle (ftf_mj.reference.Circle.full)
-        c0, c1, r, w = F[k, F_CIRCLE], F[k, F_CIRCLE + 1], F[k, F_CIRCLE + 2], F[k, F_CIRCLE + 3]
-        s, co = math.sin(w * t), math.cos(w * t)
-        leader[0, 0], leader[0, 1] = c0 + r * s, c1 + r * co
-        leader[1, 0], leader[1, 1] = r * w * co, -r * w * s
+    # the leader at the data's time: what the domain's leader kernel wrote at the last
+    # evaluation (mj_forward), from act (Example A) or an analytic reference
+    ud = f64(I[k, S_USERDATA], I[k, S_NUSERDATA])
+    b = I[k, S_LEADER]
+    leader[0, 0], leader[0, 1] = ud[b], ud[b + 1]
+    leader[1, 0], leader[1, 1] = ud[b + 2], ud[b + 3]
     return t
 
 
@@ -312,7 +309,7 @@ def tables(model, data, native, index, outputs, graph, scenario, law: bool,
     ud = native.userdata
     row[S_UD_STATUS], row[S_UD_GAIN], row[S_UD_BIAS] = ud["status"], ud["gain"], ud["bias"]
     row[S_LAW] = int(law)
-    row[S_LEADER] = native.leader_act
+    row[S_LEADER] = ud["scratch"] + LAW_SCRATCH * n  # the stage's leader (kernels.stage_leader)
     row[S_POSITION], row[S_VELOCITY] = SOURCES[outputs.position], SOURCES[outputs.velocity]
     row[S_ESTIMATE] = int(native.estimate_adr is not None)
     row[S_WARN:S_WARN + 4] = warning_codes()
@@ -331,9 +328,6 @@ def tables(model, data, native, index, outputs, graph, scenario, law: bool,
     F = np.zeros((1, float_row_width(n) + links.size))
     f = F[0]
     f[F_MAX_SPEED], f[F_MAX_POSITION] = ranges
-    if native.leader_act < 0:  # the analytic leader: Example B's circle
-        ref = scenario.reference
-        f[F_CIRCLE:F_CIRCLE + 4] = (*ref.center, ref.radius, ref.omega)
     g = f[F_ROWS:F_ROWS + n * GROW].reshape(n, GROW)
     g[:, G_ORIGIN:G_ORIGIN + 2] = outputs.origin
     g[:, G_SCALE:G_SCALE + 2] = outputs.scale

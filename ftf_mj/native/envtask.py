@@ -51,7 +51,7 @@ TERMS = 4  # reward_tracking, reward_effort | reward_velocity, reward_control, r
 
 # -- a member's float row F (``ftf_mj.native.envstep``): the simulation's numbers, then the task's
 F_MAX_SPEED, F_MAX_POSITION = 0, 1  # the physical ranges of ``Simulation.check``
-F_CIRCLE = 2  # center (2), radius, omega of the analytic leader (x_d(t), Example B)
+# (2-5: unused)
 F_ROWS = 8  # then one row per follower:
 G_ORIGIN, G_SCALE, G_OFFSET = 0, 2, 4  # the output's origin and scale, the offset Delta_i
 GROW = 8  # and after the rows (``T_LINKS``), the graph's table (``links``)

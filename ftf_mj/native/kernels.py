@@ -94,6 +94,7 @@ from ftf_mj.native.layout import (
     K_SINUSOID,
     K_STEP,
     K_STUCK,
+    LAW_SCRATCH,
     LEADER_SIZE,
     MAX_CTRL,
     Q_CTRL,
@@ -319,7 +320,7 @@ def freeze(P, ctrl, ud):
 def stage_leader(P, ud):
     """The leader of the current stage (3, 2), in the scratch after the law's working arrays
     (``stage`` writes it; the env's estimator reads it, ``ftf_mj.native.estimate``)."""
-    scratch = int(P[H_UD_SCRATCH]) + 10 * int(P[H_N])
+    scratch = int(P[H_UD_SCRATCH]) + LAW_SCRATCH * int(P[H_N])
     return ud[scratch:scratch + 6].reshape((3, 2))
 
 

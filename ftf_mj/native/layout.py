@@ -43,6 +43,9 @@ H_LEADER_ACT, H_LEADER_ACTUATOR, H_FIRST_LAW_ACTUATOR, H_DT = range(27, 31)
 H_ESTIMATE = 31  # the env's estimator, a sub-block (ftf_mj.native.estimate; 0: none)
 H_MAX_CTRL = 35  # (32-34: unused; a law's Nussbaum function is in its own law section)
 H_NU, H_NQ, H_NV, H_NA, H_NSITE, H_NBODY, H_NMOCAP, H_UD_SCRATCH = range(36, 44)
+#: the kernels' scratch in userdata (H_UD_SCRATCH): the law's working arrays, LAW_SCRATCH words
+#: per follower (position, velocity, q, qd, u), then the stage's leader (3, 2)
+LAW_SCRATCH = 10
 H_COMM, H_UD_COMM = 44, 45  # 0: no communication faults (the fixed graph: H_ADJ, A_PINNING)
 # the plugin instance the block belongs to (its id in the model), and the keyframe that
 # ``mj_resetData`` restores (-1: none yet; ``ftf_mj.sim.loop.Simulation`` sets it to "initial")

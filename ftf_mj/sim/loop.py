@@ -132,7 +132,7 @@ class Simulation:
         self._schedule = self.graph.schedule  # communication faults: a_i0(t) per interval
         m, d = self.model, self.data
         # where the followers' outputs are read (the domain says: joints, or tip sensors)
-        self.outputs = self.domain.outputs(m, scenario, self.index)
+        self.outputs = self.domain.output_map(m, scenario, self.index)
         self._position_from = getattr(d, self.outputs.position)
         self._velocity_from = getattr(d, self.outputs.velocity)
         self._ud = self.native.userdata
