@@ -1,7 +1,7 @@
 """The compiled env step (``ftf_mj.envs.core``, ``ftf_mj.native.envstep`` / ``envtask``)
 against its references.
 
-* **Golden episodes**: ``tests/data/golden_episodes.json`` was recorded from the code before
+* **Golden episodes**: ``tests/data/golden_episodes.json`` was recorded from main's env before
   the step was compiled (``tests/golden_episodes.py``: the observation, errors and reward in
   numpy, the env's estimator in numpy, explicit Euler between steps). Today's episodes must
   give the same bits: rewards, terminations, every ``info`` field, the dictionary and the flat
