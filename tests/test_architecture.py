@@ -170,7 +170,8 @@ def test_every_domain_provides_the_interface(name):
     parts = ("part_rows", "part_scenarios", "part_mocap")  # only a team of parts has them
     for f in dataclasses.fields(Domain):
         value = getattr(domain, f.name)
-        optional = f.name == "links" or f.name in (own if domain.parts else parts)
+        # links None: a point; outputs None: the joints (Domain.output_map)
+        optional = f.name in ("links", "outputs") or f.name in (own if domain.parts else parts)
         assert value is not None or optional, f.name
     assert [lv for lv, _ in domain.initial_shift] == list(LEVELS)
     for field, cls in domain.config_types:  # what config.json's sections are read back as
