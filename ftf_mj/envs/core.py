@@ -316,6 +316,8 @@ def member_result(env, stepped: bool):
                  "u": core.u[k].reshape(n, 2).copy(), "fault_gain": gain,
                  "fault_bias": core.bias[k].reshape(n, 2).copy(),
                  "fault_sign": np.sign(gain)})
+    if env.reward_mode == "ratio":  # follower i's term of the team's mean
+        info["agent_rewards"] = core.agent_r[k].copy()
     if truncated:
         env._phase = "ended"
         info["metrics"] = env._episode_metrics(None)
@@ -342,6 +344,8 @@ def _diverged(env, truncated: bool):
                             "divergence": divergence}
     reward, terms = divergence_reward(env)
     info.update(terms)
+    if env.reward_mode == "ratio":  # 0 for every follower
+        info["agent_rewards"] = np.zeros(env.n_agents)
     core.ret[k] += reward
     info["metrics"] = env._episode_metrics(divergence)
     return env._observation(), float(reward), True, bool(truncated), info

@@ -86,7 +86,9 @@ class LadderEnv(FtfEnvBase):
     closer). A divergence ends the episode (terminated) with reward 0, the worst per-step
     reward, for that step and, implicitly, every step it no longer plays: diverging never pays.
     ``info`` holds the terms (``reward_tracking`` = mean s / (s + e_i), ``reward_effort`` the
-    rest), the true fault state and the rest of ``FtfEnvBase``'s info.
+    rest), ``agent_rewards`` (N,) = s / (s + e_i) (1 - w effort_i), follower i's term of the
+    mean (0 on a divergence; the PettingZoo face's ``agent_rewards=True`` gives each agent its
+    own), the true fault state and the rest of ``FtfEnvBase``'s info.
 
     ## Starting State
 

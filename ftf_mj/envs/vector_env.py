@@ -153,6 +153,8 @@ class FtfVectorEnv(gym.vector.VectorEnv):
                        "u": core.u.reshape(K, n, 2).copy(), "fault_gain": gain,
                        "fault_bias": core.bias.reshape(K, n, 2).copy(),
                        "fault_sign": np.sign(gain)})
+        if self.envs[0].reward_mode == "ratio":
+            values["agent_rewards"] = core.agent_r.copy()
         infos: dict = {}
         for key, value in values.items():
             infos[key], infos[f"_{key}"] = value, every.copy()

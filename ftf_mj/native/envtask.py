@@ -35,12 +35,12 @@ BOUNDED, COST, RATIO = 0, 1, 2  # reward modes
 T_X = 24  # then the X segments' starts (X_FIELDS order)
 X_FIELDS = (("action", 2), ("xhat", 4), ("time", 0), ("leader", 0), ("position", 2),
             ("velocity", 2), ("q", 2), ("qdot", 2), ("gain", 2), ("bias", 2), ("u", 2),
-            ("last_u", 2), ("e", 1), ("ev", 1), ("effort", 1), ("terms", 0),
+            ("last_u", 2), ("e", 1), ("ev", 1), ("effort", 1), ("agent_r", 1), ("terms", 0),
             ("effort_log", 0), ("umax", 0), ("clipped", 0), ("log_index", 0), ("log_t", 0),
             ("log_e", 0), ("log_leader", 0), ("log_effort", 0))
 (X_ACTION, X_XHAT, X_TIME, X_LEADER, X_POSITION, X_VELOCITY, X_Q, X_QDOT, X_GAIN, X_BIAS, X_U,
- X_LAST_U, X_E, X_EV, X_EFFORT, X_TERMS, X_EFFORT_LOG, X_UMAX, X_CLIPPED, X_LOG_INDEX, X_LOG_T,
- X_LOG_E, X_LOG_LEADER, X_LOG_EFFORT) = range(T_X, T_X + len(X_FIELDS))
+ X_LAST_U, X_E, X_EV, X_EFFORT, X_AGENT_R, X_TERMS, X_EFFORT_LOG, X_UMAX, X_CLIPPED,
+ X_LOG_INDEX, X_LOG_T, X_LOG_E, X_LOG_LEADER, X_LOG_EFFORT) = range(T_X, T_X + len(X_FIELDS))
 T_D = T_X + len(X_FIELDS)  # then the dict buffer's field starts (DICT_FIELDS order; -1: absent)
 DICT_FIELDS = ("time", "position", "velocity", "q", "qdot", "leader", "leader_mask",
                "neighbour_position", "neighbour_velocity", "adjacency", "pinning", "offset")
@@ -237,7 +237,7 @@ def reward(x, T, n, e, ev):
     if mode == RATIO:  # mean_i s / (s + e_i) (1 - w effort_i)
         s = T[T_SCALE]
         tracking = np.empty(n)
-        weighted = np.empty(n)
+        weighted = x[int(T[X_AGENT_R]):int(T[X_AGENT_R]) + n]  # follower i's term of the mean
         for i in range(n):
             tracking[i] = s / (s + e[i])
             weighted[i] = tracking[i] * (1.0 - w * effort[i])
