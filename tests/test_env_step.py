@@ -226,6 +226,13 @@ def test_observation_errors_and_reward_equal_the_numpy_formulas(make):
         terms = reference_terms(base, info)
         assert {k: info[k] for k in terms} == terms
         assert reward == sum(terms.values())
+        if base.reward_mode == "ratio":  # follower i's term of the mean
+            s, w = base.tracking_scale, base.effort_weight
+            effort = np.minimum(np.sum((info["u"] / base.action_bound) ** 2, axis=-1) / 2, 1.0)
+            own = s / (s + info["tracking_error"]) * (1.0 - w * effort)
+            assert np.array_equal(info["agent_rewards"], own)
+        else:
+            assert "agent_rewards" not in info
         last_u = info["u"]
         assert np.array_equal(obs, reference_observation(base, last_u))
     env.close()
