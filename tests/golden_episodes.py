@@ -12,7 +12,7 @@ columns (``est_*``) apart from the others. A fingerprint is a digest after ``CHE
 and one at the episode's end, so a test may play a prefix only.
 
 ``tests/data/golden_episodes.json`` holds the fingerprints of the env before its step was
-compiled: recorded by this script on a checkout of main at 3f597c3 (the env-side estimator in
+compiled: recorded by this script on a checkout of main at 6d8d358 (the env-side estimator in
 numpy, the observation and reward in Python, the presets of that commit); the tests compare
 today's against them (tests/test_env_step.py). Regenerate only when a change of numbers is
 intended, from the numpy env (a checkout of that code on ``PYTHONPATH``)::
