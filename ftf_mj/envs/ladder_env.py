@@ -130,8 +130,13 @@ class LadderEnv(FtfEnvBase):
       observation are the first v2's bit for bit (``tests/test_env_step.py`` plays episodes
       recorded from it), so every built-in policy's leaderboard numbers are unchanged; a policy
       learned on the first v2's flat observation sees its ``est_*`` inputs move by that much.
-      The version is not bumped: the ids are what the leaderboard's stores and the ladder's
-      calibration name, and no learned v2 policy is stored yet.
+      The version is not bumped: the ids are what the leaderboard's stores, the ladder's
+      calibration and the stored learned models name. Those models were trained on the first
+      v2's observation: on the new one ``ppo-history`` tracks Formation-L0 with an RMS error
+      of 0.030 instead of 0.020 (return 924 against 933, score 0.960 against 0.970, success
+      unchanged; 5 seeds) and L1 with 0.018 against 0.011; ``ippo`` and ``mappo`` move by
+      less than 0.1 %. ``gym.make(..., estimator="sampled")`` gives the first v2's
+      observation bit for bit.
     """
 
     RANDOMIZE_PARTS: ClassVar[tuple[str, ...]] = ("rung", "initial", "faults", "graph")
