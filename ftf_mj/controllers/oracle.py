@@ -227,5 +227,5 @@ ORACLE_ARMS = register_native_law(NativeLaw(
     build=oracle_arms)
 
 __all__ = ["MIN_GAIN", "ORACLE_AGENTS", "ORACLE_ARMS", "ORACLE_GAIN_FACTOR", "UNIT",
-           "OracleFormation", "OracleTaskSpace", "fault_injector", "invert_fault", "oracle_agents",
-           "oracle_arms"]
+           "OracleFormation", "OracleTaskSpace", "fault_injector", "invert_fault",
+           "oracle_agents", "oracle_arms"]
