@@ -16,7 +16,7 @@ A ``Policy`` maps an env observation to an action; ``reset()`` starts a new epis
   distributed information in graph shape), builds the communication graph from its static
   ``adjacency``/``pinning`` fields, keeps the controller's state and integrates it with
   explicit Euler over the control period, in the loop ``ftf_mj.sim.loop.rollout`` runs
-  (``ftf_mj.sim.loop.Sampled``)::
+  (``ftf_mj.sim.sampled.Sampled``)::
 
     u, dstate, _ = controller(obs_k, state_k)              # act(obs_k) returns u (as action)
     state_{k+1} = state_k + control_period * dstate       # applied at the next act()
@@ -45,7 +45,7 @@ from ftf_mj.controllers.base import Observation, State
 from ftf_mj.envs.observation import graph_from_observation
 from ftf_mj.errors import ConfigError
 from ftf_mj.graph import build_graph
-from ftf_mj.sim.loop import Sampled
+from ftf_mj.sim.sampled import Sampled
 
 
 class Policy(Protocol):

@@ -40,7 +40,8 @@ from ftf_mj.native import envstep, envtask
 from ftf_mj.native.envtask import X_FIELDS
 from ftf_mj.native.estimate import ESTIMATE_SIZE
 from ftf_mj.native.layout import ESTIMATOR_STATE, Fields
-from ftf_mj.sim.loop import input_divergence, integrate
+from ftf_mj.sim.checks import input_divergence
+from ftf_mj.sim.sampled import integrate
 
 _ESTIMATE = Fields(*ESTIMATOR_STATE)
 

@@ -64,6 +64,7 @@ from ftf_mj.sim.checks import (
     state_divergence,
     warning_divergence,
 )
+from ftf_mj.sim.sampled import Sampled, integrate
 
 #: Set to stop every rollout running in this process at its next frame, as Ctrl-C does (threads
 #: do not receive signals: ``ftf_mj.sim.batch`` sets it when the main thread is interrupted).
@@ -560,47 +561,6 @@ def _run_sampled(sim: Simulation, ctrl: Controller, rec: Recorder, n_steps: int,
         if bar is not None:
             bar.update(nstep)
     return sampled.state, k
-
-
-def integrate(state: State, dstate: State, h: float) -> State:
-    """One explicit-Euler step of h: ``state[key] + h * dstate[key]`` for every key of
-    ``dstate`` (the others as they are), as a new dict. The one integrator of the states a
-    Python loop advances: a sampled controller's (``Sampled``), the v1 env's estimator."""
-    return {key: (value + h * dstate[key] if key in dstate else value)
-            for key, value in state.items()}
-
-
-class Sampled:
-    """A Python controller sampled at a control period: its input held between samples, its
-    state advanced by explicit Euler (``integrate``). The loop of ``rollout`` and of the envs'
-    ``ControllerPolicy``::
-
-        sampled.start(obs)          # the controller's initial state
-        u = sampled(obs)            # at a sample: u, the state's derivative and signals
-        ...                         # the plant runs for h with u held
-        sampled.advance(h)          # state += h * dstate
-
-    ``state`` is the state at the last sample (advanced once ``advance`` ran), ``signals``
-    the controller's diagnostics there."""
-
-    def __init__(self, controller: Controller):
-        self.controller = controller
-        self.state: State = {}
-        self.signals: State = {}
-        self._dstate: State | None = None
-
-    def start(self, obs: Observation) -> State:
-        self.state, self._dstate = self.controller.initial_state(obs), None
-        return self.state
-
-    def __call__(self, obs: Observation) -> np.ndarray:
-        u, self._dstate, self.signals = self.controller(obs, self.state)
-        return u
-
-    def advance(self, h: float) -> None:
-        """The state over the h the input was held (nothing before the first sample)."""
-        if self._dstate is not None:
-            self.state, self._dstate = integrate(self.state, self._dstate, h), None
 
 
 def _progress_bar(scenario: Scenario, n_steps: int):
