@@ -13,7 +13,9 @@ and one at the episode's end, so a test may play a prefix only.
 
 ``tests/data/golden_episodes.json`` holds the fingerprints of the env before its step was
 compiled: recorded by this script on a checkout of main at 6d8d358 (the env-side estimator in
-numpy, the observation and reward in Python, the presets of that commit); the tests compare
+numpy, the observation and reward in Python, the presets of that commit; the
+``nussbaum-consensus`` episodes again at 820c8a3, where that law moved inside the physics with
+new gains); the tests compare
 today's against them (tests/test_env_step.py). Regenerate only when a change of numbers is
 intended, from the numpy env (a checkout of that code on ``PYTHONPATH``)::
 
