@@ -29,6 +29,26 @@ Point3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
+class Outputs:
+    """Where a compiled scene keeps its followers' outputs (``Domain.output_map``). Follower i's
+    output y_i (a position, or an arm's task-space tip) and its velocity are::
+
+        y_i  = (data.<position>[position_adr[i]] - origin[i]) * scale[i]
+        y_i' = data.<velocity>[velocity_adr[i]] * scale[i]
+
+    ``position`` / ``velocity`` name an ``mjData`` array ("qpos", "qvel" or "sensordata"),
+    the addresses are (N, 2) indices into it, ``origin`` and ``scale`` (N, 2). The runner,
+    the envs and the env's compiled step read the outputs this way, whatever the domain."""
+
+    position: str
+    position_adr: np.ndarray
+    velocity: str
+    velocity_adr: np.ndarray
+    origin: np.ndarray
+    scale: np.ndarray
+
+
+@dataclass(frozen=True)
 class Domain:
     """One kind of follower team (see the module docstring)."""
 
@@ -92,10 +112,27 @@ class Domain:
     part_scenarios: Callable | None = None  # (scenario) -> one scenario per part: the part's
     #                                         plant, gains, initial state, faults, coefficient
     part_mocap: Callable | None = None  # (model, k) -> mocap ids of part k's markers
+    # -- where the outputs are read (``output_map``)
+    outputs: Callable | None = None  # (model, scenario, index: ftf_mj.sim.scene.SceneIndex)
+    #                                  -> Outputs: where the followers' y_i, y_i' are read in
+    #                                  mjData; None: the joints (a domain whose output is
+    #                                  its joints, joint_observation False)
 
     def element(self, i: int, name: str) -> str:
         """Name of element ``name`` of follower i (0-based), e.g. "arm3/tau1"."""
         return f"{self.prefix}{i + 1}/{name}"
+
+    def output_map(self, model, scenario, index) -> Outputs:
+        """Where the followers' outputs are read in ``model``'s mjData (``outputs``; by
+        default the joints: y_i = qpos, y_i' = qvel at the followers' joint addresses)."""
+        if self.outputs is not None:
+            return self.outputs(model, scenario, index)
+        if self.joint_observation:
+            raise ConfigError(f"domain {self.name!r} observes more than its joints "
+                              f"(joint_observation) and declares no outputs")
+        n = scenario.n_followers
+        return Outputs("qpos", index.qpos_adr, "qvel", index.dof_adr, np.zeros((n, 2)),
+                       np.ones((n, 2)))
 
     def follower(self, i: int) -> str:
         """The selector of follower i (0-based) in fault specs, e.g. "arm3"."""

@@ -25,6 +25,7 @@ from ftf_mj.controllers.compiled import NativeLaw
 from ftf_mj.domains import domain_of
 from ftf_mj.errors import ConfigError
 from ftf_mj.faults import FaultInjector, fault_code, paper_p
+from ftf_mj.native import estimate as E
 from ftf_mj.native import layout as L
 from ftf_mj.native import team as T
 from ftf_mj.sim.scene import SceneIndex
@@ -51,6 +52,7 @@ class NativeLayout:
     state: L.Fields | T.RowFields | None = None  # a follower's act block (None: no law)
     signals: L.Fields | T.RowFields | None = None  # a follower's signal row
     plugin: str = ""  # the engine plugin the scene instantiates
+    estimate_adr: np.ndarray | None = None  # (N,) act of the env's estimator (None: none)
 
     def unpack_state(self, block: np.ndarray) -> dict[str, np.ndarray]:
         """(..., N, state_size) act blocks -> the law's state dict (copies)."""
@@ -84,15 +86,18 @@ def row_fields(scenario, compiled: NativeLaw | None) -> tuple[L.Fields | T.RowFi
                  for which in ("state", "signals"))
 
 
-def userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0
+def userdata(n: int, nu: int, size: int, nsig: int, n_stale: int = 0, estimate: bool = False
              ) -> tuple[dict[str, int], int]:
-    """The userdata sections (name -> start) and their total size."""
+    """The userdata sections (name -> start) and their total size (``estimate``: the env's
+    estimator's, ``ftf_mj.native.estimate``)."""
     sections = (("status", L.STATUS_WIDTH), ("gain", nu), ("bias", nu), ("coef", nu),
                 ("dstate", n * size), ("signal", n * nsig), ("plant", 2 * n),
                 ("zoh", L.ZOH_WIDTH), ("leader", L.LEADER_SIZE),
-                ("scratch", 10 * n + 6))  # the kernels' working arrays (no allocation)
+                ("scratch", L.LAW_SCRATCH * n + 6))  # the kernels' working arrays (no allocation)
     if n_stale:  # held broadcasts of stale followers (only then: no change to other scenes)
         sections += (("comm", L.W_SOURCE + n + n_stale * L.HELD_WIDTH),)
+    if estimate:  # the env's estimator (only then: no change to other scenes)
+        sections += (("estimate", E.userdata_size(n)),)
     out, start = {}, 0
     for name, width in sections:
         out[name] = start
@@ -230,15 +235,18 @@ def part_index(team, model: mujoco.MjModel, index: SceneIndex, rows: range, k: i
 
 
 def team_block(scenario, graph, law, compiled: NativeLaw | None, model, index, mode: int,
-               nu: int, part_of: tuple | None = None) -> tuple[np.ndarray, NativeLayout]:
+               nu: int, part_of: tuple | None = None, estimate: bool = False
+               ) -> tuple[np.ndarray, NativeLayout]:
     """The parameter block of ``scenario``'s team (addresses 0 when ``model`` is None: only
     its size matters) and its layout. ``part_of`` (team header, team rows, rows): the block of
-    a part of a team, which shares the team's userdata and rows (``ftf_mj.native.team``)."""
+    a part of a team, which shares the team's userdata and rows (``ftf_mj.native.team``).
+    ``estimate``: with the env's estimator's sub-block (``ftf_mj.native.estimate``), after
+    everything else."""
     domain = domain_of(scenario)
     n = scenario.n_followers
     state, signals = row_fields(scenario, compiled)
     size, nsig = (0, 0) if state is None else (state.size, signals.size)
-    ud, nuserdata = userdata(n, nu, size, nsig, n_stale(graph))
+    ud, nuserdata = userdata(n, nu, size, nsig, n_stale(graph), estimate)
     b = L.Block()
     h = b.header
     header(h, scenario, n, mode, size, nsig, ud, nuserdata)
@@ -287,8 +295,19 @@ def team_block(scenario, graph, law, compiled: NativeLaw | None, model, index, m
         b.add(L.H_FAULT, fault_section(scenario, index))
         b.add(L.H_PLANT, domain.native_plant(scenario))
     b.add(L.H_REF, domain.native_reference(scenario, index))
+    comm = None
     if graph.schedule is not None:  # last, and only then: a fixed graph's block is unchanged
-        b.add(L.H_COMM, comm_section(graph.schedule, n))
+        comm = comm_section(graph.schedule, n)
+        b.add(L.H_COMM, comm)
+    estimate_adr = None
+    if estimate:  # the env's estimator's sub-block, after everything else
+        if domain.parts:
+            raise ConfigError("the env's estimator runs on a team of one kind")
+        estimate_adr = np.zeros(n, dtype=int)
+        if model is not None:
+            estimate_adr = np.array([model.actuator_actadr[model.actuator(
+                domain.element(i, "estimate")).id] for i in range(n)])
+        b.add(L.H_ESTIMATE, E.section(scenario, graph, estimate_adr, ud["estimate"], comm))
     if domain.parts:
         laws = (None,) * len(parts) if law is None else law.parts
         compiled_parts = (None,) * len(parts) if compiled is None else compiled.parts
@@ -304,7 +323,7 @@ def team_block(scenario, graph, law, compiled: NativeLaw | None, model, index, m
     names = (tuple(part.name for part, r in zip(domain.parts, domain.part_rows(scenario))
                    for _ in r) if domain.parts else domain.name)
     return b.array(), NativeLayout(names, mode, n, size, nsig, act_adr, int(leader_act), ud,
-                                   inputs, state, signals)
+                                   inputs, state, signals, estimate_adr=estimate_adr)
 
 
 def p_of(scenario) -> np.ndarray:

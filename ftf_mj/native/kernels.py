@@ -94,6 +94,7 @@ from ftf_mj.native.layout import (
     K_SINUSOID,
     K_STEP,
     K_STUCK,
+    LAW_SCRATCH,
     LEADER_SIZE,
     MAX_CTRL,
     Q_CTRL,
@@ -315,15 +316,21 @@ def freeze(P, ctrl, ud):
             ud[dst + i * size + k] = 0.0
 
 
+@jit
+def stage_leader(P, ud):
+    """The leader of the current stage (3, 2), in the scratch after the law's working arrays
+    (``stage`` writes it; the env's estimator reads it, ``ftf_mj.native.estimate``)."""
+    scratch = int(P[H_UD_SCRATCH]) + LAW_SCRATCH * int(P[H_N])
+    return ud[scratch:scratch + 6].reshape((3, 2))
+
+
 @template
 def stage(P, t, qpos, qvel, act, site_xpos, cvel, subtree_com, mocap_pos, ctrl, ud, kinds,
           faults, leader, markers, measure, laws, law0, law1):
     """The world at one integrator stage: the faults (``faults``), the leader (``leader``,
     which also writes its own state's derivative when it has one), the markers, then by mode
     the law (``law``: ``measure``, the estimator, ``laws`` with the law's kernels)."""
-    n = int(P[H_N])
-    scratch = int(P[H_UD_SCRATCH]) + 10 * n
-    lead = ud[scratch:scratch + 6].reshape((3, 2))
+    lead = stage_leader(P, ud)
     faults(P, t, qpos, qvel, ud, kinds)
     leader(P, t, act, lead, ud)
     markers(P, lead, mocap_pos)
@@ -406,4 +413,4 @@ def input_forces(P, ctrl, force, ud):
 
 __all__ = ["coefficient", "fault_gains", "freeze", "input_forces", "inputs_finite", "law",
            "no_fault_kind", "no_law", "one_law", "paper_profile", "profile", "stage",
-           "write_act_dot", "write_ctrl"]
+           "stage_leader", "write_act_dot", "write_ctrl"]

@@ -43,6 +43,7 @@ from ftf_mj.native.block import (
     team_block,
     userdata,
 )
+from ftf_mj.native.estimate import ESTIMATE_SIZE
 from ftf_mj.native.plugin import plugin_for
 from ftf_mj.native.plugin_abi import compiling, library
 from ftf_mj.sim.scene import SceneIndex, index_scene
@@ -100,18 +101,21 @@ def arm_reset(model: mujoco.MjModel, key: int = 0) -> None:
     model.numeric_data[adr + L.H_RESET_KEY] = key
 
 
-def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
-                  ) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
+def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None,
+                  estimate: bool = False) -> tuple[mujoco.MjModel, NativeLayout, SceneIndex]:
     """Turn ``spec`` (the scenario's scene) into a native ftf_mj model.
 
     ``mode``: "external" (ctrl written from outside; faults, plant terms and leader inside),
     "continuous" or "zoh" (``law``: a controller with a compiled law,
-    ``ftf_mj.controllers.compiled``, whose gains are compiled into the block).
+    ``ftf_mj.controllers.compiled``, whose gains are compiled into the block). ``estimate``:
+    the env's own distributed estimator inside the physics as well (``ftf_mj.native.estimate``).
     """
     code = MODES[mode]
     team = domain_of(scenario)
     if code != L.EXTERNAL and law is None:
         raise ConfigError("the native law needs a controller with a compiled law")
+    if estimate and team.parts:
+        raise ConfigError("the env's estimator runs on a team of one kind")
     compiled = compiled_law(team, law if code != L.EXTERNAL else None)
     n = scenario.n_followers
     plugin, plug = add_team(spec, team, compiled, fault_kinds(scenario))
@@ -126,12 +130,17 @@ def compile_scene(scenario, graph, spec: mujoco.MjSpec, mode: str, law=None
     if team.leader_in_act:
         add_state_actuator(spec, plug, "leader/state", team.element(0, team.joints[0]),
                            L.LEADER_SIZE)
+    if estimate:  # after every other actuator: their act addresses stay where they were
+        for i in range(n):
+            add_state_actuator(spec, plug, team.element(i, "estimate"),
+                               team.element(i, team.joints[0]), ESTIMATE_SIZE)
     nu = len(spec.actuators)
-    nuserdata = userdata(n, nu, size, nsig, n_stale(graph))[1]
+    nuserdata = userdata(n, nu, size, nsig, n_stale(graph), estimate)[1]
     law = law if compiled is not None else None
     return compile_with_block(
         spec, team, n, nuserdata, plugin,
-        lambda model, index: team_block(scenario, graph, law, compiled, model, index, code, nu))
+        lambda model, index: team_block(scenario, graph, law, compiled, model, index, code, nu,
+                                        estimate=estimate))
 
 
 def compile_with_block(spec: mujoco.MjSpec, team, n: int, nuserdata: int, plugin: str,
