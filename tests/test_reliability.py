@@ -714,16 +714,14 @@ def test_a_batch_whose_worker_always_dies_becomes_error_rows(tmp_path, reference
     assert not _workers(os.getpid())
 
 
-def _sigint_ignored() -> bool:
-    """Whether this process ignores SIGINT at the C level (``SigIgn`` in /proc; a child
-    inherits it, and a Python started so keeps it ignored): a Ctrl-C test cannot pass then,
-    and says so instead of failing on the exit code."""
-    try:
-        with open("/proc/self/status") as f:
-            mask = next(int(line.split()[1], 16) for line in f if line.startswith("SigIgn:"))
-    except (OSError, StopIteration):
-        return False
-    return bool(mask & (1 << (signal.SIGINT - 1)))
+@pytest.fixture
+def ctrl_c():
+    """SIGINT as Python's default (KeyboardInterrupt) for the test, restored after: a process
+    started in the background (``nohup cmd &``) ignores SIGINT, and a child inherits that, so a
+    Ctrl-C test would test the shell, not the code."""
+    saved = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, saved)
 
 
 def _sweep(path: Path, out: Path, *extra: str) -> subprocess.Popen:
@@ -780,9 +778,7 @@ def test_killing_the_main_process_leaves_no_orphans_and_resumes_exactly(tmp_path
 
 
 @pytest.mark.skipif(not LINUX, reason="finds worker processes in /proc")
-def test_ctrl_c_stops_a_sweep_with_what_is_done_saved(tmp_path, slow_reference):
-    assert not _sigint_ignored(), ("SIGINT is ignored in the test process: "
-                                   f"{signal.getsignal(signal.SIGINT)!r}")
+def test_ctrl_c_stops_a_sweep_with_what_is_done_saved(tmp_path, slow_reference, ctrl_c):
     path, out = _campaign_file(tmp_path, SLOW), tmp_path / "out"
     proc = _sweep(path, out)
     _wait_for_runs(out, 1, proc)
@@ -812,7 +808,7 @@ def test_a_second_sweep_into_the_same_directory_refuses(tmp_path, capsys):
     capsys.readouterr()
 
 
-def test_a_single_run_interrupted_by_ctrl_c_exits_130(tmp_path, capsys, monkeypatch):
+def test_a_single_run_interrupted_by_ctrl_c_exits_130(tmp_path, capsys, monkeypatch, ctrl_c):
     """Ctrl-C while the run is stepping (sent once the runner has started, whatever the
     machine's load): exit 130, the partial run saved with its status."""
     from ftf_mj.sim import loop
@@ -831,8 +827,6 @@ def test_a_single_run_interrupted_by_ctrl_c_exits_130(tmp_path, capsys, monkeypa
             time.sleep(0.3)
             os.kill(os.getpid(), signal.SIGINT)
 
-    assert not _sigint_ignored(), ("SIGINT is ignored in the test process: "
-                                   f"{signal.getsignal(signal.SIGINT)!r}")
     timer = threading.Thread(target=interrupt, daemon=True)
     timer.start()
     rc = main(["manipulators", "--duration", "200", "--quiet", "--out", str(tmp_path), "--set",
