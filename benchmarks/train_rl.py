@@ -14,7 +14,10 @@
 
 Every run: ``torch.set_num_threads(1)``, the seed of the networks and of the episodes, the
 settings and the curve (per ended training episode: env steps, team return, success) next
-to the model. Output ``--out`` (default ``ftf_mj/assets/models``):
+to the model. The curve is written as the episodes end (a run cut short keeps its curve so
+far), with a progress line every tenth of the budget; PPO also saves its model at every
+tenth (``.partial.zip``, removed when the run ends). Output ``--out`` (default
+``ftf_mj/assets/models``):
 ``<algo>_<task>_s<seed>.zip`` (SB3) or ``.pt`` (skrl), ``.json`` (settings, wall time,
 env steps/s) and ``.curve.csv``. Needs the ``rl`` extra.
 """
@@ -85,13 +88,23 @@ def main(argv=None) -> dict:
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / stem(args.algo, args.task, args.seed)
     start = time.perf_counter()
-    if args.algo == "ppo-history":
-        curve, settings = train_ppo(args, timesteps, env_kwargs, path)
-    else:
-        from ftf_mj.rl.marl import train_skrl
+    with path.with_suffix(".curve.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["env_steps", "return", "success"])
+        progress = Progress(timesteps, start)
 
-        curve, settings = train_skrl(args.algo, args.task, timesteps, args.seed, env_kwargs,
-                                     path.with_suffix(".pt"))
+        def on_episode(row: tuple[int, float, int]) -> None:  # streamed: nothing lost
+            writer.writerow(row)
+            fh.flush()
+            progress(row[0])
+
+        if args.algo == "ppo-history":
+            curve, settings = train_ppo(args, timesteps, env_kwargs, path, on_episode)
+        else:
+            from ftf_mj.rl.marl import train_skrl
+
+            curve, settings = train_skrl(args.algo, args.task, timesteps, args.seed,
+                                         env_kwargs, path.with_suffix(".pt"), on_episode)
     wall = time.perf_counter() - start
     settings.update({"algo": args.algo, "task": args.task, "seed": args.seed,
                      "reward": args.reward,
@@ -100,17 +113,29 @@ def main(argv=None) -> dict:
     settings.pop("agent_rewards", None)
     settings["train_tracking_scale"] = settings.pop("tracking_scale", None)
     path.with_suffix(".json").write_text(json.dumps(settings, indent=1) + "\n")
-    with path.with_suffix(".curve.csv").open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(["env_steps", "return", "success"])
-        writer.writerows(curve)
     print(f"{path.name}: {timesteps} env steps in {wall:.0f} s ({timesteps / wall:.0f}/s); "
           f"last episodes' return "
           f"{sum(r for _, r, _ in curve[-8:]) / max(1, len(curve[-8:])):.1f}")
     return {"path": path, "curve": curve, "settings": settings}
 
 
-def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path):
+class Progress:
+    """A line on stderr each time the training passes another tenth of its env steps."""
+
+    def __init__(self, timesteps: int, start: float):
+        self.timesteps, self.start, self.next = timesteps, start, 0.1
+
+    def __call__(self, steps: int) -> None:
+        if steps < self.next * self.timesteps:
+            return
+        wall = time.perf_counter() - self.start
+        print(f"  {steps}/{self.timesteps} env steps, {wall:.0f} s ({steps / wall:.0f}/s)",
+              file=sys.stderr, flush=True)
+        while self.next * self.timesteps <= steps:
+            self.next += 0.1
+
+
+def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path, on_episode):
     import numpy as np
     from stable_baselines3 import PPO as SB3PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -126,6 +151,7 @@ def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path):
 
         def _on_training_start(self):
             self.returns = [0.0] * args.n_envs
+            self.next_save = timesteps / 10
 
         def _on_step(self) -> bool:
             rewards, dones, infos = (self.locals["rewards"], self.locals["dones"],
@@ -137,8 +163,17 @@ def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path):
                 if dones[m]:
                     success = int(bool(infos[m].get("metrics", {}).get("success", False)))
                     curve.append((steps, round(self.returns[c], 3), success))
+                    on_episode(curve[-1])
                     self.returns[c] = 0.0
             return True
+
+        def _on_rollout_end(self):  # a model every tenth of the budget: nothing lost
+            steps = self.num_timesteps // n_agents
+            if steps >= self.next_save:
+                self.model.save(partial)
+                self.next_save += timesteps / 10
+
+    partial = path.with_suffix(".partial.zip")
 
     batch = min(PPO["batch_size"], args.n_steps * venv.num_envs)
     policy = {**POLICY, "log_std_init": args.log_std_init}
@@ -146,6 +181,7 @@ def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path):
                    policy_kwargs=policy, seed=args.seed, device="cpu", verbose=0)
     model.learn(total_timesteps=timesteps * n_agents, callback=Curve())
     model.save(path.with_suffix(".zip"))
+    partial.unlink(missing_ok=True)
     venv.close()
     settings = {"frame_stack": args.frame_stack, "n_envs": args.n_envs, "ppo": PPO,
                 "n_steps": args.n_steps, "policy": policy, "library": "stable-baselines3"}

@@ -107,6 +107,13 @@ def test_tiny_budget_trains_a_model_the_leaderboard_plays(train_rl, tmp_path, al
     settings = json.loads(stem.with_suffix(".json").read_text())
     assert settings["timesteps"] == 300 and settings["algo"] == algo
     assert len(out["curve"]) >= 1 and all(np.isfinite(r) for _, r, _ in out["curve"])
+    # the curve file is streamed as episodes end; at the end it holds exactly the curve,
+    # and no partial model is left behind
+    rows = stem.with_suffix(".curve.csv").read_text().splitlines()
+    assert rows[0] == "env_steps,return,success"
+    assert [tuple(map(float, r.split(","))) for r in rows[1:]] == [
+        tuple(map(float, row)) for row in out["curve"]]
+    assert not stem.with_suffix(".partial.zip").exists()
 
     import gymnasium as gym
 

@@ -42,9 +42,9 @@ def _models(observation_space, state_space, action_space):
     return {"policy": policy, "value": value}
 
 
-def _episode_curve():
+def _episode_curve(on_episode=None):
     """A list of (env steps, team return, success) filled by ``record(step, reward, info,
-    done)``."""
+    done)``; each row also goes to ``on_episode(row)`` as its episode ends."""
     curve: list[tuple[int, float, int]] = []
     state = {"ret": 0.0}
 
@@ -53,15 +53,18 @@ def _episode_curve():
         if done:
             success = int(bool(info.get("metrics", {}).get("success", False)))
             curve.append((step, round(state["ret"], 3), success))
+            if on_episode is not None:
+                on_episode(curve[-1])
             state["ret"] = 0.0
 
     return curve, record
 
 
 def train_skrl(algorithm: str, task: str, timesteps: int, seed: int, env_kwargs: dict,
-               path: Path):
+               path: Path, on_episode=None):
     """Train skrl's ``algorithm`` ("ippo" | "mappo") on ``task`` for ``timesteps`` env steps
-    with ``seed``; save the checkpoint at ``path``; return the curve and the settings."""
+    with ``seed``; save the checkpoint at ``path``; return the curve and the settings
+    (``on_episode(row)`` gets each curve row as its episode ends)."""
     torch = require("torch")
     skrl_utils = require("skrl.utils")
     memories = require("skrl.memories.torch")
@@ -102,7 +105,7 @@ def train_skrl(algorithm: str, task: str, timesteps: int, seed: int, env_kwargs:
               "state_spaces": env.state_spaces if central else states, "device": "cpu",
               "cfg": cfg}
     agent = cls(**kwargs)
-    curve, record = _episode_curve()
+    curve, record = _episode_curve(on_episode)
     step = env.step
     count = {"n": 0}
 
