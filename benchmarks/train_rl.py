@@ -3,6 +3,8 @@
     python benchmarks/train_rl.py --algo ppo-history --task ftf_mj/Formation-L0-v2 --seed 0
     python benchmarks/train_rl.py --algo ippo --task ftf_mj/Formation-L0-v2 --timesteps 20000
     python benchmarks/train_rl.py --algo mappo --task ftf_mj/Formation-L0-v2 --timesteps 20000
+    python benchmarks/train_rl.py --task ftf_mj/Manipulators-L1-v2 --timesteps 60000 \
+        --init ftf_mj/assets/models/ppo-history_ftf_mj_Manipulators-L0-v2_s0.zip
 
 * ``ppo-history``: Stable-Baselines3 PPO with **one policy shared by the followers** on
   ``ftf_mj.rl.sb3_vec_env`` (SuperSuit: each follower's last ``--frame-stack`` observations,
@@ -70,6 +72,9 @@ def parse(argv=None) -> argparse.Namespace:
                         "leaderboard scores the task's own)")
     p.add_argument("--log-std-init", type=float, default=POLICY["log_std_init"],
                    help="initial log std of the Gaussian policy (ppo-history)")
+    p.add_argument("--init", type=Path, default=None,
+                   help="start from this SB3 model (.zip of an earlier run; ppo-history): "
+                        "fine-tuning, e.g. on L1 from L0's model")
     p.add_argument("--duration", type=float, default=None, help="episode length (s; tests)")
     p.add_argument("--out", type=Path, default=ROOT / "ftf_mj" / "assets" / "models")
     return p.parse_args(argv)
@@ -80,6 +85,10 @@ def main(argv=None) -> dict:
     import torch
 
     torch.set_num_threads(1)
+    if args.init is not None and args.algo != "ppo-history":
+        raise SystemExit(f"--init: fine-tuning is for ppo-history's SB3 models, not {args.algo}")
+    if args.init is not None and not args.init.is_file():
+        raise SystemExit(f"--init: no model at {args.init}")
     timesteps = args.timesteps or DEFAULT_TIMESTEPS[(args.algo, domain(args.task))]
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["agent_rewards"] = args.reward == "own"
@@ -177,13 +186,19 @@ def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path, on_episode):
 
     batch = min(PPO["batch_size"], args.n_steps * venv.num_envs)
     policy = {**POLICY, "log_std_init": args.log_std_init}
-    model = SB3PPO("MlpPolicy", venv, **{**PPO, "n_steps": args.n_steps, "batch_size": batch},
-                   policy_kwargs=policy, seed=args.seed, device="cpu", verbose=0)
+    if args.init is None:
+        model = SB3PPO("MlpPolicy", venv, **{**PPO, "n_steps": args.n_steps,
+                                              "batch_size": batch},
+                       policy_kwargs=policy, seed=args.seed, device="cpu", verbose=0)
+    else:  # its network and settings, our env and seed
+        model = SB3PPO.load(args.init, env=venv, device="cpu", seed=args.seed,
+                            custom_objects={"n_steps": args.n_steps, "batch_size": batch})
     model.learn(total_timesteps=timesteps * n_agents, callback=Curve())
     model.save(path.with_suffix(".zip"))
     partial.unlink(missing_ok=True)
     venv.close()
     settings = {"frame_stack": args.frame_stack, "n_envs": args.n_envs, "ppo": PPO,
+                "init": None if args.init is None else args.init.name,
                 "n_steps": args.n_steps, "policy": policy, "library": "stable-baselines3"}
     return curve, settings
 

@@ -134,3 +134,29 @@ def test_tiny_budget_trains_a_model_the_leaderboard_plays(train_rl, tmp_path, al
     with pytest.raises(LookupError, match="no .* model"):
         entry.factory(gym.make("ftf_mj/Formation-L3-v2", **SHORT))
     env.close()
+
+
+def test_fine_tuning_starts_from_the_given_model(train_rl, tmp_path):
+    common = ["--task", TASK, "--timesteps", "200", "--n-envs", "2", "--n-steps", "32",
+              "--duration", "0.3"]
+    first = train_rl.main([*common, "--out", str(tmp_path / "a")])
+    from stable_baselines3 import PPO
+
+    start = PPO.load(first["path"].with_suffix(".zip"), device="cpu")
+    tuned = train_rl.main([*common, "--seed", "3", "--out", str(tmp_path / "b"),
+                           "--init", str(first["path"].with_suffix(".zip"))])
+    settings = json.loads(tuned["path"].with_suffix(".json").read_text())
+    assert settings["init"] == first["path"].with_suffix(".zip").name
+    end = PPO.load(tuned["path"].with_suffix(".zip"), device="cpu")
+    fresh = train_rl.main([*common, "--seed", "3", "--out", str(tmp_path / "c")])
+    other = PPO.load(fresh["path"].with_suffix(".zip"), device="cpu").policy.state_dict()
+    a, b = start.policy.state_dict(), end.policy.state_dict()
+
+    def distance(x, y):
+        return sum(float(((x[k] - y[k]) ** 2).sum()) for k in x) ** 0.5
+
+    # moved by the fine-tuning's updates, yet far nearer the first model than a fresh
+    # initialisation with the same seed is (a few hundred samples at lr 3e-4)
+    assert 0 < distance(a, b) < 0.1 * distance(a, other)
+    with pytest.raises(SystemExit, match="--init: fine-tuning is for ppo-history"):
+        train_rl.main([*common, "--algo", "ippo", "--init", str(tmp_path)])
