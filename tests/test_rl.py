@@ -114,6 +114,14 @@ def test_tiny_budget_trains_a_model_the_leaderboard_plays(train_rl, tmp_path, al
     assert [tuple(map(float, r.split(","))) for r in rows[1:]] == [
         tuple(map(float, row)) for row in out["curve"]]
     assert not stem.with_suffix(".partial.zip").exists()
+    if algo != "ppo-history":  # skrl: the full checkpoint, and the policies alone that ship
+        import torch
+
+        full = torch.load(stem.with_suffix(".full.pt"), weights_only=False)
+        shipped = torch.load(stem.with_suffix(".pt"), weights_only=False)
+        assert {"policy", "value", "optimizer"} <= set(next(iter(full.values())))
+        assert shipped.keys() == full.keys()
+        assert all(set(m) == {"policy"} for m in shipped.values())
 
     import gymnasium as gym
 

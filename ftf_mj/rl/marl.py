@@ -5,8 +5,10 @@ of ``HIDDEN`` tanh units): IPPO's critic on the follower's own observation, MAPP
 PettingZoo face's privileged ``state()`` (positions, velocities, leader, time), standardised
 by skrl's ``RunningStandardScaler`` (it grows to tens of metres as the leader moves away);
 values standardised the same way. ``train_skrl`` runs skrl's ``SequentialTrainer`` for a
-fixed number of env steps and saves skrl's checkpoint (every module of every agent);
-``load_policies`` rebuilds the policies from it for the leaderboard (their mean actions).
+fixed number of env steps and saves skrl's checkpoint (every module of every agent, with
+the optimisers: ``.full.pt``) and beside it the policies alone (``.pt``, a fifth of the
+size: what ships); ``load_policies`` rebuilds the policies from either for the leaderboard
+(their mean actions).
 """
 
 from __future__ import annotations
@@ -125,12 +127,23 @@ def train_skrl(algorithm: str, task: str, timesteps: int, seed: int, env_kwargs:
         cfg={"timesteps": timesteps, "headless": True, "disable_progressbar": True,
              "close_environment_at_exit": False})
     trainer.train()
-    agent.save(str(path))
+    full = Path(path).with_suffix(".full.pt")
+    agent.save(str(full))
+    policies_only(full, path)
     env.close()
     del torch
     settings = {"library": "skrl", "cfg": CFG | {"rollouts": rollouts}, "hidden": HIDDEN,
                 "initial_log_std": INITIAL_LOG_STD}
     return curve, settings
+
+
+def policies_only(checkpoint, path) -> None:
+    """Write at ``path`` the followers' policies of skrl's ``checkpoint`` (no critics, no
+    optimisers, no preprocessors: what the leaderboard plays)."""
+    torch = require("torch")
+
+    modules = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    torch.save({uid: {"policy": m["policy"]} for uid, m in modules.items()}, path)
 
 
 def load_policies(path, algorithm: str, n_features: int, n_agents: int) -> list:
