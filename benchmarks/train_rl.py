@@ -73,8 +73,8 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--log-std-init", type=float, default=POLICY["log_std_init"],
                    help="initial log std of the Gaussian policy (ppo-history)")
     p.add_argument("--init", type=Path, default=None,
-                   help="start from this SB3 model (.zip of an earlier run; ppo-history): "
-                        "fine-tuning, e.g. on L1 from L0's model")
+                   help="go on from an earlier run's model (ppo-history: its .zip, e.g. "
+                        "L1 from L0's; ippo / mappo: its .full.pt)")
     p.add_argument("--duration", type=float, default=None, help="episode length (s; tests)")
     p.add_argument("--out", type=Path, default=ROOT / "ftf_mj" / "assets" / "models")
     return p.parse_args(argv)
@@ -85,10 +85,13 @@ def main(argv=None) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    if args.init is not None and args.algo != "ppo-history":
-        raise SystemExit(f"--init: fine-tuning is for ppo-history's SB3 models, not {args.algo}")
-    if args.init is not None and not args.init.is_file():
-        raise SystemExit(f"--init: no model at {args.init}")
+    if args.init is not None:
+        want = ".zip" if args.algo == "ppo-history" else ".full.pt"
+        if not args.init.name.endswith(want):
+            raise SystemExit(f"--init: {args.algo} goes on from a {want} of an earlier run, "
+                             f"not {args.init.name}")
+        if not args.init.is_file():
+            raise SystemExit(f"--init: no model at {args.init}")
     timesteps = args.timesteps or DEFAULT_TIMESTEPS[(args.algo, domain(args.task))]
     env_kwargs = {} if args.duration is None else {"duration": args.duration}
     env_kwargs["agent_rewards"] = args.reward == "own"
@@ -113,7 +116,9 @@ def main(argv=None) -> dict:
             from ftf_mj.rl.marl import train_skrl
 
             curve, settings = train_skrl(args.algo, args.task, timesteps, args.seed,
-                                         env_kwargs, path.with_suffix(".pt"), on_episode)
+                                         env_kwargs, path.with_suffix(".pt"), on_episode,
+                                         args.init)
+            settings["init"] = None if args.init is None else args.init.name
     wall = time.perf_counter() - start
     settings.update({"algo": args.algo, "task": args.task, "seed": args.seed,
                      "reward": args.reward,

@@ -166,5 +166,30 @@ def test_fine_tuning_starts_from_the_given_model(train_rl, tmp_path):
     # moved by the fine-tuning's updates, yet far nearer the first model than a fresh
     # initialisation with the same seed is (a few hundred samples at lr 3e-4)
     assert 0 < distance(a, b) < 0.1 * distance(a, other)
-    with pytest.raises(SystemExit, match="--init: fine-tuning is for ppo-history"):
-        train_rl.main([*common, "--algo", "ippo", "--init", str(tmp_path)])
+    with pytest.raises(SystemExit, match="--init: ippo goes on from a .full.pt"):
+        train_rl.main([*common, "--algo", "ippo", "--init", str(tmp_path / "x.zip")])
+    with pytest.raises(SystemExit, match="--init: no model at"):
+        train_rl.main([*common, "--init", str(tmp_path / "x.zip")])
+
+
+@pytest.mark.parametrize("algo", ["ippo", "mappo"])
+def test_a_skrl_run_goes_on_from_its_full_checkpoint(train_rl, tmp_path, algo):
+    import torch
+
+    common = ["--algo", algo, "--task", TASK, "--timesteps", "120", "--duration", "0.3"]
+    first = train_rl.main([*common, "--out", str(tmp_path / "a")])
+    full = first["path"].with_suffix(".full.pt")
+    more = train_rl.main([*common, "--out", str(tmp_path / "b"), "--init", str(full)])
+    again = train_rl.main([*common, "--out", str(tmp_path / "c")])
+    other = train_rl.main([*common, "--seed", "5", "--out", str(tmp_path / "d")])
+    assert json.loads(more["path"].with_suffix(".json").read_text())["init"] == full.name
+
+    def policy(out):
+        m = torch.load(out["path"].with_suffix(".pt"), weights_only=False)
+        return torch.cat([t.flatten() for uid in m for t in m[uid]["policy"].values()])
+
+    a, b = policy(first), policy(more)
+    assert torch.equal(a, policy(again))  # same seed, same settings: the same network
+    # went on from the first run's networks (moved by its updates), far nearer them than
+    # another seed's start is
+    assert 0 < float((b - a).norm()) < 0.1 * float((policy(other) - a).norm())

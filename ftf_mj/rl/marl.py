@@ -63,10 +63,11 @@ def _episode_curve(on_episode=None):
 
 
 def train_skrl(algorithm: str, task: str, timesteps: int, seed: int, env_kwargs: dict,
-               path: Path, on_episode=None):
+               path: Path, on_episode=None, init=None):
     """Train skrl's ``algorithm`` ("ippo" | "mappo") on ``task`` for ``timesteps`` env steps
     with ``seed``; save the checkpoint at ``path``; return the curve and the settings
-    (``on_episode(row)`` gets each curve row as its episode ends)."""
+    (``on_episode(row)`` gets each curve row as its episode ends). ``init``: an earlier
+    run's full checkpoint (``.full.pt``) to go on from (networks, optimisers, scalers)."""
     torch = require("torch")
     skrl_utils = require("skrl.utils")
     memories = require("skrl.memories.torch")
@@ -107,6 +108,8 @@ def train_skrl(algorithm: str, task: str, timesteps: int, seed: int, env_kwargs:
               "state_spaces": env.state_spaces if central else states, "device": "cpu",
               "cfg": cfg}
     agent = cls(**kwargs)
+    if init is not None:
+        agent.load(str(init))
     curve, record = _episode_curve(on_episode)
     step = env.step
     count = {"n": 0}
