@@ -194,3 +194,23 @@ def test_leaderboard_json_on_a_run_zero_scores_0_oracle_1(tmp_path):
     first = out.read_text()
     assert main(args) == 0  # resumed from the store: the same records, nothing played again
     assert json.loads(out.read_text()) == json.loads(first)
+
+
+def test_a_learned_rows_stamp_follows_its_model_file(tmp_path, monkeypatch):
+    """A retrained model must not reuse the store's episodes of the old one: the stamp of a
+    learned row hashes its model files; a built-in policy's stamp does not move."""
+    from ftf_mj.leaderboard import registry
+    from ftf_mj.leaderboard.evaluate import stamp
+
+    task = "ftf_mj/Formation-L0-v2"
+    entries = registry.registered_policies()
+    builtin = stamp(task, entries["pd"])
+    monkeypatch.setattr(registry, "PPO_DIR", tmp_path)
+    stem = registry.learned_model_stem("ppo-history", task)
+    stem.with_suffix(".json").write_text("{}")
+    stem.with_suffix(".zip").write_bytes(b"model one")
+    first = stamp(task, entries["ppo-history"])
+    assert stamp(task, entries["ppo-history"]) == first  # same files, same stamp
+    stem.with_suffix(".zip").write_bytes(b"model two")
+    assert stamp(task, entries["ppo-history"]) != first
+    assert stamp(task, entries["pd"]) == builtin

@@ -83,8 +83,9 @@ def _charged(env, steps: int, cause: str) -> dict:
 
 def stamp(task: str, entry: PolicyEntry) -> str:
     """What an episode row was made under: the task's registered kwargs and fingerprint (the
-    ladder's: its rung, task numbers and preset), the policy's env kwargs and the package
-    version (a row with another stamp is played again)."""
+    ladder's: its rung, task numbers and preset), the policy's env kwargs, the package
+    version and, where its factory has one, ``factory.fingerprint(task)`` (a learned policy's
+    model: another model, another stamp). A row with another stamp is played again."""
     import ftf_mj
 
     spec = ftf_mj.ENV_SPECS.get(task)
@@ -94,9 +95,12 @@ def stamp(task: str, entry: PolicyEntry) -> str:
         cls = getattr(importlib.import_module(module), name)
         if hasattr(cls, "fingerprint"):
             fingerprint = cls.fingerprint(**spec[1])
-    text = json.dumps([task, None if spec is None else [spec[0], spec[1], spec[2]],
-                       entry.name, entry.env_kwargs, ftf_mj.__version__, fingerprint],
-                      sort_keys=True, default=str)
+    parts = [task, None if spec is None else [spec[0], spec[1], spec[2]],
+             entry.name, entry.env_kwargs, ftf_mj.__version__, fingerprint]
+    model = getattr(entry.factory, "fingerprint", None)  # a learned policy's model file
+    if model is not None:
+        parts.append(model(task))
+    text = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -19,6 +19,7 @@ trained ``ppo`` of the v1 tasks and the learned baselines of the ladder (``ppo-h
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -234,6 +235,15 @@ def learned_factory(algo: str, seed: int = LEARNED_SEED) -> Callable:
         except ImportError as exc:
             raise LookupError(str(exc)) from None
 
+    def fingerprint(task: str) -> str:  # the model's bytes: a retrained model, new rows
+        digest = hashlib.sha256()
+        for suffix in (".json", ".zip", ".pt"):
+            path = learned_model_stem(algo, task, seed).with_suffix(suffix)
+            if path.exists():
+                digest.update(suffix.encode() + path.read_bytes())
+        return digest.hexdigest()[:16]
+
     factory.__doc__ = (f"The {algo} model trained for the env's task with seed {seed} "
                        f"(LookupError if none).")
+    factory.fingerprint = fingerprint
     return factory
