@@ -68,7 +68,9 @@ def evidence(folder: Path) -> list:
             (folder / "diagnosis_team_reward.curve.csv", "Formation-L0-v2",
              "ppo-history, team reward (diagnosis)"),
             (folder / "first_ppo-history_ftf_mj_Manipulators-L0-v2_s0.curve.csv",
-             "Manipulators-L0-v2", "ppo-history, task reward (first run)")]:
+             "Manipulators-L0-v2", "ppo-history, task reward (first run)"),
+            (folder / "scratch_ppo-history_ftf_mj_Manipulators-L1-v2_s0.curve.csv",
+             "Manipulators-L1-v2", "ppo-history from scratch, s = 0.5 (seed 0)")]:
         if path.exists():
             with path.open() as fh:
                 rows = list(csv.DictReader(fh))
@@ -94,7 +96,12 @@ def main(argv=None) -> None:
 
     found = runs(args.models)
     tasks = sorted({task for _, task in found})
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.4), squeeze=False)
+    ncols = min(4, len(tasks))
+    nrows = -(-len(tasks) // ncols)
+    fig, grid = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), squeeze=False)
+    for ax in grid.flat[len(tasks):]:
+        ax.set_visible(False)
+    axes = grid.reshape(1, -1)
     print("| algorithm | task | seeds | env steps | wall time (min) | env steps/s | "
           "last return (mean ± std) | last training success |")
     print("|---|---|---|---|---|---|---|---|")
@@ -107,6 +114,9 @@ def main(argv=None) -> None:
         label = f"{algo} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})"
         if shaped:
             label += f", training reward s = {shaped}"
+        start = re.search(r"ftf_mj_(.+?)_s\d", settings[0].get("init") or "")
+        if start:
+            label += f", fine-tuned from {start[1]}"
         line, = ax.plot(centre / 1e3, mean, label=label)
         ax.fill_between(centre / 1e3, mean - std, mean + std, alpha=0.25,
                         color=line.get_color())
@@ -114,23 +124,24 @@ def main(argv=None) -> None:
         ax.set_xlabel("env steps (thousands)")
         ax.set_ylabel("team return over 10 s")
         ax.set_ylim(0, 1000)
-        ax.legend(fontsize=7, loc="center right")
+        ax.legend(fontsize=6.5, loc="best")
         wall = np.mean([s.get("wall_time", np.nan) for s in settings]) / 60
         sps = np.mean([s.get("env_steps_per_s", np.nan) for s in settings])
-        steps = settings[0].get("timesteps", "?")
+        budgets = sorted({s.get("timesteps", 0) for s in settings})
+        steps = "-".join(f"{b:,}" for b in budgets)
         last_r = ret[:, -1]
-        print(f"| {algo} | {task} | {len(seeds)} | {steps:,} | {wall:.1f} | {sps:.0f} | "
+        print(f"| {algo} | {task} | {len(seeds)} | {steps} | {wall:.1f} | {sps:.0f} | "
               f"{np.nanmean(last_r):.0f} ± {np.nanstd(last_r):.0f} | "
               f"{np.nanmean(ok[:, -1]):.0%} |")
     for task, label, steps, ret in evidence(args.evidence):
         if task in tasks:
             ax = axes[0, tasks.index(task)]
             ax.plot(steps / 1e3, ret, "--", color="grey", label=label)
-            ax.legend(fontsize=7, loc="center right")
+            ax.legend(fontsize=6.5, loc="best")
     fig.tight_layout()
     args.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.figure, dpi=110)
-    print(f"wrote {args.figure.relative_to(ROOT)}")
+    print(f"wrote {args.figure}")
 
 
 if __name__ == "__main__":

@@ -20,3 +20,29 @@ run --algo ppo-history --task ftf_mj/Formation-L0-v2 --seed 2
 # probe (probe_logstd-2_*): a smaller initial exploration on the arms
 run --algo ppo-history --task ftf_mj/Manipulators-L0-v2 --seed 0 --train-tracking-scale 0.5 \
     --log-std-init -2 --out $diag/probe
+# --- on the compiled env step ---
+# the arms' L0 at ten times the budget, with the training tracking scale 0.5 m (seeds 0-2)
+for S in 0 1 2; do
+run --algo ppo-history --task ftf_mj/Manipulators-L0-v2 --seed $S --timesteps 300000 --train-tracking-scale 0.5
+done
+# the arms' L1 from scratch (seed 0, kept as scratch_*: it does not learn), then fine-tuned
+# from each L0 seed's model (the shipped L1 models)
+run --algo ppo-history --task ftf_mj/Manipulators-L1-v2 --seed 0 --timesteps 300000 --train-tracking-scale 0.5 --out $diag/scratch
+for S in 0 1 2; do
+run --algo ppo-history --task ftf_mj/Manipulators-L1-v2 --seed $S --timesteps 60000 --train-tracking-scale 0.5 \
+    --init ftf_mj/assets/models/ppo-history_ftf_mj_Manipulators-L0-v2_s$S.zip
+done
+# the point masses' L1 (seeds 1, 2), L2-L4 (seeds 0-2) at 120 000 env steps
+run --algo ppo-history --task ftf_mj/Formation-L1-v2 --seed 1
+run --algo ppo-history --task ftf_mj/Formation-L1-v2 --seed 2
+for S in 0 1 2; do for L in 2 3 4; do
+run --algo ppo-history --task ftf_mj/Formation-L$L-v2 --seed $S --timesteps 120000
+done; done
+# IPPO and MAPPO at 180 000 env steps (seeds 0-2), seed 0 then on to 360 000 (its full
+# checkpoint kept in $diag/full)
+for A in ippo mappo; do for S in 0 1 2; do
+run --algo $A --task ftf_mj/Formation-L0-v2 --seed $S --timesteps 180000 --out $diag/full
+done
+run --algo $A --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 180000 \
+    --init $diag/full/${A}_ftf_mj_Formation-L0-v2_s0.full.pt --out $diag/full360
+done
