@@ -13,8 +13,9 @@ run --algo ppo-history --task ftf_mj/Formation-L0-v2 --seed 0
 run --algo ppo-history --task ftf_mj/Manipulators-L0-v2 --seed 0 --out $diag/first
 run --algo ppo-history --task ftf_mj/Formation-L1-v2 --seed 0
 run --algo ppo-history --task ftf_mj/Manipulators-L0-v2 --seed 0 --train-tracking-scale 0.5
-run --algo ippo --task ftf_mj/Formation-L0-v2 --seed 0
-run --algo mappo --task ftf_mj/Formation-L0-v2 --seed 0
+# (IPPO and MAPPO at 20 000 env steps, kept as budget20k_*)
+run --algo ippo --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 20000 --out $diag/budget20k
+run --algo mappo --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 20000 --out $diag/budget20k
 run --algo ppo-history --task ftf_mj/Formation-L0-v2 --seed 1
 run --algo ppo-history --task ftf_mj/Formation-L0-v2 --seed 2
 # probe (probe_logstd-2_*): a smaller initial exploration on the arms
@@ -38,11 +39,8 @@ run --algo ppo-history --task ftf_mj/Formation-L1-v2 --seed 2
 for S in 0 1 2; do for L in 2 3 4; do
 run --algo ppo-history --task ftf_mj/Formation-L$L-v2 --seed $S --timesteps 120000
 done; done
-# IPPO and MAPPO at 180 000 env steps (seeds 0-2), seed 0 then on to 360 000 (its full
-# checkpoint kept in $diag/full)
-for A in ippo mappo; do for S in 0 1 2; do
-run --algo $A --task ftf_mj/Formation-L0-v2 --seed $S --timesteps 180000 --out $diag/full
-done
-run --algo $A --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 180000 \
-    --init $diag/full/${A}_ftf_mj_Formation-L0-v2_s0.full.pt --out $diag/full360
-done
+# IPPO and MAPPO at 180 000 env steps (seed 0; their full checkpoints kept in $diag/full)
+run --algo ippo --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 180000 --out $diag/full
+run --algo mappo --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 180000 --out $diag/full
+cp $diag/full/ippo_*_s0.pt $diag/full/ippo_*_s0.json $diag/full/ippo_*_s0.curve.csv ftf_mj/assets/models/
+cp $diag/full/mappo_*_s0.pt $diag/full/mappo_*_s0.json $diag/full/mappo_*_s0.curve.csv ftf_mj/assets/models/
