@@ -9,7 +9,7 @@ lb() { MUJOCO_GL=egl "${PYTHON:-python}" -m ftf_mj.leaderboard --import benchmar
     --store $R/episodes.jsonl "$@"; }
 SEEDS=ppo-history-s1,ppo-history-s2
 lb --tasks ftf_mj/Formation-L0-v2 --policies ppo-history,ippo,mappo,pd --seeds 20 --json $R/leaderboard_formation_l0.json
-lb --tasks ftf_mj/Formation-L0-v2 --policies $SEEDS,ippo-s1,ippo-s2,mappo-s1,mappo-s2 --seeds 10 --json $R/leaderboard_formation_l0_seeds.json
+lb --tasks ftf_mj/Formation-L0-v2 --policies $SEEDS,ippo-s1 --seeds 10 --json $R/leaderboard_formation_l0_seeds.json
 lb --tasks ftf_mj/Formation-L1-v2 --policies ppo-history --seeds 20 --json $R/leaderboard_formation_l1.json
 lb --tasks ftf_mj/Formation-L2-v2,ftf_mj/Formation-L3-v2,ftf_mj/Formation-L4-v2 \
     --policies ppo-history,paper,nussbaum-consensus,pd --seeds 20 --json $R/leaderboard_formation_l2_l4.json
