@@ -118,10 +118,10 @@ def main(argv=None) -> dict:
             curve, settings = train_skrl(args.algo, args.task, timesteps, args.seed,
                                          env_kwargs, path.with_suffix(".pt"), on_episode,
                                          args.init)
-            settings["init"] = None if args.init is None else args.init.name
     wall = time.perf_counter() - start
     settings.update({"algo": args.algo, "task": args.task, "seed": args.seed,
                      "reward": args.reward,
+                     "init": None if args.init is None else args.init.name,
                      "timesteps": timesteps, "wall_time": wall,
                      "env_steps_per_s": timesteps / wall, **env_kwargs})
     settings.pop("agent_rewards", None)
@@ -203,7 +203,6 @@ def train_ppo(args, timesteps: int, env_kwargs: dict, path: Path, on_episode):
     partial.unlink(missing_ok=True)
     venv.close()
     settings = {"frame_stack": args.frame_stack, "n_envs": args.n_envs, "ppo": PPO,
-                "init": None if args.init is None else args.init.name,
                 "n_steps": args.n_steps, "policy": policy, "library": "stable-baselines3"}
     return curve, settings
 
