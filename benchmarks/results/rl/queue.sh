@@ -44,3 +44,7 @@ run --algo ippo --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 180000 --out 
 run --algo mappo --task ftf_mj/Formation-L0-v2 --seed 0 --timesteps 180000 --out $diag/full
 cp $diag/full/ippo_*_s0.pt $diag/full/ippo_*_s0.json $diag/full/ippo_*_s0.curve.csv ftf_mj/assets/models/
 cp $diag/full/mappo_*_s0.pt $diag/full/mappo_*_s0.json $diag/full/mappo_*_s0.curve.csv ftf_mj/assets/models/
+# probes on the point masses' L2 (seed 0, not shipped: probe_600k_*, probe_from_l0_*)
+run --algo ppo-history --task ftf_mj/Formation-L2-v2 --seed 0 --timesteps 600000 --out $diag/probe_600k
+run --algo ppo-history --task ftf_mj/Formation-L2-v2 --seed 0 --timesteps 120000 \
+    --init ftf_mj/assets/models/ppo-history_ftf_mj_Formation-L0-v2_s0.zip --out $diag/probe_from_l0
