@@ -101,12 +101,12 @@ def main(argv=None) -> None:
     fig, grid = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.4 * nrows), squeeze=False)
     for ax in grid.flat[len(tasks):]:
         ax.set_visible(False)
-    axes = grid.reshape(1, -1)
+    axes = list(grid.flat)  # one panel per task
     print("| algorithm | task | seeds | env steps | wall time (min) | env steps/s | "
           "last return (mean ± std) | last training success |")
     print("|---|---|---|---|---|---|---|---|")
     for (algo, task), seeds in sorted(found.items()):
-        ax = axes[0, tasks.index(task)]
+        ax = axes[tasks.index(task)]
         centre, ret, ok = by_steps(seeds)
         mean, std = np.nanmean(ret, axis=0), np.nanstd(ret, axis=0)
         settings = [s[3] for s in seeds.values()]
@@ -135,7 +135,7 @@ def main(argv=None) -> None:
               f"{np.nanmean(ok[:, -1]):.0%} |")
     for task, label, steps, ret in evidence(args.evidence):
         if task in tasks:
-            ax = axes[0, tasks.index(task)]
+            ax = axes[tasks.index(task)]
             ax.plot(steps / 1e3, ret, "--", color="grey", label=label)
             ax.legend(fontsize=6.5, loc="best")
     fig.tight_layout()
